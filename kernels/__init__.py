@@ -1,0 +1,1 @@
+"""Warp kernels and the pure numerics behind them (no I/O, no plotting)."""

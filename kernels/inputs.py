@@ -1,0 +1,375 @@
+"""From per-instance model settings to the kernel's inputs: derived geometry, excitations, time
+step, W-M coefficients, high-pass filter and the initial state. Pure NumPy, no I/O.
+
+Settings arrive as a dict of NumPy arrays of length N keyed by the canonical config names of
+``docs/model.md`` (per-gear keys already split into ``*_pinion`` / ``*_gear``; ``nan`` in a
+float column means ``auto``). Consistency errors that need derived numbers (time step too coarse
+for the requested W-M terms, friction without drive coupling, contact ratio out of range) raise
+:class:`InputError` naming the key, the value and the allowed range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from kernels import geometry, integrator, rng, wm
+
+#: Automatic time step: at least this many steps per mesh period, per period of the highest
+#: natural frequency and per wavelength of the highest W-M term.
+STEPS_PER_MESH = 64
+STEPS_PER_NATURAL = 20
+STEPS_PER_WM = 8
+#: A user-given dt is refused below these resolutions (RK4 stability is omega dt < 2.83).
+MIN_STEPS_PER_WM = 4
+MAX_OMEGA_DT = 2.0
+
+
+class InputError(ValueError):
+    """A setting outside its allowed range; the message names the key, value and range."""
+
+
+@dataclass
+class ModelInputs:
+    """Everything one kernel launch needs, as host (NumPy) arrays of length N."""
+
+    precision: str
+    params: np.ndarray  # structured array, dtype of the kernel's Params struct
+    state: np.ndarray  # structured array, dtype of the kernel's State struct
+    wm_w: np.ndarray  # [N, T] W-M angular wavenumbers per sample length [rad]
+    wm_c: np.ndarray  # [N, T] combined cosine amplitudes [m]
+    wm_s: np.ndarray  # [N, T] combined sine amplitudes [m]
+    derived: dict[str, np.ndarray]  # reported derived quantities (dt, steps per period, ...)
+
+
+def _first_bad(mask: np.ndarray, values: np.ndarray) -> object:
+    return np.asarray(values)[np.flatnonzero(mask)[0]]
+
+
+def _auto(col: np.ndarray, default: np.ndarray) -> np.ndarray:
+    col = np.asarray(col, dtype=float)
+    return np.where(np.isnan(col), default, col)
+
+
+def natural_frequency_max(
+    *, mass: tuple, inertia: tuple, bearing_k: tuple, drive_k, mesh_k, R1, R2, psi, beta
+) -> np.ndarray:
+    """Highest natural angular frequency [rad/s] of the linearised undamped 6-DOF system."""
+    n = np.broadcast(R1, mesh_k).shape[0]
+    g = np.stack(
+        [np.sin(psi), np.cos(psi), R1, -np.sin(psi), -np.cos(psi), -R2], axis=-1
+    ) * np.ones((n, 1))
+    K = (np.cos(beta) * mesh_k)[:, None, None] * g[:, :, None] * g[:, None, :]
+    diag = np.stack(
+        [bearing_k[0], bearing_k[0], drive_k, bearing_k[1], bearing_k[1], np.zeros(n)], axis=-1
+    )
+    K = K + diag[:, :, None] * np.eye(6)
+    m = np.stack([mass[0], mass[0], inertia[0], mass[1], mass[1], inertia[1]], axis=-1)
+    s = 1.0 / np.sqrt(m)
+    lam = np.linalg.eigvalsh(K * s[:, :, None] * s[:, None, :])
+    return np.sqrt(np.maximum(lam[:, -1], 0.0))
+
+
+def _static_force(delta, b, k, contact_hertz, K, e):
+    lin = k * (np.maximum(delta - b, 0.0) + np.minimum(delta + b, 0.0))
+    pd = np.maximum(delta - b, 0.0)
+    pb = np.maximum(-delta - b, 0.0)
+    hz = K * (pd**e - pb**e)
+    return np.where(contact_hertz, hz, lin)
+
+
+def _static_delta(force, b, k, contact_hertz, K, e) -> np.ndarray:
+    """Static DTE [m] where the mean contact force equals ``force``; 0 in a free gap."""
+    span = np.abs(b) + np.where(contact_hertz, (np.abs(force) / K) ** (1.0 / e), np.abs(force) / k)
+    lo = -span - 1e-12
+    hi = span + 1e-12
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        above = _static_force(mid, b, k, contact_hertz, K, e) > force
+        hi = np.where(above, mid, hi)
+        lo = np.where(above, lo, mid)
+    delta = 0.5 * (lo + hi)
+    return np.where((force == 0.0) & (b >= 0.0), 0.0, delta)
+
+
+def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) -> ModelInputs:
+    """Derive the kernel inputs for N instances (ids ``instance``) from validated settings."""
+    c = {k: np.asarray(v) for k, v in cols.items()}
+    n = len(instance)
+    f = {k: v.astype(float) for k, v in c.items() if v.dtype.kind in "fiu"}
+    geo = geometry.helical_geometry(
+        teeth_pinion=f["teeth_pinion"],
+        teeth_gear=f["teeth_gear"],
+        normal_module=f["normal_module"],
+        pressure_angle_deg=f["pressure_angle_deg"],
+        helix_angle_deg=f["helix_angle_deg"],
+        face_width=f["face_width"],
+        shift_pinion=f["profile_shift_pinion"],
+        shift_gear=f["profile_shift_gear"],
+    )
+    bad = (geo.eps_alpha < 1.0) | (geo.eps_alpha >= integrator.MAX_PAIRS)
+    if bad.any():
+        raise InputError(
+            f"transverse contact ratio eps_alpha = {_first_bad(bad, geo.eps_alpha):.4g} from the "
+            f"geometry keys (teeth, normal_module, pressure_angle_deg, helix_angle_deg, "
+            f"profile_shift): allowed 1 <= eps_alpha < {integrator.MAX_PAIRS}"
+        )
+    psi = geo.alpha_wt
+    beta = geo.beta_b
+    omega = 2.0 * np.pi * f["speed_rph"] / 3600.0
+    z1 = f["teeth_pinion"]
+    t_mesh = 2.0 * np.pi / (z1 * omega)
+
+    k_iso = geometry.iso6336_mesh_stiffness(
+        teeth_pinion=f["teeth_pinion"],
+        teeth_gear=f["teeth_gear"],
+        normal_module=f["normal_module"],
+        pressure_angle_deg=f["pressure_angle_deg"],
+        helix_angle_deg=f["helix_angle_deg"],
+        face_width=f["face_width"],
+        eps_alpha=geo.eps_alpha,
+        shift_pinion=f["profile_shift_pinion"],
+        shift_gear=f["profile_shift_gear"],
+    )
+    kap, kph = geometry.stiffness_harmonics(eps_alpha=geo.eps_alpha, eps_beta=geo.eps_beta)
+    k_mean = _auto(f["mesh_stiffness"], k_iso)
+    kappa = _auto(f["stiffness_variation"], kap[..., 0])
+    phase_k = _auto(f["stiffness_phase"], kph[..., 0])
+    hertz_K = _auto(
+        f["hertz_stiffness"],
+        geometry.hertz_constant(
+            r1=geo.r1,
+            r2=geo.r2,
+            alpha_wt=psi,
+            beta_b=beta,
+            youngs_pinion=f["youngs_modulus_pinion"],
+            youngs_gear=f["youngs_modulus_gear"],
+            poisson_pinion=f["poisson_ratio_pinion"],
+            poisson_gear=f["poisson_ratio_gear"],
+        ),
+    )
+    L = _auto(f["sample_length"], geo.p_bt)
+
+    # W-M terms
+    nn, valid = wm.term_indices(c["n_min"], c["n_max"])
+    gamma = f["gamma"]
+    amps = []
+    for gear in ("pinion", "gear"):
+        amps.append(
+            wm.amplitude(
+                c["wm_amplitude"],
+                D=f[f"D_{gear}"],
+                G=f[f"G_{gear}"],
+                roughness_rms=f[f"roughness_rms_{gear}"],
+                gamma=gamma,
+                sample_length=L,
+                n=nn,
+                valid=valid,
+            )
+        )
+    ph = [
+        wm.phases(c["wm_phases"], seed=c["seed"], instance=instance, stream=s, n=nn)
+        for s in (rng.STREAM_WM_PHASE_PINION, rng.STREAM_WM_PHASE_GEAR)
+    ]
+    wm_w, wm_c, wm_s = wm.combined_coefficients(
+        amp_pinion=amps[0],
+        amp_gear=amps[1],
+        D_pinion=f["D_pinion"],
+        D_gear=f["D_gear"],
+        gamma=gamma,
+        n=nn,
+        valid=valid,
+        phase_pinion=ph[0],
+        phase_gear=ph[1],
+    )
+    active = (amps[0] != 0.0) | (amps[1] != 0.0)
+    n_terms = np.where(active, valid.sum(axis=1), 0)
+    b_mean = f["backlash"] - wm.mean_roughness(wm_w, wm_c, wm_s)
+    v_roll = geo.rb1 * omega
+    f_wm = np.where(active, v_roll * gamma ** f["n_max"] / L, 0.0)
+
+    # contact stiffness for the time-step estimate
+    hertz = c["contact"] == "hertz"
+    load_mesh = f["load"] / np.cos(beta)
+    e_h = f["hertz_exponent"]
+    p_ref = np.maximum(
+        (load_mesh / hertz_K) ** (1.0 / e_h),
+        np.maximum(f["te_amplitude"] + np.abs(wm_c).sum(1) + np.abs(wm_s).sum(1), 1e-6),
+    )
+    k_contact = np.where(hertz, e_h * hertz_K * p_ref ** (e_h - 1.0), k_mean * (1.0 + kappa))
+    omega_max = natural_frequency_max(
+        mass=(f["mass_pinion"], f["mass_gear"]),
+        inertia=(f["inertia_pinion"], f["inertia_gear"]),
+        bearing_k=(f["bearing_stiffness_pinion"], f["bearing_stiffness_gear"]),
+        drive_k=f["drive_stiffness"],
+        mesh_k=k_contact,
+        R1=geo.rb1,
+        R2=geo.rb2,
+        psi=psi,
+        beta=beta,
+    )
+    need = np.maximum.reduce(
+        [
+            np.full(n, float(STEPS_PER_MESH)),
+            STEPS_PER_NATURAL * omega_max * t_mesh / (2.0 * np.pi),
+            STEPS_PER_WM * f_wm * t_mesh,
+        ]
+    )
+    dt_user = f["dt"]
+    spp = np.where(
+        np.isnan(dt_user),
+        np.ceil(need - 1e-9),
+        np.maximum(np.round(t_mesh / np.where(np.isnan(dt_user), 1.0, dt_user)), 1.0),
+    ).astype(np.int64)
+    dt = t_mesh / spp
+    user = ~np.isnan(dt_user)
+    coarse = user & (f_wm * dt > 1.0 / MIN_STEPS_PER_WM)
+    if coarse.any():
+        i = np.flatnonzero(coarse)[0]
+        raise InputError(
+            f"dt = {dt_user[i]:.6g} s is too coarse for the W-M term n_max = {c['n_max'][i]} "
+            f"(wavelength L/gamma^n_max = {L[i] / gamma[i] ** f['n_max'][i]:.4g} m rolled at "
+            f"{v_roll[i]:.4g} m/s): allowed dt <= {1.0 / (MIN_STEPS_PER_WM * f_wm[i]):.4g} s, "
+            f"or lower n_max, or dt = auto"
+        )
+    unstable = user & (omega_max * dt > MAX_OMEGA_DT)
+    if unstable.any():
+        i = np.flatnonzero(unstable)[0]
+        raise InputError(
+            f"dt = {dt_user[i]:.6g} s is too coarse for the highest natural frequency "
+            f"{omega_max[i] / (2 * np.pi):.5g} Hz (RK4): allowed dt <= "
+            f"{MAX_OMEGA_DT / omega_max[i]:.4g} s, or dt = auto"
+        )
+    if int(spp.max()) * int(f["warmup_periods"].max() + f["record_periods"].max()) >= 2**31:
+        raise InputError(
+            "warmup_periods + record_periods give more than 2**31 steps: lower them or dt"
+        )
+    mu = f["mu"]
+    nodrive = (mu > 0.0) & (f["drive_stiffness"] <= 0.0)
+    if nodrive.any():
+        raise InputError(
+            f"mu = {_first_bad(nodrive, mu)} needs drive coupling: friction torque drives the "
+            f"rigid-body rotation, so set drive_stiffness > 0 (allowed with drive_stiffness = 0: "
+            f"mu = 0)"
+        )
+    ramp_nodrive = (f["ramp_time"] > 0.0) & (f["drive_stiffness"] <= 0.0)
+    if ramp_nodrive.any():
+        raise InputError(
+            f"ramp_time = {_first_bad(ramp_nodrive, f['ramp_time'])} s needs drive coupling: the "
+            f"motor spins the pinion up through drive_stiffness > 0 (allowed with "
+            f"drive_stiffness = 0: ramp_time = 0)"
+        )
+
+    Params, State, _ = integrator.build(precision)
+    p = np.zeros(n, dtype=Params.numpy_dtype())
+    p["omega"] = omega
+    p["ramp_time"] = f["ramp_time"]
+    p["z_ratio"] = z1 / f["teeth_gear"]
+    p["mesh_turns"] = z1 / (2.0 * np.pi)
+    p["flank_turns"] = geo.rb1 / L
+    p["dt"] = dt
+    p["R1"], p["R2"] = geo.rb1, geo.rb2
+    p["spsi"], p["cpsi"] = np.sin(psi), np.cos(psi)
+    p["cb"], p["sb"] = np.cos(beta), np.sin(beta)
+    p["inv_m1"], p["inv_m2"] = 1.0 / f["mass_pinion"], 1.0 / f["mass_gear"]
+    p["inv_I1"], p["inv_I2"] = 1.0 / f["inertia_pinion"], 1.0 / f["inertia_gear"]
+    p["kx1"] = p["ky1"] = f["bearing_stiffness_pinion"]
+    p["kx2"] = p["ky2"] = f["bearing_stiffness_gear"]
+    p["cx1"] = p["cy1"] = f["bearing_damping_pinion"]
+    p["cx2"] = p["cy2"] = f["bearing_damping_gear"]
+    p["k_mean"], p["kappa"], p["phase_k"] = k_mean, kappa, phase_k
+    p["e1"], p["phase_e"] = f["te_amplitude"], f["te_phase"]
+    p["c_m"] = f["mesh_damping"]
+    p["damp_contact_only"] = c["mesh_damping_mode"] == "contact"
+    p["b0"] = f["backlash"]
+    p["n_terms"] = n_terms
+    p["flank_rate"] = geo.rb1 / L
+    p["contact"] = np.where(hertz, integrator.CONTACT_HERTZ, integrator.CONTACT_LINEAR)
+    p["hertz_K"], p["hertz_exp"] = hertz_K, e_h
+    p["hertz_cmax"], p["inv_dmax"] = f["hertz_cmax"], 1.0 / f["hertz_dmax"]
+    p["mu"] = mu
+    p["rho_start"], p["rho_end"], p["rho_pitch"] = geo.rho_start, geo.rho_end, geo.rho_pitch
+    p["p_bt"], p["los"] = geo.p_bt, geo.line_of_action
+    p["T1"], p["T2"] = f["load"] * geo.rb1, f["load"] * geo.rb2
+    p["k_in"], p["c_in"] = f["drive_stiffness"], f["drive_damping"]
+    p["spp"] = spp
+    p["warmup"] = spp * c["warmup_periods"].astype(np.int64)
+    p["total"] = p["warmup"] + spp * c["record_periods"].astype(np.int64)
+    p["div_limit"] = f["divergence_limit"]
+    p["hist_slot"] = -1
+    p["hist_stride"] = 1
+    _set_highpass(p, f["hf_cutoff_orders"] / t_mesh, dt)
+
+    s = np.zeros(n, dtype=State.numpy_dtype())
+    for name in ("d_min", "f_min", "w1_min", "w2_min"):
+        s[name] = np.inf
+    for name in ("d_max", "f_max", "w1_max", "w2_max"):
+        s[name] = -np.inf
+    s["q"] = initial_positions(
+        load_mesh=load_mesh,
+        b_mean=b_mean,
+        k_mean=k_mean,
+        hertz=hertz,
+        hertz_K=hertz_K,
+        hertz_exp=e_h,
+        psi=psi,
+        beta=beta,
+        R2=geo.rb2,
+        bearing_k=(f["bearing_stiffness_pinion"], f["bearing_stiffness_gear"]),
+        e0=f["te_amplitude"] * np.sin(f["te_phase"]),
+    ) * (f["ramp_time"] <= 0.0)[:, None]
+
+    derived = {
+        "dt": dt,
+        "steps_per_period": spp,
+        "mesh_frequency": 1.0 / t_mesh,
+        "mesh_stiffness_used": k_mean,
+        "stiffness_variation_used": kappa,
+        "stiffness_phase_used": phase_k,
+        "hertz_stiffness_used": hertz_K,
+        "sample_length_used": L,
+        "wm_amplitude_pinion": amps[0],
+        "wm_amplitude_gear": amps[1],
+        "wm_top_frequency": f_wm,
+        "backlash_mean": b_mean,
+        "natural_frequency_max": omega_max / (2.0 * np.pi),
+        "eps_alpha": geo.eps_alpha,
+        "eps_beta": geo.eps_beta,
+        "base_radius_pinion": geo.rb1,
+        "base_radius_gear": geo.rb2,
+        "omega_pinion": omega,
+        "omega_gear": omega * z1 / f["teeth_gear"],
+    }
+    return ModelInputs(precision, p, s, wm_w, wm_c, wm_s, derived)
+
+
+def initial_positions(
+    *, load_mesh, b_mean, k_mean, hertz, hertz_K, hertz_exp, psi, beta, R2, bearing_k, e0
+) -> np.ndarray:
+    """Static equilibrium of the mean frictionless system [N, 6] (theta_1 = 0)."""
+    delta = _static_delta(load_mesh, b_mean, k_mean, hertz, hertz_K, hertz_exp)
+    gx = np.cos(beta) * np.sin(psi)
+    gy = np.cos(beta) * np.cos(psi)
+    x1 = -load_mesh * gx / bearing_k[0]
+    y1 = -load_mesh * gy / bearing_k[0]
+    x2 = load_mesh * gx / bearing_k[1]
+    y2 = load_mesh * gy / bearing_k[1]
+    theta2 = ((x1 - x2) * np.sin(psi) + (y1 - y2) * np.cos(psi) - e0 - delta) / R2
+    zero = np.zeros_like(delta)
+    return np.stack([x1, y1, zero, x2, y2, theta2], axis=-1)
+
+
+def _set_highpass(p: np.ndarray, cutoff: np.ndarray, dt: np.ndarray) -> None:
+    """4th-order Butterworth high-pass coefficients (two biquads) at ``cutoff`` [Hz]."""
+    norm = cutoff * dt
+    for value in np.unique(norm):
+        rows = norm == value
+        sos = signal.butter(4, 2.0 * value, btype="highpass", output="sos")
+        for name, coef in zip(("h_b0", "h_b1", "h_b2"), sos[0, :3], strict=True):
+            p[name][rows] = coef
+        p["h_a1"][rows], p["h_a2"][rows] = sos[0, 4], sos[0, 5]
+        for name, coef in zip(("h_c0", "h_c1", "h_c2"), sos[1, :3], strict=True):
+            p[name][rows] = coef
+        p["h_d1"][rows], p["h_d2"][rows] = sos[1, 4], sos[1, 5]

@@ -1,0 +1,425 @@
+"""Warp kernel: fixed-step RK4 of N independent 6-DOF helical gear pairs, one thread each.
+
+The time loop runs inside the kernel with the state in registers; a launch advances every
+instance by a whole number of mesh periods (a *segment*) and leaves the state, the streaming
+statistics and the optional decimated time histories in device arrays, so the caller can report
+progress and stop between segments. The model is ``docs/model.md`` (MODEL.md of the project).
+
+Time, the nominal rotation and the mesh / flank phases are always float64 (they grow without
+bound); the state, the forces and the W-M sums use ``real`` (float32 or float64); the streaming
+accumulators and the high-pass filter are float64.
+"""
+
+
+import functools
+
+import warp as wp
+
+#: Time-history channels, in the order of the last axis of the history array.
+HISTORY_CHANNELS = (
+    "t",  # time [s]
+    "omega_pinion",  # total angular velocity of the pinion [rad/s]
+    "omega_gear",  # total angular velocity of the gear [rad/s]
+    "alpha_pinion",  # total angular acceleration of the pinion [rad/s^2]
+    "alpha_gear",  # total angular acceleration of the gear [rad/s^2]
+    "mesh_force",  # F_m [N]
+    "torque_gear",  # mesh torque on the driven gear [N m]
+    "dte",  # dynamic transmission error delta [m]
+    "backlash",  # b_m [m]
+)
+
+#: Bits of ``State.flags``.
+FLAG_DRIVE = 1
+FLAG_BACK = 2
+
+CONTACT_LINEAR = 0
+CONTACT_HERTZ = 1
+
+#: Largest number of tooth pairs looked at on the path of contact (needs eps_alpha < 4).
+MAX_PAIRS = 4
+
+_ACCUMULATORS = (
+    "n_rec d_sum d_sq d_min d_max f_sum f_sq f_min f_max n_drive n_back n_gap n_interf "
+    "imp_drive imp_back w1_sum w1_sq w1_min w1_max w2_sum w2_sq w2_min w2_max a1_sq a1_pk "
+    "a2_sq a2_pk t2_sum t2_sq x1_sq x2_sq hf_sq"
+).split()
+
+
+@functools.cache
+def build(precision: str):
+    """Warp structs and kernel for ``precision`` in {"float32", "float64"} (cached)."""
+    real = {"float32": wp.float32, "float64": wp.float64}[precision]
+    f64 = wp.float64
+    vec6 = wp.types.vector(length=6, dtype=real)
+
+    @wp.struct
+    class Params:
+        # kinematics (float64)
+        omega: f64  # steady pinion speed [rad/s]
+        ramp_time: f64  # start-up ramp length t_r [s] (0: steady)
+        z_ratio: f64  # z1 / z2
+        mesh_turns: f64  # z1 / (2 pi): mesh cycles per pinion radian
+        flank_turns: f64  # R1 / L: sample lengths per pinion radian
+        dt: f64  # time step [s]
+        # geometry and inertia (real)
+        R1: real
+        R2: real
+        spsi: real
+        cpsi: real
+        cb: real
+        sb: real
+        inv_m1: real
+        inv_m2: real
+        inv_I1: real
+        inv_I2: real
+        kx1: real
+        ky1: real
+        kx2: real
+        ky2: real
+        cx1: real
+        cy1: real
+        cx2: real
+        cy2: real
+        # mesh
+        k_mean: real
+        kappa: real
+        phase_k: real
+        e1: real
+        phase_e: real
+        c_m: real
+        damp_contact_only: int
+        b0: real
+        n_terms: int
+        flank_rate: real  # 2 pi-free rate d f / d Phi1 = R1 / L [1/rad]
+        contact: int
+        hertz_K: real
+        hertz_exp: real
+        hertz_cmax: real
+        inv_dmax: real
+        # friction
+        mu: real
+        rho_start: real
+        rho_end: real
+        rho_pitch: real
+        p_bt: real
+        los: real
+        # loads and drive
+        T1: real
+        T2: real
+        k_in: real
+        c_in: real
+        # run control
+        spp: int  # steps per mesh period
+        warmup: int  # steps discarded
+        total: int  # warm-up + recorded steps
+        div_limit: real  # runaway limit on |delta| and bearing displacements [m]
+        hist_slot: int  # history row, -1 for none
+        hist_stride: int  # steps between history samples
+        # 4th-order Butterworth high-pass (two biquads) on F_m
+        h_b0: f64
+        h_b1: f64
+        h_b2: f64
+        h_a1: f64
+        h_a2: f64
+        h_c0: f64
+        h_c1: f64
+        h_c2: f64
+        h_d1: f64
+        h_d2: f64
+
+    state_fields = {
+        "q": vec6,
+        "v": vec6,
+        "step": int,
+        "flags": int,
+        "diverged": int,
+        "z1a": f64,
+        "z2a": f64,
+        "z1b": f64,
+        "z2b": f64,
+    }
+    state_fields.update({name: f64 for name in _ACCUMULATORS})
+    State = wp.struct(type("State", (), {"__annotations__": state_fields}))
+
+    @wp.struct
+    class Exc:
+        km: real  # mesh stiffness [N/m]
+        e: real  # static transmission error [m]
+        edot: real  # its rate [m/s]
+        bm: real  # fractal backlash [m]
+        bmdot: real  # its rate [m/s]
+        dphi1: f64  # nominal pinion speed [rad/s]
+        ddphi1: real  # nominal pinion acceleration [rad/s^2]
+        lam: real  # mean sliding direction of the pairs in contact
+        fr1: real  # mean lambda_j S_1j
+        fr2: real  # mean lambda_j S_2j
+
+    @wp.func
+    def frac(x: f64) -> f64:
+        return x - wp.floor(x)
+
+    @wp.func
+    def excitation(
+        t: f64,
+        p: Params,
+        i: int,
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+    ) -> Exc:
+        x = Exc()
+        # nominal rotation with the smoothstep start-up ramp
+        phi = p.omega * t
+        dphi = p.omega
+        ddphi = f64(0.0)
+        if p.ramp_time > f64(0.0):
+            if t < p.ramp_time:
+                u = t / p.ramp_time
+                phi = p.omega * p.ramp_time * u * u * u * (f64(1.0) - f64(0.5) * u)
+                dphi = p.omega * u * u * (f64(3.0) - f64(2.0) * u)
+                ddphi = p.omega * f64(6.0) * u * (f64(1.0) - u) / p.ramp_time
+            else:
+                phi = p.omega * (t - f64(0.5) * p.ramp_time)
+        x.dphi1 = dphi
+        x.ddphi1 = real(ddphi)
+        fm = frac(p.mesh_turns * phi)
+        phm = real(f64(6.283185307179586) * fm)
+        x.km = p.k_mean * (real(1.0) + p.kappa * wp.cos(phm + p.phase_k))
+        z1dphi = real(f64(6.283185307179586) * p.mesh_turns * dphi)
+        x.e = p.e1 * wp.sin(phm + p.phase_e)
+        x.edot = p.e1 * wp.cos(phm + p.phase_e) * z1dphi
+        # W-M roughness at the flank fraction f = (R1 Phi1 / L) mod 1
+        ff = real(frac(p.flank_turns * phi))
+        z = real(0.0)
+        zd = real(0.0)
+        for n in range(p.n_terms):
+            w = wm_w[i, n]
+            c = wm_c[i, n]
+            s = wm_s[i, n]
+            cw = wp.cos(w * ff)
+            sw = wp.sin(w * ff)
+            z += c * cw - s * sw
+            zd -= w * (c * sw + s * cw)
+        x.bm = p.b0 - z
+        x.bmdot = -zd * p.flank_rate * real(dphi)
+        # friction: tooth pairs on the path of contact, spaced one base pitch apart
+        x.lam = real(0.0)
+        x.fr1 = real(0.0)
+        x.fr2 = real(0.0)
+        if p.mu > real(0.0):
+            nc = real(0.0)
+            lsum = real(0.0)
+            s1 = real(0.0)
+            s2 = real(0.0)
+            for j in range(MAX_PAIRS):
+                rho = p.rho_start + (real(fm) + real(j)) * p.p_bt
+                if rho <= p.rho_end:
+                    lam = real(1.0)
+                    if rho >= p.rho_pitch:
+                        lam = real(-1.0)
+                    nc += real(1.0)
+                    lsum += lam
+                    s1 += lam * rho / p.R1
+                    s2 += lam * (p.los - rho) / p.R2
+            if nc > real(0.0):
+                x.lam = lsum / nc
+                x.fr1 = s1 / nc
+                x.fr2 = s2 / nc
+        return x
+
+    @wp.func
+    def flank_force(pen: real, rate: real, p: Params) -> real:
+        """Hertz/impact force of one flank for penetration ``pen`` [m] and its rate [m/s]."""
+        if pen <= real(0.0):
+            return real(0.0)
+        u = wp.min(pen * p.inv_dmax, real(1.0))
+        f = p.hertz_K * wp.pow(pen, p.hertz_exp) + p.hertz_cmax * u * u * (
+            real(3.0) - real(2.0) * u
+        ) * rate
+        return wp.max(f, real(0.0))
+
+    @wp.func
+    def accel(q: vec6, v: vec6, x: Exc, p: Params):
+        """Accelerations [m/s^2, rad/s^2], mesh force [N], gear torque [N m], delta [m], flags."""
+        d = (
+            p.R1 * q[2]
+            - p.R2 * q[5]
+            + (q[0] - q[3]) * p.spsi
+            + (q[1] - q[4]) * p.cpsi
+            - x.e
+        )
+        dd = (
+            p.R1 * v[2]
+            - p.R2 * v[5]
+            + (v[0] - v[3]) * p.spsi
+            + (v[1] - v[4]) * p.cpsi
+            - x.edot
+        )
+        flags = 0
+        if d > x.bm:
+            flags = flags | FLAG_DRIVE
+        if -d > x.bm:
+            flags = flags | FLAG_BACK
+        force = real(0.0)
+        if p.contact == CONTACT_LINEAR:
+            fp = wp.max(d - x.bm, real(0.0)) + wp.min(d + x.bm, real(0.0))
+            force = x.km * fp
+            if p.damp_contact_only == 0 or flags != 0:
+                force += p.c_m * dd
+        else:
+            force = flank_force(d - x.bm, dd - x.bmdot, p) - flank_force(
+                -d - x.bm, -dd - x.bmdot, p
+            )
+        gx = p.cb * p.spsi - p.mu * (p.sb * p.cpsi + x.lam * p.spsi)
+        gy = p.cb * p.cpsi + p.mu * (p.sb * p.spsi - x.lam * p.cpsi)
+        torque2 = p.R2 * force * (p.cb + p.mu * (p.sb + x.fr2))
+        ddphi2 = x.ddphi1 * real(p.z_ratio)
+        a = vec6(
+            (-force * gx - p.cx1 * v[0] - p.kx1 * q[0]) * p.inv_m1,
+            (-force * gy - p.cy1 * v[1] - p.ky1 * q[1]) * p.inv_m1,
+            (
+                p.T1
+                - p.R1 * force * (p.cb - p.mu * (p.sb + x.fr1))
+                - p.k_in * q[2]
+                - p.c_in * v[2]
+            )
+            * p.inv_I1
+            - x.ddphi1,
+            (force * gx - p.cx2 * v[3] - p.kx2 * q[3]) * p.inv_m2,
+            (force * gy - p.cy2 * v[4] - p.ky2 * q[4]) * p.inv_m2,
+            (torque2 - p.T2) * p.inv_I2 - ddphi2,
+        )
+        return a, force, torque2, d, flags
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def advance(
+        params: wp.array(dtype=Params),
+        states: wp.array(dtype=State),
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+        history: wp.array3d(dtype=real),
+        n_periods: int,
+    ):
+        i = wp.tid()
+        p = params[i]
+        st = states[i]
+        if st.diverged != 0:
+            return
+        n_do = wp.min(n_periods * p.spp, p.total - st.step)
+        h = p.dt
+        hr = real(h)
+        half = real(0.5) * hr
+        sixth = hr / real(6.0)
+        q = st.q
+        v = st.v
+        k = st.step
+        ex0 = excitation(f64(k) * h, p, i, wm_w, wm_c, wm_s)
+        for _it in range(n_do):
+            t = f64(k) * h
+            exh = excitation(t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s)
+            ex1 = excitation(t + h, p, i, wm_w, wm_c, wm_s)
+            a1, force, torque2, d, flags = accel(q, v, ex0, p)
+            # streaming 4th-order high-pass of the mesh force
+            fx = f64(force)
+            y1 = p.h_b0 * fx + st.z1a
+            st.z1a = p.h_b1 * fx - p.h_a1 * y1 + st.z2a
+            st.z2a = p.h_b2 * fx - p.h_a2 * y1
+            y2 = p.h_c0 * y1 + st.z1b
+            st.z1b = p.h_c1 * y1 - p.h_d1 * y2 + st.z2b
+            st.z2b = p.h_c2 * y1 - p.h_d2 * y2
+            if k >= p.warmup:
+                dl = f64(d)
+                w1 = f64(v[2])
+                w2 = f64(v[5])
+                al1 = f64(a1[2])
+                al2 = f64(a1[5])
+                tq = f64(torque2)
+                st.n_rec += f64(1.0)
+                st.d_sum += dl
+                st.d_sq += dl * dl
+                st.d_min = wp.min(st.d_min, dl)
+                st.d_max = wp.max(st.d_max, dl)
+                st.f_sum += fx
+                st.f_sq += fx * fx
+                st.f_min = wp.min(st.f_min, fx)
+                st.f_max = wp.max(st.f_max, fx)
+                if (flags & FLAG_DRIVE) != 0:
+                    st.n_drive += f64(1.0)
+                    if (st.flags & FLAG_DRIVE) == 0:
+                        st.imp_drive += f64(1.0)
+                if (flags & FLAG_BACK) != 0:
+                    st.n_back += f64(1.0)
+                    if (st.flags & FLAG_BACK) == 0:
+                        st.imp_back += f64(1.0)
+                if flags == 0:
+                    st.n_gap += f64(1.0)
+                if ex0.bm < real(0.0):
+                    st.n_interf += f64(1.0)
+                st.w1_sum += w1
+                st.w1_sq += w1 * w1
+                st.w1_min = wp.min(st.w1_min, w1)
+                st.w1_max = wp.max(st.w1_max, w1)
+                st.w2_sum += w2
+                st.w2_sq += w2 * w2
+                st.w2_min = wp.min(st.w2_min, w2)
+                st.w2_max = wp.max(st.w2_max, w2)
+                st.a1_sq += al1 * al1
+                st.a1_pk = wp.max(st.a1_pk, wp.abs(al1))
+                st.a2_sq += al2 * al2
+                st.a2_pk = wp.max(st.a2_pk, wp.abs(al2))
+                st.t2_sum += tq
+                st.t2_sq += tq * tq
+                st.x1_sq += f64(q[0] * q[0] + q[1] * q[1])
+                st.x2_sq += f64(q[3] * q[3] + q[4] * q[4])
+                st.hf_sq += y2 * y2
+                if p.hist_slot >= 0:
+                    r = k - p.warmup
+                    if r % p.hist_stride == 0:
+                        j = r // p.hist_stride
+                        if j < history.shape[1]:
+                            s = p.hist_slot
+                            history[s, j, 0] = real(t)
+                            history[s, j, 1] = real(ex0.dphi1) + v[2]
+                            history[s, j, 2] = real(ex0.dphi1 * p.z_ratio) + v[5]
+                            history[s, j, 3] = ex0.ddphi1 + a1[2]
+                            history[s, j, 4] = ex0.ddphi1 * real(p.z_ratio) + a1[5]
+                            history[s, j, 5] = force
+                            history[s, j, 6] = torque2
+                            history[s, j, 7] = d
+                            history[s, j, 8] = ex0.bm
+            st.flags = flags
+            # classic RK4 stages; the excitation at t + h/2 serves stages 2 and 3
+            q2 = q + half * v
+            v2 = v + half * a1
+            a2, f2, t22, d2, g2 = accel(q2, v2, exh, p)
+            q3 = q + half * v2
+            v3 = v + half * a2
+            a3, f3, t23, d3, g3 = accel(q3, v3, exh, p)
+            q4 = q + hr * v3
+            v4 = v + hr * a3
+            a4, f4, t24, d4, g4 = accel(q4, v4, ex1, p)
+            q = q + sixth * (v + real(2.0) * (v2 + v3) + v4)
+            v = v + sixth * (a1 + real(2.0) * (a2 + a3) + a4)
+            k += 1
+            ex0 = ex1
+            lim = p.div_limit
+            dn = p.R1 * q[2] - p.R2 * q[5]
+            size = wp.max(
+                wp.max(wp.abs(q[0]), wp.abs(q[1])), wp.max(wp.abs(q[3]), wp.abs(q[4]))
+            )
+            fin = wp.isfinite(q) and wp.isfinite(v)
+            if not fin or wp.abs(dn) > lim or size > lim:
+                st.diverged = 1
+                break
+        st.q = q
+        st.v = v
+        st.step = k
+        states[i] = st
+
+    return Params, State, advance
+
+
+def accumulator_names() -> tuple[str, ...]:
+    """Names of the streaming accumulators held in ``State``."""
+    return tuple(_ACCUMULATORS)

@@ -1,0 +1,1 @@
+"""Study files, sampling, running, Parquet datasets, maps, reports and the CLI."""

@@ -1,0 +1,625 @@
+"""Independent float64 reference of the helical gear-pair model (MODEL.md sections 3-6).
+
+This module is written from the specification only. It integrates the 6-DOF equations of
+motion with SciPy's ``solve_ivp(method="DOP853")`` at tight tolerances and evaluates the same
+statistics the kernels report, so that the kernel results can be checked against it.
+
+Input is one instance: a plain ``dict`` of resolved SI scalars / arrays (see
+``seed_instance`` for the full key set). Main entry points:
+
+* ``seed_instance(**overrides) -> dict``  the seed gear pair as an instance dict.
+* ``simulate_reference(inst, ...) -> dict``  statistics over the recorded window.
+* ``ReferenceModel(inst)``  with ``.rhs(t, y)`` and ``.evaluate(t, q, v)``.
+* ``rhs(t, y, inst)`` / ``make_rhs(inst)``  the right-hand side as a plain function.
+* ``energy(inst, q, v)``  total mechanical energy for the conservative special case.
+* ``static_equilibrium(inst)``  static state of the mean system under the load.
+
+Integration detail: every discontinuity of the right-hand side that is known in advance from
+the nominal motion alone (the wrap ``x = s mod L`` of the W-M profile, the changes of the set of
+tooth pairs in contact and of their sliding directions, the end of the start-up ramp) is a
+segment boundary. Inside a segment the discrete state (wrap index, contact set, lambda_j) is
+frozen at its value at the segment midpoint and the continuous expressions are continued
+smoothly, so the integrator never steps across such a jump. State-dependent switches (a flank
+entering or leaving contact) are left to the step-size control, with ``max_step`` a fraction of
+the mesh period and of the shortest W-M wavelength time so that no contact event is skipped.
+Samples are evaluated with the plain formulas (``x = s mod L`` etc.) at the sample instant.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+__all__ = [
+    "ReferenceModel",
+    "energy",
+    "make_rhs",
+    "mesh_period",
+    "rhs",
+    "seed_instance",
+    "simulate_reference",
+    "static_equilibrium",
+    "wm_amplitudes",
+]
+
+# ---------------------------------------------------------------------------------------------
+# Seed instance
+# ---------------------------------------------------------------------------------------------
+
+_SEED_TIP_RADIUS = 0.161918 + 0.0035  # r_a = r + m_n (x = 0) [m]
+
+
+def _hertz_K_seed(beta_b: float, alpha_wt: float) -> float:
+    """K = 4/3 E* sqrt(R*), E = 206 GPa, nu = 0.3, rho_i = r_i sin(alpha_wt) / cos(beta_b)."""
+    E, nu = 206e9, 0.3
+    e_star = 1.0 / (2.0 * (1.0 - nu**2) / E)
+    r_pitch = 0.161918
+    rho = r_pitch * math.sin(alpha_wt) / math.cos(beta_b)
+    r_star = 1.0 / (2.0 / rho)
+    return 4.0 / 3.0 * e_star * math.sqrt(r_star)
+
+
+def mesh_period(inst: dict) -> float:
+    """Steady mesh period 2 pi / (z1 omega1) [s]."""
+    return 2.0 * math.pi / (float(inst["z1"]) * float(inst["omega1"]))
+
+
+def seed_instance(**overrides: Any) -> dict:
+    """The seed gear pair (MODEL.md section 1-2 values) as an instance dict.
+
+    Keyword overrides replace any key. Quantities derived from others (``rho_pitch``,
+    ``line_of_action``, ``rho_end``, ``rho_start``, ``sample_length``, ``dt``, the phase arrays,
+    ``q0``, ``v0``) are derived *after* the overrides are applied, unless they are overridden
+    themselves. ``q0`` defaults to the static equilibrium of the mean system under ``load``
+    (zero when there is no load), ``v0`` to zero. ``dt`` defaults to T_mesh / 256 with
+    100 warm-up and 50 recorded mesh periods. ``rho_end`` uses the seed tip radius
+    r_a = 0.161918 + 0.0035 m.
+    """
+    inst: dict[str, Any] = {
+        "omega1": 2.0 * math.pi * 12000.0 / 3600.0,
+        "ramp_time": 0.0,
+        "z1": 88,
+        "z2": 88,
+        "R1": 0.155858,
+        "R2": 0.155858,
+        "psi": 0.27462,
+        "beta": 0.30318,
+        "m1": 25.0,
+        "m2": 25.0,
+        "I1": 0.4,
+        "I2": 0.4,
+        "kx1": 6e8,
+        "ky1": 6e8,
+        "kx2": 6e8,
+        "ky2": 6e8,
+        "cx1": 2.8e4,
+        "cy1": 2.8e4,
+        "cx2": 2.8e4,
+        "cy2": 2.8e4,
+        "k_mean": 1.2e9,
+        "kappa1": 0.015,
+        "phase_k1": 0.0,
+        "e1": 2e-6,
+        "phase_e1": 0.0,
+        "c_m": 2.5e3,
+        "damping_contact_only": False,
+        "b0": 5e-6,
+        "gamma": 1.5,
+        "n_min": 0,
+        "n_max": 10,
+        "D_pinion": 1.5,
+        "D_gear": 1.5,
+        "wm_amplitude": "rms",
+        "G_pinion": 1e-9,
+        "G_gear": 1e-9,
+        "roughness_rms_pinion": 0.5e-6,
+        "roughness_rms_gear": 0.5e-6,
+        "contact": "linear",
+        "hertz_K": _hertz_K_seed(0.30318, 0.27462),
+        "hertz_exponent": 1.5,
+        "hertz_cmax": 2.5e3,
+        "hertz_dmax": 1e-7,
+        "mu": 0.0,
+        "p_bt": 0.011128,
+        "load": 0.0,
+        "k_in": 0.0,
+        "c_in": 0.0,
+        "warmup_steps": 100 * 256,
+        "record_steps": 50 * 256,
+    }
+    inst.update(overrides)
+    R1, psi = float(inst["R1"]), float(inst["psi"])
+    if "rho_pitch" not in overrides:
+        inst["rho_pitch"] = R1 * math.tan(psi)
+    if "line_of_action" not in overrides:
+        inst["line_of_action"] = 2.0 * R1 * math.tan(psi)
+    if "rho_end" not in overrides:
+        inst["rho_end"] = math.sqrt(_SEED_TIP_RADIUS**2 - R1**2)
+    if "rho_start" not in overrides:
+        inst["rho_start"] = inst["line_of_action"] - inst["rho_end"]
+    if "sample_length" not in overrides:
+        inst["sample_length"] = inst["p_bt"]
+    if "dt" not in overrides:
+        inst["dt"] = mesh_period(inst) / 256.0
+    n_terms = int(inst["n_max"]) - int(inst["n_min"]) + 1
+    for key in ("phases_pinion", "phases_gear"):
+        if key not in overrides:
+            inst[key] = np.zeros(n_terms)
+    if "q0" not in overrides:
+        inst["q0"] = static_equilibrium(inst)
+    if "v0" not in overrides:
+        inst["v0"] = np.zeros(6)
+    return inst
+
+
+# ---------------------------------------------------------------------------------------------
+# Model pieces
+# ---------------------------------------------------------------------------------------------
+
+
+def wm_amplitudes(inst: dict) -> tuple[float, float]:
+    """W-M amplitudes (A_pinion, A_gear) for the instance's amplitude convention."""
+    conv = str(inst["wm_amplitude"])
+    gamma = float(inst["gamma"])
+    L = float(inst["sample_length"])
+    n = np.arange(int(inst["n_min"]), int(inst["n_max"]) + 1, dtype=float)
+    out = []
+    for name in ("pinion", "gear"):
+        D = float(inst[f"D_{name}"])
+        if conv == "seed":
+            A = float(inst[f"G_{name}"]) ** (D - 1.0)
+        elif conv == "mb":
+            A = float(inst[f"G_{name}"]) ** (D - 1.0) * L ** (2.0 - D)
+        elif conv == "rms":
+            rq = float(inst[f"roughness_rms_{name}"])
+            A = rq / math.sqrt(0.5 * float(np.sum(gamma ** (-2.0 * (2.0 - D) * n))))
+        else:
+            raise ValueError(f"unknown wm_amplitude {conv!r}")
+        out.append(A)
+    return out[0], out[1]
+
+
+def _fp(d: float, b: float) -> float:
+    """f'(d, b) = max(d - b, 0) + min(d + b, 0)."""
+    return max(d - b, 0.0) + min(d + b, 0.0)
+
+
+def _step(p: float, dmax: float) -> float:
+    """Adams STEP(p; 0, dmax) = u^2 (3 - 2u), u = clip(p / dmax, 0, 1)."""
+    u = min(max(p / dmax, 0.0), 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+class ReferenceModel:
+    """Right-hand side and mesh quantities of the 6-DOF model for one instance."""
+
+    N_PAIRS = 4
+
+    def __init__(self, inst: dict):
+        f = lambda k: float(inst[k])  # noqa: E731
+        self.inst = inst
+        self.omega1, self.t_r = f("omega1"), f("ramp_time")
+        self.z1, self.z2 = f("z1"), f("z2")
+        self.R1, self.R2 = f("R1"), f("R2")
+        self.psi, self.beta = f("psi"), f("beta")
+        self.spsi, self.cpsi = math.sin(self.psi), math.cos(self.psi)
+        self.sbeta, self.cbeta = math.sin(self.beta), math.cos(self.beta)
+        self.m1, self.m2, self.I1, self.I2 = f("m1"), f("m2"), f("I1"), f("I2")
+        self.kx1, self.ky1, self.kx2, self.ky2 = f("kx1"), f("ky1"), f("kx2"), f("ky2")
+        self.cx1, self.cy1, self.cx2, self.cy2 = f("cx1"), f("cy1"), f("cx2"), f("cy2")
+        self.k_mean, self.kappa1, self.phase_k1 = f("k_mean"), f("kappa1"), f("phase_k1")
+        self.e1, self.phase_e1 = f("e1"), f("phase_e1")
+        self.c_m = f("c_m")
+        self.contact_only = bool(inst["damping_contact_only"])
+        self.b0 = f("b0")
+        self.contact = str(inst["contact"])
+        if self.contact not in ("linear", "hertz"):
+            raise ValueError(f"unknown contact law {self.contact!r}")
+        if self.contact == "hertz":
+            self.hK, self.hexp = f("hertz_K"), f("hertz_exponent")
+            self.hC, self.hdmax = f("hertz_cmax"), f("hertz_dmax")
+        self.mu = f("mu")
+        self.rho_start, self.rho_end = f("rho_start"), f("rho_end")
+        self.rho_pitch, self.p_bt, self.loa = f("rho_pitch"), f("p_bt"), f("line_of_action")
+        self.load, self.k_in, self.c_in = f("load"), f("k_in"), f("c_in")
+        self.T1, self.T2 = self.load * self.R1, self.load * self.R2
+
+        # Weierstrass-Mandelbrot terms of both flanks, stacked: Z1 + Z2 = sum w cos(k x + ph)
+        self.L = f("sample_length")
+        self.gamma = f("gamma")
+        n = np.arange(int(inst["n_min"]), int(inst["n_max"]) + 1, dtype=float)
+        self.A1, self.A2 = wm_amplitudes(inst)
+        ph1 = np.asarray(inst["phases_pinion"], dtype=float).reshape(-1)
+        ph2 = np.asarray(inst["phases_gear"], dtype=float).reshape(-1)
+        if ph1.size != n.size or ph2.size != n.size:
+            raise ValueError("phase arrays must have n_max - n_min + 1 entries")
+        D1, D2 = f("D_pinion"), f("D_gear")
+        kn = 2.0 * math.pi * self.gamma**n / self.L
+        self.wm_k = np.concatenate([kn, kn])
+        self.wm_w = np.concatenate(
+            [self.A1 * self.gamma ** (-(2.0 - D1) * n), self.A2 * self.gamma ** (-(2.0 - D2) * n)]
+        )
+        self.wm_wk = self.wm_w * self.wm_k
+        self.wm_ph = np.concatenate([ph1, ph2])
+        self.wm_on = bool(np.any(self.wm_w != 0.0))
+        self.wm_kmax = float(np.max(kn)) if n.size else 0.0
+
+    # ---- nominal motion -------------------------------------------------------------------
+
+    def kinematics(self, t: float) -> tuple[float, float, float]:
+        """(Phi1, Phi1_dot, Phi1_ddot) of the nominal pinion rotation."""
+        w, tr = self.omega1, self.t_r
+        if tr <= 0.0:
+            return w * t, w, 0.0
+        u = t / tr
+        if u < 1.0:
+            return (w * tr * (u**3 - 0.5 * u**4), w * (3.0 * u * u - 2.0 * u**3),
+                    w / tr * (6.0 * u - 6.0 * u * u))
+        return w * tr * 0.5 + w * (t - tr), w, 0.0
+
+    def rolling(self, t: float) -> float:
+        """Rolling distance s(t) = R1 Phi1(t)."""
+        return self.R1 * self.kinematics(t)[0]
+
+    def time_of_rolling(self, s: float) -> float:
+        """Inverse of s(t) (s >= 0)."""
+        w, tr, R1 = self.omega1, self.t_r, self.R1
+        if tr <= 0.0:
+            return s / (R1 * w)
+        s_r = R1 * w * tr * 0.5
+        if s >= s_r:
+            return tr + (s - s_r) / (R1 * w)
+        target = s / (R1 * w * tr)
+        if target <= 0.0:
+            return 0.0
+        u = brentq(lambda u: u**3 - 0.5 * u**4 - target, 0.0, 1.0, xtol=1e-15, rtol=4e-16)
+        return u * tr
+
+    # ---- discrete (piecewise-constant) state ----------------------------------------------
+
+    def discrete_state(self, s: float) -> tuple:
+        """(wrap index of x = s mod L, wrap index of s / p_bt, contact mask, lambda_j)."""
+        iL = math.floor(s / self.L)
+        ip = math.floor(s / self.p_bt)
+        frac = s / self.p_bt - ip
+        mask, lam = [], []
+        for j in range(self.N_PAIRS):
+            rho = self.rho_start + (frac + j) * self.p_bt
+            mask.append(rho <= self.rho_end)
+            lam.append(1.0 if rho < self.rho_pitch else -1.0)
+        return iL, ip, tuple(mask), tuple(lam)
+
+    def break_times(self, t_end: float) -> np.ndarray:
+        """Times in (0, t_end) where the right-hand side jumps independently of the state."""
+        s_end = self.rolling(t_end)
+        s_breaks: list[np.ndarray] = []
+        if self.wm_on:
+            s_breaks.append(self.L * np.arange(1, math.floor(s_end / self.L) + 1))
+        if self.mu != 0.0:
+            offs = {0.0}
+            for rho in (self.rho_end, self.rho_pitch):
+                for j in range(self.N_PAIRS):
+                    fo = (rho - self.rho_start) / self.p_bt - j
+                    if 0.0 <= fo < 1.0:
+                        offs.add(fo)
+            m = np.arange(0, math.floor(s_end / self.p_bt) + 2)
+            for fo in offs:
+                s_breaks.append((m + fo) * self.p_bt)
+        times = [self.time_of_rolling(s) for s in np.concatenate(s_breaks)] if s_breaks else []
+        if 0.0 < self.t_r < t_end:
+            times.append(self.t_r)
+        tb = np.unique(np.asarray(times, dtype=float))
+        tb = tb[(tb > 0.0) & (tb < t_end)]
+        if tb.size > 1:  # merge near-coincident breaks
+            keep = np.concatenate([[True], np.diff(tb) > 1e-12 * t_end])
+            tb = tb[keep]
+        return tb
+
+    # ---- mesh quantities ------------------------------------------------------------------
+
+    def _core(self, t: float, y: list, seg: tuple | None) -> tuple:
+        """Accelerations and mesh quantities; y is a list of 12 floats [q, v]."""
+        Phi1, Phi1d, Phi1dd = self.kinematics(t)
+        phm, phmd, phmdd = self.z1 * Phi1, self.z1 * Phi1d, self.z1 * Phi1dd
+        s, sd = self.R1 * Phi1, self.R1 * Phi1d
+        if seg is None:
+            seg = self.discrete_state(s)
+        iL, ip, mask, lam = seg
+
+        km = self.k_mean * (1.0 + self.kappa1 * math.cos(phm + self.phase_k1))
+        ae = phm + self.phase_e1
+        sae, cae = math.sin(ae), math.cos(ae)
+        e = self.e1 * sae
+        ed = self.e1 * cae * phmd
+
+        x1, y1, th1, x2, y2, th2, vx1, vy1, vth1, vx2, vy2, vth2 = y
+        sp, cp = self.spsi, self.cpsi
+        delta = self.R1 * th1 - self.R2 * th2 + (x1 - x2) * sp + (y1 - y2) * cp - e
+        deltad = self.R1 * vth1 - self.R2 * vth2 + (vx1 - vx2) * sp + (vy1 - vy2) * cp - ed
+
+        # fractal backlash b_m = b0 - Z1(x) - Z2(x), x = s - iL L (= s mod L at the sample)
+        xw = s - iL * self.L
+        if self.wm_on:
+            arg = self.wm_k * xw + self.wm_ph
+            bm = self.b0 - float(np.dot(self.wm_w, np.cos(arg)))
+            bmd = float(np.dot(self.wm_wk, np.sin(arg))) * sd
+        else:
+            bm, bmd = self.b0, 0.0
+
+        # contact law
+        pd = delta - bm
+        pb = -delta - bm
+        if self.contact == "linear":
+            damp = self.c_m * deltad
+            if self.contact_only and not (pd > 0.0 or pb > 0.0):
+                damp = 0.0
+            F = damp + km * _fp(delta, bm)
+        else:
+            Fd = Fb = 0.0
+            if pd > 0.0:
+                Fd = max(self.hK * pd**self.hexp
+                         + self.hC * _step(pd, self.hdmax) * (deltad - bmd), 0.0)
+            if pb > 0.0:
+                Fb = max(self.hK * pb**self.hexp
+                         + self.hC * _step(pb, self.hdmax) * (-deltad - bmd), 0.0)
+            F = Fd - Fb
+
+        # friction: pairs in contact, sliding directions and arms
+        mu = self.mu
+        lb = s1 = s2 = 0.0
+        nc = 0
+        if mu != 0.0:
+            frac = s / self.p_bt - ip
+            for j in range(self.N_PAIRS):
+                if mask[j]:
+                    rho = self.rho_start + (frac + j) * self.p_bt
+                    nc += 1
+                    lb += lam[j]
+                    s1 += lam[j] * rho / self.R1
+                    s2 += lam[j] * (self.loa - rho) / self.R2
+            if nc:
+                lb /= nc
+                s1 /= nc
+                s2 /= nc
+
+        # equations of motion (MODEL.md section 6)
+        sb, cb = self.sbeta, self.cbeta
+        gx = cb * sp - mu * (sb * cp + lb * sp)
+        gy = cb * cp + mu * (sb * sp - lb * cp)
+        Phi2dd = self.z1 / self.z2 * Phi1dd
+        torque1 = self.R1 * (F * cb - mu * F * (sb + s1))
+        torque2 = self.R2 * (F * cb + mu * F * (sb + s2))
+        acc = (
+            (-F * gx - self.cx1 * vx1 - self.kx1 * x1) / self.m1,
+            (-F * gy - self.cy1 * vy1 - self.ky1 * y1) / self.m1,
+            (self.T1 - torque1 - self.I1 * Phi1dd - self.k_in * th1 - self.c_in * vth1) / self.I1,
+            (F * gx - self.cx2 * vx2 - self.kx2 * x2) / self.m2,
+            (F * gy - self.cy2 * vy2 - self.ky2 * y2) / self.m2,
+            (-self.T2 + torque2 - self.I2 * Phi2dd) / self.I2,
+        )
+        mesh = (F, delta, deltad, bm, bmd, pd, pb, km, e, ed, xw, s, lb, s1, s2, nc, torque2)
+        return acc, mesh
+
+    _MESH_KEYS = ("F", "delta", "delta_dot", "b_m", "b_m_dot", "p_drive", "p_back", "k_m",
+                  "e", "e_dot", "x_wm", "s", "lam_bar", "S1", "S2", "n_c", "torque2")
+
+    def evaluate(self, t: float, q, v, seg: tuple | None = None) -> dict:
+        """Mesh quantities at time t for positions q and velocities v (6 each).
+
+        ``seg`` freezes the discrete state (see ``discrete_state``); ``None`` means the plain
+        formulas at t (x = s mod L, contact set from frac(s / p_bt)).
+        """
+        return self.accelerations(t, q, v, seg)[1]
+
+    def accelerations(self, t: float, q, v, seg: tuple | None = None) -> tuple[np.ndarray, dict]:
+        """(q_ddot, dict of mesh quantities) from the equations of motion."""
+        y = [float(a) for a in q] + [float(a) for a in v]
+        acc, mesh = self._core(float(t), y, seg)
+        return np.array(acc), dict(zip(self._MESH_KEYS, mesh, strict=True))
+
+    def rhs(self, t: float, y, seg: tuple | None = None) -> np.ndarray:
+        """First-order right-hand side dy/dt, y = [q (6), v (6)]."""
+        yl = y.tolist() if isinstance(y, np.ndarray) else [float(a) for a in y]
+        acc, _ = self._core(t, yl, seg)
+        return np.array(yl[6:] + list(acc))
+
+
+def make_rhs(inst: dict) -> Callable[[float, np.ndarray], np.ndarray]:
+    """rhs(t, y) closure for one instance (plain formulas, no frozen segment state)."""
+    model = ReferenceModel(inst)
+    return model.rhs
+
+
+def rhs(t: float, y, inst: dict) -> np.ndarray:
+    """Right-hand side dy/dt at (t, y) for the instance (builds the model on every call)."""
+    return ReferenceModel(inst).rhs(t, np.asarray(y, dtype=float))
+
+
+def energy(inst: dict, q, v) -> float:
+    """Total mechanical energy for constant k = k_mean, constant b = b0 and e = 0.
+
+    sum 1/2 m v^2 + sum 1/2 I theta_dot^2 + sum 1/2 k_b (x^2 + y^2) + cos(beta) V(delta), with
+    V = k_mean (1/2 max(delta - b0, 0)^2 + 1/2 min(delta + b0, 0)^2) for the linear law and
+    V = K (p_d^(e+1) + p_b^(e+1)) / (e + 1) over positive penetrations for the hertz law.
+    """
+    q = np.asarray(q, dtype=float)
+    v = np.asarray(v, dtype=float)
+    f = lambda k: float(inst[k])  # noqa: E731
+    x1, y1, th1, x2, y2, th2 = q
+    vx1, vy1, vth1, vx2, vy2, vth2 = v
+    ke = 0.5 * f("m1") * (vx1**2 + vy1**2) + 0.5 * f("m2") * (vx2**2 + vy2**2)
+    ke += 0.5 * f("I1") * vth1**2 + 0.5 * f("I2") * vth2**2
+    pe = 0.5 * (f("kx1") * x1**2 + f("ky1") * y1**2 + f("kx2") * x2**2 + f("ky2") * y2**2)
+    sp, cp = math.sin(f("psi")), math.cos(f("psi"))
+    delta = f("R1") * th1 - f("R2") * th2 + (x1 - x2) * sp + (y1 - y2) * cp
+    b0 = f("b0")
+    if str(inst["contact"]) == "hertz":
+        ex, K = f("hertz_exponent"), f("hertz_K")
+        vm = sum(K * p ** (ex + 1.0) / (ex + 1.0) for p in (delta - b0, -delta - b0) if p > 0.0)
+    else:
+        vm = f("k_mean") * (0.5 * max(delta - b0, 0.0) ** 2 + 0.5 * min(delta + b0, 0.0) ** 2)
+    return float(ke + pe + math.cos(f("beta")) * vm)
+
+
+def static_equilibrium(inst: dict) -> np.ndarray:
+    """Static q of the mean system (k = k_mean, b = b0, e = 0, mu = 0) under the load.
+
+    Drive flank loaded with F_m = load / cos(beta); bearings deflected by the projected force;
+    theta2 = 0 and theta1 chosen to give the static delta. Zero when there is no load.
+    """
+    f = lambda k: float(inst[k])  # noqa: E731
+    load = f("load")
+    q = np.zeros(6)
+    if load == 0.0:
+        return q
+    cb, sp, cp = math.cos(f("beta")), math.sin(f("psi")), math.cos(f("psi"))
+    Fm = load / cb
+    sign = 1.0 if Fm > 0 else -1.0
+    if str(inst["contact"]) == "hertz":
+        pen = (abs(Fm) / f("hertz_K")) ** (1.0 / f("hertz_exponent"))
+    else:
+        pen = abs(Fm) / f("k_mean")
+    delta = sign * (f("b0") + pen)
+    q[0] = -Fm * cb * sp / f("kx1")
+    q[1] = -Fm * cb * cp / f("ky1")
+    q[3] = Fm * cb * sp / f("kx2")
+    q[4] = Fm * cb * cp / f("ky2")
+    q[2] = (delta - (q[0] - q[3]) * sp - (q[1] - q[4]) * cp) / f("R1")
+    return q
+
+
+# ---------------------------------------------------------------------------------------------
+# Driver
+# ---------------------------------------------------------------------------------------------
+
+
+def _atol(model: ReferenceModel, scale: float) -> np.ndarray:
+    """Absolute tolerance per state: scale [m] along translations, scale / R for angles,
+    scale * omega_ref for velocities (omega_ref an upper bound of the natural frequencies)."""
+    kb = max(model.kx1, model.ky1) / model.m1 + max(model.kx2, model.ky2) / model.m2
+    km = model.k_mean * (1.0 + abs(model.kappa1))
+    if model.contact == "hertz":
+        km = max(km, model.hK * 1e-3)  # K p^(e-1) at p ~ 1 um for e = 1.5
+    w2 = kb + km * (model.R1**2 / model.I1 + model.R2**2 / model.I2 + 1 / model.m1 + 1 / model.m2)
+    w_ref = math.sqrt(w2)
+    pos = np.array([scale, scale, scale / model.R1, scale, scale, scale / model.R2])
+    return np.concatenate([pos, pos * w_ref])
+
+
+def _max_step(model: ReferenceModel, fraction_mesh: float, fraction_wm: float) -> float:
+    """max_step = min(fraction_mesh * T_mesh, fraction_wm * shortest W-M wavelength time)."""
+    t_mesh = 2.0 * math.pi / (model.z1 * model.omega1)
+    h = fraction_mesh * t_mesh
+    if model.wm_on:
+        t_wm = 2.0 * math.pi / (model.wm_kmax * model.R1 * model.omega1)
+        h = min(h, fraction_wm * t_wm)
+    return h
+
+
+def _stats(x: np.ndarray) -> tuple[float, float, float, float]:
+    return float(np.mean(x)), float(np.std(x)), float(np.min(x)), float(np.max(x))
+
+
+def simulate_reference(
+    inst: dict,
+    *,
+    rtol: float = 1e-10,
+    atol_scale: float = 1e-16,
+    max_step: float | None = None,
+    fraction_mesh: float = 1.0 / 32.0,
+    fraction_wm: float = 1.0 / 8.0,
+    return_series: bool = False,
+) -> dict:
+    """Integrate one instance with DOP853 and return the window statistics (SI).
+
+    Samples t_k = k dt, k = warmup_steps ... warmup_steps + record_steps - 1, from the dense
+    output; accelerations and mesh force from the right-hand side at those points. The run goes
+    from 0 to (warmup_steps + record_steps) dt; ``q_end``, ``v_end`` are the state there.
+    With ``return_series`` the key ``series`` holds the sampled arrays (t, q, v, a, delta, F,
+    b_m, torque2).
+    """
+    model = ReferenceModel(inst)
+    dt = float(inst["dt"])
+    nw, nr = int(inst["warmup_steps"]), int(inst["record_steps"])
+    if nr <= 0:
+        raise ValueError("record_steps must be positive")
+    t_end = (nw + nr) * dt
+    t_s = dt * np.arange(nw, nw + nr, dtype=float)
+    y = np.concatenate([np.asarray(inst["q0"], float), np.asarray(inst["v0"], float)])
+    if y.shape != (12,):
+        raise ValueError("q0 and v0 must have 6 entries each")
+    atol = _atol(model, atol_scale)
+    h_max = max_step if max_step is not None else _max_step(model, fraction_mesh, fraction_wm)
+    edges = np.concatenate([[0.0], model.break_times(t_end), [t_end]])
+    Y = np.empty((nr, 12))
+    filled = np.zeros(nr, dtype=bool)
+    n_fev = 0
+    for i in range(edges.size - 1):
+        ta, tb = float(edges[i]), float(edges[i + 1])
+        last = i == edges.size - 2
+        seg = model.discrete_state(model.rolling(0.5 * (ta + tb)))
+        sol = solve_ivp(
+            model.rhs, (ta, tb), y, method="DOP853", rtol=rtol, atol=atol,
+            max_step=h_max, dense_output=True, args=(seg,),
+        )
+        if not sol.success:
+            raise RuntimeError(f"solve_ivp failed on [{ta}, {tb}]: {sol.message}")
+        n_fev += sol.nfev
+        sel = (t_s >= ta) & ((t_s <= tb) if last else (t_s < tb))
+        if np.any(sel):
+            Y[sel] = sol.sol(t_s[sel]).T
+            filled[sel] = True
+        y = sol.y[:, -1].copy()
+    if not np.all(filled):
+        raise RuntimeError("internal error: some samples were not covered")
+
+    acc = np.empty((nr, 6))
+    delta = np.empty(nr)
+    F = np.empty(nr)
+    bm = np.empty(nr)
+    tq2 = np.empty(nr)
+    for k in range(nr):
+        a, mq = model.accelerations(float(t_s[k]), Y[k, :6], Y[k, 6:])
+        acc[k] = a
+        delta[k], F[k], bm[k], tq2[k] = mq["delta"], mq["F"], mq["b_m"], mq["torque2"]
+
+    drive = (delta - bm) > 0.0
+    back = (-delta - bm) > 0.0
+    w1, w2 = Y[:, 8], Y[:, 11]
+    a1, a2 = acc[:, 2], acc[:, 5]
+    out: dict[str, Any] = {}
+    out["dte_mean"] = float(np.mean(delta))
+    out["dte_rms"] = float(np.sqrt(np.mean(delta**2)))
+    out["dte_min"] = float(np.min(delta))
+    out["dte_max"] = float(np.max(delta))
+    (out["force_mean"], out["force_std"], out["force_min"], out["force_max"]) = _stats(F)
+    out["frac_drive"] = float(np.mean(drive))
+    out["frac_back"] = float(np.mean(back))
+    out["frac_gap"] = float(np.mean(~drive & ~back))
+    out["frac_interference"] = float(np.mean(bm < 0.0))
+    out["omega1_std"] = float(np.std(w1))
+    out["omega1_p2p"] = float(np.max(w1) - np.min(w1))
+    out["omega2_std"] = float(np.std(w2))
+    out["omega2_p2p"] = float(np.max(w2) - np.min(w2))
+    out["accel1_rms"] = float(np.sqrt(np.mean(a1**2)))
+    out["accel1_peak"] = float(np.max(np.abs(a1)))
+    out["accel2_rms"] = float(np.sqrt(np.mean(a2**2)))
+    out["accel2_peak"] = float(np.max(np.abs(a2)))
+    out["torque2_std"] = float(np.std(tq2))
+    out["bearing1_rms"] = float(np.sqrt(np.mean(Y[:, 0] ** 2 + Y[:, 1] ** 2)))
+    out["bearing2_rms"] = float(np.sqrt(np.mean(Y[:, 3] ** 2 + Y[:, 4] ** 2)))
+    out["q_end"] = y[:6].copy()
+    out["v_end"] = y[6:].copy()
+    out["n_fev"] = int(n_fev)
+    out["n_segments"] = int(edges.size - 1)
+    if return_series:
+        out["series"] = {
+            "t": t_s, "q": Y[:, :6], "v": Y[:, 6:], "a": acc, "delta": delta, "F": F,
+            "b_m": bm, "torque2": tq2,
+        }
+    return out
