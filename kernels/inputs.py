@@ -300,6 +300,7 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
     p["div_limit"] = f["divergence_limit"]
     p["hist_slot"] = -1
     p["hist_stride"] = 1
+    p["substeps"] = c["impact_substeps"]
     _set_highpass(p, f["hf_cutoff_orders"] / t_mesh, dt)
 
     s = np.zeros(n, dtype=State.numpy_dtype())

@@ -115,6 +115,7 @@ def build(precision: str):
         div_limit: real  # runaway limit on |delta| and bearing displacements [m]
         hist_slot: int  # history row, -1 for none
         hist_stride: int  # steps between history samples
+        substeps: int  # RK4 substeps for a step in which a flank opens or closes
         # 4th-order Butterworth high-pass (two biquads) on F_m
         h_b0: f64
         h_b1: f64
@@ -291,6 +292,27 @@ def build(precision: str):
         )
         return a, force, torque2, d, flags
 
+    @wp.func
+    def rk4_step(q: vec6, v: vec6, a1: vec6, flags: int, ex0: Exc, exh: Exc, ex1: Exc, h: real,
+                 p: Params):
+        """One classic RK4 step from stage-1 acceleration ``a1``; also says whether any stage
+        saw a contact state other than ``flags`` (a flank opened or closed in the step)."""
+        half = real(0.5) * h
+        q2 = q + half * v
+        v2 = v + half * a1
+        a2, f2, t2, d2, g2 = accel(q2, v2, exh, p)
+        q3 = q + half * v2
+        v3 = v + half * a2
+        a3, f3, t3, d3, g3 = accel(q3, v3, exh, p)
+        q4 = q + h * v3
+        v4 = v + h * a3
+        a4, f4, t4, d4, g4 = accel(q4, v4, ex1, p)
+        sixth = h / real(6.0)
+        qn = q + sixth * (v + real(2.0) * (v2 + v3) + v4)
+        vn = v + sixth * (a1 + real(2.0) * (a2 + a3) + a4)
+        crossed = g2 != flags or g3 != flags or g4 != flags
+        return qn, vn, crossed
+
     @wp.kernel(enable_backward=False, module="unique")
     def advance(
         params: wp.array(dtype=Params),
@@ -309,8 +331,6 @@ def build(precision: str):
         n_do = wp.min(n_periods * p.spp, p.total - st.step)
         h = p.dt
         hr = real(h)
-        half = real(0.5) * hr
-        sixth = hr / real(6.0)
         q = st.q
         v = st.v
         k = st.step
@@ -389,18 +409,25 @@ def build(precision: str):
                             history[s, j, 7] = d
                             history[s, j, 8] = ex0.bm
             st.flags = flags
-            # classic RK4 stages; the excitation at t + h/2 serves stages 2 and 3
-            q2 = q + half * v
-            v2 = v + half * a1
-            a2, f2, t22, d2, g2 = accel(q2, v2, exh, p)
-            q3 = q + half * v2
-            v3 = v + half * a2
-            a3, f3, t23, d3, g3 = accel(q3, v3, exh, p)
-            q4 = q + hr * v3
-            v4 = v + hr * a3
-            a4, f4, t24, d4, g4 = accel(q4, v4, ex1, p)
-            q = q + sixth * (v + real(2.0) * (v2 + v3) + v4)
-            v = v + sixth * (a1 + real(2.0) * (a2 + a3) + a4)
+            qn, vn, crossed = rk4_step(q, v, a1, flags, ex0, exh, ex1, hr, p)
+            if crossed and p.substeps > 1:
+                # a flank opened or closed inside the step: redo it in substeps so the kink of
+                # the contact force costs less accuracy (energy error per impact ~ 1/substeps^2)
+                hs = h / f64(p.substeps)
+                qn = q
+                vn = v
+                exs = ex0
+                for j in range(p.substeps):
+                    ts = t + f64(j) * hs
+                    exm = excitation(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s)
+                    exe = ex1
+                    if j < p.substeps - 1:
+                        exe = excitation(ts + hs, p, i, wm_w, wm_c, wm_s)
+                    a_s, f_s, t_s, d_s, g_s = accel(qn, vn, exs, p)
+                    qn, vn, c_s = rk4_step(qn, vn, a_s, g_s, exs, exm, exe, real(hs), p)
+                    exs = exe
+            q = qn
+            v = vn
             k += 1
             ex0 = ex1
             lim = p.div_limit

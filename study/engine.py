@@ -84,10 +84,10 @@ def run_ensemble(
         progress: called after each segment with (instance-steps done, total).
         should_stop: polled between segments; True stops the run (``completed`` False).
     """
-    device = check_device(device)
     instance = np.asarray(instance, dtype=np.int64)
     precision = str(cols["precision"][0])
     inputs: ModelInputs = build(cols, instance, precision=precision)
+    device = check_device(device)
     n = len(instance)
     if initial_state is not None:
         inputs.state["q"] = initial_state[0]

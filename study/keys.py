@@ -138,6 +138,8 @@ KEYS: dict[str, Key] = {
            lo=0, hi=10_000_000),
         _k("record_periods", 50, "-", "mesh periods recorded", kind="int", lo=1,
            hi=10_000_000),
+        _k("impact_substeps", 8, "-", "RK4 substeps for a step in which a flank opens or "
+           "closes (1: plain RK4)", kind="int", lo=1, hi=64),
         _k("precision", "float64", "-", "floating-point precision of the state", kind="choice",
            choices=("float32", "float64")),
         _k("hf_cutoff_orders", 5.0, "mesh orders", "high-pass cutoff of the force_hf measure",
@@ -167,7 +169,7 @@ def _lookup(name: str) -> tuple[Key, tuple[str, ...]]:
     base, _, gear = name.rpartition("_")
     if gear in GEARS and base in KEYS and KEYS[base].per_gear:
         return KEYS[base], (name,)
-    hint = difflib.get_close_matches(name, list(KEYS) + column_names(), n=1)
+    hint = difflib.get_close_matches(name, list(KEYS) + column_names(), n=1, cutoff=0.5)
     extra = f" (did you mean '{hint[0]}'?)" if hint else ""
     raise InputError(f"unknown key '{name}'{extra}; `gearsweep keys` lists the keys")
 

@@ -322,51 +322,65 @@ class ReferenceModel:
 
     # ---- mesh quantities ------------------------------------------------------------------
 
-    def _core(self, t: float, y: list, seg: tuple | None) -> tuple:
-        """Accelerations and mesh quantities; y is a list of 12 floats [q, v]."""
-        Phi1, Phi1d, Phi1dd = self.kinematics(t)
-        phm, phmd, phmdd = self.z1 * Phi1, self.z1 * Phi1d, self.z1 * Phi1dd
+    def _gaps(self, t: float, y, seg: tuple | None) -> tuple[float, float, tuple, float, float,
+                                                         float, float, float, float, float]:
+        """Flank penetrations and the quantities they are built from.
+
+        Returns (p_drive, p_back, seg, delta, delta_dot, b_m, b_m_dot, e, e_dot, s).
+        """
+        Phi1, Phi1d, _ = self.kinematics(t)
+        phm, phmd = self.z1 * Phi1, self.z1 * Phi1d
         s, sd = self.R1 * Phi1, self.R1 * Phi1d
         if seg is None:
             seg = self.discrete_state(s)
-        iL, ip, mask, lam = seg
-
-        km = self.k_mean * (1.0 + self.kappa1 * math.cos(phm + self.phase_k1))
         ae = phm + self.phase_e1
-        sae, cae = math.sin(ae), math.cos(ae)
-        e = self.e1 * sae
-        ed = self.e1 * cae * phmd
-
+        e = self.e1 * math.sin(ae)
+        ed = self.e1 * math.cos(ae) * phmd
         x1, y1, th1, x2, y2, th2, vx1, vy1, vth1, vx2, vy2, vth2 = y
         sp, cp = self.spsi, self.cpsi
         delta = self.R1 * th1 - self.R2 * th2 + (x1 - x2) * sp + (y1 - y2) * cp - e
         deltad = self.R1 * vth1 - self.R2 * vth2 + (vx1 - vx2) * sp + (vy1 - vy2) * cp - ed
-
         # fractal backlash b_m = b0 - Z1(x) - Z2(x), x = s - iL L (= s mod L at the sample)
-        xw = s - iL * self.L
         if self.wm_on:
-            arg = self.wm_k * xw + self.wm_ph
+            arg = self.wm_k * (s - seg[0] * self.L) + self.wm_ph
             bm = self.b0 - float(np.dot(self.wm_w, np.cos(arg)))
             bmd = float(np.dot(self.wm_wk, np.sin(arg))) * sd
         else:
             bm, bmd = self.b0, 0.0
+        return delta - bm, -delta - bm, seg, delta, deltad, bm, bmd, e, ed, s
 
-        # contact law
-        pd = delta - bm
-        pb = -delta - bm
+    def _core(self, t: float, y: list, seg: tuple | None, mode: tuple | None = None) -> tuple:
+        """Accelerations and mesh quantities; y is a list of 12 floats [q, v].
+
+        ``mode`` = (drive flank in contact, back flank in contact) freezes the contact state
+        (the force laws are then continued smoothly across p = 0); ``None`` takes it from the
+        signs of the penetrations.
+        """
+        pd, pb, seg, delta, deltad, bm, bmd, e, ed, s = self._gaps(t, y, seg)
+        iL, ip, mask, lam = seg
+        Phi1, _, Phi1dd = self.kinematics(t)
+        km = self.k_mean * (1.0 + self.kappa1 * math.cos(self.z1 * Phi1 + self.phase_k1))
+        x1, y1, th1, x2, y2, th2, vx1, vy1, vth1, vx2, vy2, vth2 = y
+        sp, cp = self.spsi, self.cpsi
+        xw = s - iL * self.L
+        on_d, on_b = (pd > 0.0, pb > 0.0) if mode is None else mode
+
+        # contact law; f'(delta, b) = max(p_d, 0) - max(p_b, 0)
         if self.contact == "linear":
             damp = self.c_m * deltad
-            if self.contact_only and not (pd > 0.0 or pb > 0.0):
+            if self.contact_only and not (on_d or on_b):
                 damp = 0.0
-            F = damp + km * _fp(delta, bm)
+            F = damp + km * ((pd if on_d else 0.0) - (pb if on_b else 0.0))
         else:
             Fd = Fb = 0.0
-            if pd > 0.0:
-                Fd = max(self.hK * pd**self.hexp
-                         + self.hC * _step(pd, self.hdmax) * (deltad - bmd), 0.0)
-            if pb > 0.0:
-                Fb = max(self.hK * pb**self.hexp
-                         + self.hC * _step(pb, self.hdmax) * (-deltad - bmd), 0.0)
+            if on_d:
+                p = max(pd, 0.0)
+                Fd = max(self.hK * p**self.hexp
+                         + self.hC * _step(p, self.hdmax) * (deltad - bmd), 0.0)
+            if on_b:
+                p = max(pb, 0.0)
+                Fb = max(self.hK * p**self.hexp
+                         + self.hC * _step(p, self.hdmax) * (-deltad - bmd), 0.0)
             F = Fd - Fb
 
         # friction: pairs in contact, sliding directions and arms
@@ -422,10 +436,14 @@ class ReferenceModel:
         acc, mesh = self._core(float(t), y, seg)
         return np.array(acc), dict(zip(self._MESH_KEYS, mesh, strict=True))
 
-    def rhs(self, t: float, y, seg: tuple | None = None) -> np.ndarray:
-        """First-order right-hand side dy/dt, y = [q (6), v (6)]."""
+    def rhs(self, t: float, y, seg: tuple | None = None, mode: tuple | None = None) -> np.ndarray:
+        """First-order right-hand side dy/dt, y = [q (6), v (6)].
+
+        ``seg`` / ``mode`` freeze the kinematic discrete state / the contact state (both
+        ``None``: the plain model at t).
+        """
         yl = y.tolist() if isinstance(y, np.ndarray) else [float(a) for a in y]
-        acc, _ = self._core(t, yl, seg)
+        acc, _ = self._core(t, yl, seg, mode)
         return np.array(yl[6:] + list(acc))
 
 
@@ -533,6 +551,7 @@ def simulate_reference(
     max_step: float | None = None,
     fraction_mesh: float = 1.0 / 32.0,
     fraction_wm: float = 1.0 / 8.0,
+    use_events: bool = True,
     return_series: bool = False,
 ) -> dict:
     """Integrate one instance with DOP853 and return the window statistics (SI).
@@ -558,25 +577,111 @@ def simulate_reference(
     edges = np.concatenate([[0.0], model.break_times(t_end), [t_end]])
     Y = np.empty((nr, 12))
     filled = np.zeros(nr, dtype=bool)
-    n_fev = 0
-    for i in range(edges.size - 1):
-        ta, tb = float(edges[i]), float(edges[i + 1])
-        last = i == edges.size - 2
-        seg = model.discrete_state(model.rolling(0.5 * (ta + tb)))
-        sol = solve_ivp(
-            model.rhs, (ta, tb), y, method="DOP853", rtol=rtol, atol=atol,
-            max_step=h_max, dense_output=True, args=(seg,),
-        )
-        if not sol.success:
-            raise RuntimeError(f"solve_ivp failed on [{ta}, {tb}]: {sol.message}")
-        n_fev += sol.nfev
-        sel = (t_s >= ta) & ((t_s <= tb) if last else (t_s < tb))
+    counters = {"nfev": 0, "n_ivp": 0, "n_events": 0, "n_grazes": 0}
+    g_tol = 1e-14  # [m] half-width of the contact-switch hysteresis (far above root error)
+    chunk = 0.25 * 2.0 * math.pi / (model.z1 * model.omega1)  # restart horizon [s]
+
+    def store(sol, ta: float, t_stop: float, inclusive: bool) -> None:
+        sel = (t_s >= ta) & ((t_s <= t_stop) if inclusive else (t_s < t_stop))
         if np.any(sel):
             Y[sel] = sol.sol(t_s[sel]).T
             filled[sel] = True
-        y = sol.y[:, -1].copy()
+
+    def ivp(ta, tb, y0, seg, mode, events):
+        sol = solve_ivp(
+            model.rhs, (ta, tb), y0, method="DOP853", rtol=rtol, atol=atol,
+            max_step=h_max, dense_output=True, args=(seg, mode), events=events,
+        )
+        if sol.status < 0:
+            raise RuntimeError(f"solve_ivp failed on [{ta}, {tb}]: {sol.message}")
+        counters["nfev"] += sol.nfev
+        counters["n_ivp"] += 1
+        return sol
+
+    def gap(t, yy, seg, j):
+        return model._gaps(t, yy.tolist(), seg)[j]
+
+    def gap_rate(t, yy, seg, j):
+        g = model._gaps(t, yy.tolist(), seg)
+        return (g[4] - g[6]) if j == 0 else (-g[4] - g[6])  # d/dt of p_drive / p_back
+
+    def piece(t0, t1, y0, seg, mode):
+        """Integrate with frozen contact mode until it must change; -> (t, y, new mode)."""
+        offs = [g_tol if mode[j] else -g_tol for j in range(2)]
+        events = []
+        for j in range(2):  # switch when p leaves the hysteresis band of the current mode
+            def ev(t, yy, _s, _m, j=j):
+                return gap(t, yy, _s, j) + offs[j]
+            ev.terminal, ev.direction = True, (-1.0 if mode[j] else 1.0)
+            events.append(ev)
+        for j in range(2):  # extrema of p: catch excursions that start and end inside a step
+            def ex(t, yy, _s, _m, j=j):
+                return gap_rate(t, yy, _s, j)
+            ex.terminal, ex.direction = False, (1.0 if mode[j] else -1.0)
+            events.append(ex)
+        sol = ivp(t0, t1, y0, seg, tuple(mode), events)
+        t_stop, y_stop, new_mode = float(sol.t[-1]), sol.y[:, -1].copy(), list(mode)
+        t_miss, j_miss = math.inf, -1
+        for j in range(2):
+            for te, ye in zip(sol.t_events[2 + j], sol.y_events[2 + j], strict=True):
+                g = gap(te, ye, seg, j)
+                if (g > g_tol and not mode[j]) or (g < -g_tol and mode[j]):
+                    if te < t_miss:
+                        t_miss, j_miss = float(te), j
+                    break
+        if j_miss >= 0:
+            counters["n_grazes"] += 1
+            k = int(np.searchsorted(sol.t, t_miss, side="left"))
+            t_lo = float(sol.t[max(k - 1, 0)])
+
+            def f(t):
+                return gap(t, sol.sol(t), seg, j_miss) + offs[j_miss]
+            t_stop = brentq(f, t_lo, t_miss, xtol=1e-15, rtol=4.0 * np.finfo(float).eps) \
+                if f(t_lo) * f(t_miss) < 0.0 else t_lo
+            y_stop = sol.sol(t_stop)
+            new_mode[j_miss] = not mode[j_miss]
+        elif sol.status == 1:
+            counters["n_events"] += 1
+            for j in range(2):
+                if sol.t_events[j].size and sol.t_events[j][-1] >= t_stop:
+                    new_mode[j] = not mode[j]
+        return sol, t_stop, y_stop, new_mode
+
+    for i in range(edges.size - 1):
+        ta, tb = float(edges[i]), float(edges[i + 1])
+        final = i == edges.size - 2
+        seg = model.discrete_state(model.rolling(0.5 * (ta + tb)))
+        if not use_events:
+            sol = ivp(ta, tb, y, seg, None, None)
+            store(sol, ta, tb, final)
+            y = sol.y[:, -1].copy()
+            continue
+        g0 = model._gaps(ta, y.tolist(), seg)
+        mode = [g0[0] > 0.0, g0[1] > 0.0]
+        t_cur, stalls = ta, 0
+        while t_cur < tb:
+            t_next = min(tb, t_cur + chunk)
+            if stalls > 20:  # chattering at a grazing contact: one plain step without events
+                t_next = min(tb, t_cur + h_max)
+                sol = ivp(t_cur, t_next, y, seg, None, None)
+                store(sol, t_cur, t_next, final and t_next == tb)
+                t_cur, y, stalls = t_next, sol.y[:, -1].copy(), 0
+                g = model._gaps(t_cur, y.tolist(), seg)
+                mode = [g[0] > 0.0, g[1] > 0.0]
+                continue
+            sol, t_stop, y_new, mode_new = piece(t_cur, t_next, y, seg, mode)
+            done = t_stop >= tb and mode_new == mode
+            store(sol, t_cur, t_stop, final and done)
+            if mode_new != mode:
+                g = model._gaps(t_stop, y_new.tolist(), seg)
+                for j in range(2):  # a flank that did not just switch takes the sign of p
+                    if mode_new[j] == mode[j]:
+                        mode_new[j] = g[j] > 0.0
+                stalls = stalls + 1 if t_stop - t_cur < 1e-9 * h_max else 0
+            t_cur, y, mode = t_stop, np.asarray(y_new, dtype=float), mode_new
     if not np.all(filled):
         raise RuntimeError("internal error: some samples were not covered")
+    n_fev = counters["nfev"]
 
     acc = np.empty((nr, 6))
     delta = np.empty(nr)
@@ -616,7 +721,9 @@ def simulate_reference(
     out["q_end"] = y[:6].copy()
     out["v_end"] = y[6:].copy()
     out["n_fev"] = int(n_fev)
-    out["n_segments"] = int(edges.size - 1)
+    out["n_segments"] = int(counters["n_ivp"])
+    out["n_contact_events"] = int(counters["n_events"])
+    out["n_grazes"] = int(counters["n_grazes"])
     if return_series:
         out["series"] = {
             "t": t_s, "q": Y[:, :6], "v": Y[:, 6:], "a": acc, "delta": delta, "F": F,
