@@ -547,7 +547,7 @@ def simulate_reference(
     inst: dict,
     *,
     rtol: float = 1e-10,
-    atol_scale: float = 1e-16,
+    atol_scale: float | None = None,
     max_step: float | None = None,
     fraction_mesh: float = 1.0 / 32.0,
     fraction_wm: float = 1.0 / 8.0,
@@ -561,6 +561,16 @@ def simulate_reference(
     from 0 to (warmup_steps + record_steps) dt; ``q_end``, ``v_end`` are the state there.
     With ``return_series`` the key ``series`` holds the sampled arrays (t, q, v, a, delta, F,
     b_m, torque2).
+
+    Tolerances: ``rtol`` and an absolute tolerance of ``atol_scale`` metres on translations
+    (``atol_scale / R_i`` on angles, ``atol_scale * omega_ref`` on velocities); the default
+    ``atol_scale = 1e-8 m * rtol`` relates it to a 10 nm displacement, so that tightening rtol
+    tightens both (the states are micrometres: 1e-16 m alone would cap accuracy at ~1e-10).
+
+    Contact switches are located as events (with a 1e-14 m hysteresis band); inside each
+    piece the contact state is frozen and the force law continued smoothly, and extrema of
+    the penetrations are checked so that a contact (or separation) that begins and ends inside
+    one step is still found (``use_events=False``: plain right-hand side, step-size control only).
     """
     model = ReferenceModel(inst)
     dt = float(inst["dt"])
@@ -572,7 +582,7 @@ def simulate_reference(
     y = np.concatenate([np.asarray(inst["q0"], float), np.asarray(inst["v0"], float)])
     if y.shape != (12,):
         raise ValueError("q0 and v0 must have 6 entries each")
-    atol = _atol(model, atol_scale)
+    atol = _atol(model, 1e-8 * rtol if atol_scale is None else atol_scale)
     h_max = max_step if max_step is not None else _max_step(model, fraction_mesh, fraction_wm)
     edges = np.concatenate([[0.0], model.break_times(t_end), [t_end]])
     Y = np.empty((nr, 12))

@@ -48,7 +48,7 @@ def test_simulate_table():
 @pytest.mark.parametrize(
     ("setting", "expected"),
     [
-        ("Dee=1.3", "unknown key 'Dee' (did you mean 'D'?)"),
+        ("helix_angle=20", "unknown key 'helix_angle' (did you mean 'helix_angle_deg'?)"),
         ("D=2.3", "key 'D' = 2.3 is out of range: allowed 1 < D < 2"),
         ("D_gear=1", "key 'D_gear' = 1.0 is out of range: allowed 1 < D < 2"),
         ("gamma=1", "key 'gamma' = 1.0 is out of range: allowed 1 < gamma <= 10"),
