@@ -65,7 +65,10 @@ def describing_function(a: ArrayLike, b: float) -> NDArray[np.float64] | float:
 
 
 def describing_function_slope(a: ArrayLike, b: float) -> NDArray[np.float64] | float:
-    """dN/da [1/m] of the dead-zone describing function: (4 b / (pi a^2)) sqrt(1 - (b/a)^2) for a > b, else 0."""
+    """dN/da [1/m] of the dead-zone describing function.
+
+    dN/da = (4 b / (pi a^2)) sqrt(1 - (b/a)^2) for a > b, else 0.
+    """
     a_arr = np.asarray(a, dtype=float)
     contact = a_arr > b
     a_safe = np.where(contact, a_arr, 1.0)
@@ -110,7 +113,7 @@ def hb_amplitudes(
     e: float,
     n_grid: int = _GRID_POINTS,
 ) -> NDArray[np.float64]:
-    """All real positive single-harmonic amplitudes a [m] at forcing frequency ``omega`` [rad/s], ascending.
+    """All real positive HB amplitudes a [m] at forcing frequency ``omega`` [rad/s], ascending.
 
     Contact roots (a > b) of H(a) = 0 are bracketed on a dense log grid of a from
     b up to the a-priori bound F/(c w) (every root satisfies a (c w) <= F with

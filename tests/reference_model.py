@@ -277,7 +277,7 @@ class ReferenceModel:
         target = s / (R1 * w * tr)
         if target <= 0.0:
             return 0.0
-        u = brentq(lambda u: u**3 - 0.5 * u**4 - target, 0.0, 1.0, xtol=1e-15, rtol=4e-16)
+        u = brentq(lambda u: u**3 - 0.5 * u**4 - target, 0.0, 1.0, xtol=1e-15, rtol=1e-15)
         return u * tr
 
     # ---- discrete (piecewise-constant) state ----------------------------------------------
