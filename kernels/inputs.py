@@ -301,6 +301,13 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
     p["hist_slot"] = -1
     p["hist_stride"] = 1
     p["substeps"] = c["impact_substeps"]
+    p["lle"] = c["lyapunov"] == "on"
+    p["tan_wv"] = t_mesh / (2.0 * np.pi)
+    I1, I2 = f["inertia_pinion"], f["inertia_gear"]
+    free = f["drive_stiffness"] <= 0.0
+    denom = I1 / geo.rb1**2 + I2 / geo.rb2**2
+    p["rig_a"] = np.where(free, I1 / geo.rb1 / denom, 0.0)
+    p["rig_b"] = np.where(free, I2 / geo.rb2 / denom, 0.0)
     _set_highpass(p, f["hf_cutoff_orders"] / t_mesh, dt)
 
     s = np.zeros(n, dtype=State.numpy_dtype())
@@ -321,6 +328,8 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
         bearing_k=(f["bearing_stiffness_pinion"], f["bearing_stiffness_gear"]),
         e0=f["te_amplitude"] * np.sin(f["te_phase"]),
     ) * (f["ramp_time"] <= 0.0)[:, None]
+    # tangent vector: a fixed unit direction without rigid-body rotation (theta_1 = theta_2 = 0)
+    s["dq"] = np.array([1.0, 1.0, 0.0, -1.0, -1.0, 0.0]) / 2.0
 
     derived = {
         "dt": dt,

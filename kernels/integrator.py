@@ -39,10 +39,11 @@ CONTACT_HERTZ = 1
 MAX_PAIRS = 4
 
 _ACCUMULATORS = (
-    "n_rec d_sum d_sq d_min d_max f_sum f_sq f_min f_max n_drive n_back n_gap n_interf "
-    "imp_drive imp_back w1_sum w1_sq w1_min w1_max w2_sum w2_sq w2_min w2_max a1_sq a1_pk "
-    "a2_sq a2_pk t2_sum t2_sq x1_sq x2_sq hf_sq"
-).split()
+    "n_rec", "d_sum", "d_sq", "d_min", "d_max", "f_sum", "f_sq", "f_min", "f_max", "n_drive",
+    "n_back", "n_gap", "n_interf", "imp_drive", "imp_back", "w1_sum", "w1_sq", "w1_min", "w1_max",
+    "w2_sum", "w2_sq", "w2_min", "w2_max", "a1_sq", "a1_pk", "a2_sq", "a2_pk", "t2_sum", "t2_sq",
+    "x1_sq", "x2_sq", "hf_sq", "lle_sum", "lle_periods",
+)
 
 
 @functools.cache
@@ -116,6 +117,10 @@ def build(precision: str):
         hist_slot: int  # history row, -1 for none
         hist_stride: int  # steps between history samples
         substeps: int  # RK4 substeps for a step in which a flank opens or closes
+        lle: int  # 1: integrate the tangent vector for the largest Lyapunov exponent
+        tan_wv: real  # velocity weight of the tangent norm, 1 / (mesh angular frequency) [s]
+        rig_a: real  # rigid-body projection coefficients (0 with drive coupling)
+        rig_b: real
         # 4th-order Butterworth high-pass (two biquads) on F_m
         h_b0: f64
         h_b1: f64
@@ -131,7 +136,10 @@ def build(precision: str):
     state_fields = {
         "q": vec6,
         "v": vec6,
+        "dq": vec6,
+        "dv": vec6,
         "step": int,
+        "strobes": int,
         "flags": int,
         "diverged": int,
         "z1a": f64,
@@ -240,8 +248,8 @@ def build(precision: str):
         return wp.max(f, real(0.0))
 
     @wp.func
-    def accel(q: vec6, v: vec6, x: Exc, p: Params):
-        """Accelerations [m/s^2, rad/s^2], mesh force [N], gear torque [N m], delta [m], flags."""
+    def dte(q: vec6, v: vec6, x: Exc, p: Params):
+        """Dynamic transmission error delta [m] and its rate [m/s] (linear in q, v)."""
         d = (
             p.R1 * q[2]
             - p.R2 * q[5]
@@ -256,6 +264,13 @@ def build(precision: str):
             + (v[1] - v[4]) * p.cpsi
             - x.edot
         )
+        return d, dd
+
+    @wp.func
+    def accel(q: vec6, v: vec6, x: Exc, p: Params):
+        """Accelerations [m/s^2, rad/s^2], mesh force [N], gear torque [N m], delta [m], its
+        rate [m/s] and the contact flags."""
+        d, dd = dte(q, v, x, p)
         flags = 0
         if d > x.bm:
             flags = flags | FLAG_DRIVE
@@ -290,28 +305,107 @@ def build(precision: str):
             (force * gy - p.cy2 * v[4] - p.ky2 * q[4]) * p.inv_m2,
             (torque2 - p.T2) * p.inv_I2 - ddphi2,
         )
-        return a, force, torque2, d, flags
+        return a, force, torque2, d, dd, flags
 
     @wp.func
-    def rk4_step(q: vec6, v: vec6, a1: vec6, flags: int, ex0: Exc, exh: Exc, ex1: Exc, h: real,
-                 p: Params):
-        """One classic RK4 step from stage-1 acceleration ``a1``; also says whether any stage
-        saw a contact state other than ``flags`` (a flank opened or closed in the step)."""
+    def flank_tangent(pen: real, rate: real, dpen: real, drate: real, p: Params) -> real:
+        """Linearisation of :func:`flank_force` along (dpen, drate)."""
+        if pen <= real(0.0):
+            return real(0.0)
+        u = pen * p.inv_dmax
+        step = real(1.0)
+        dstep = real(0.0)
+        if u < real(1.0):
+            step = u * u * (real(3.0) - real(2.0) * u)
+            dstep = real(6.0) * u * (real(1.0) - u) * p.inv_dmax
+        f = p.hertz_K * wp.pow(pen, p.hertz_exp) + p.hertz_cmax * step * rate
+        if f <= real(0.0):
+            return real(0.0)
+        stiff = p.hertz_exp * p.hertz_K * wp.pow(pen, p.hertz_exp - real(1.0))
+        return (stiff + p.hertz_cmax * dstep * rate) * dpen + p.hertz_cmax * step * drate
+
+    @wp.func
+    def tangent_accel(q: vec6, v: vec6, dq: vec6, dv: vec6, x: Exc, p: Params) -> vec6:
+        """Jacobian of :func:`accel` applied to the tangent vector (dq, dv)."""
+        d, dd = dte(q, v, x, p)
+        tx = Exc()
+        tx.e = real(0.0)
+        tx.edot = real(0.0)
+        ddl, dddl = dte(dq, dv, tx, p)
+        df = real(0.0)
+        if p.contact == CONTACT_LINEAR:
+            touching = False
+            if d > x.bm:
+                df += x.km * ddl
+                touching = True
+            if -d > x.bm:
+                df += x.km * ddl
+                touching = True
+            if p.damp_contact_only == 0 or touching:
+                df += p.c_m * dddl
+        else:
+            df = flank_tangent(d - x.bm, dd - x.bmdot, ddl, dddl, p) - flank_tangent(
+                -d - x.bm, -dd - x.bmdot, -ddl, -dddl, p
+            )
+        gx = p.cb * p.spsi - p.mu * (p.sb * p.cpsi + x.lam * p.spsi)
+        gy = p.cb * p.cpsi + p.mu * (p.sb * p.spsi - x.lam * p.cpsi)
+        return vec6(
+            (-df * gx - p.cx1 * dv[0] - p.kx1 * dq[0]) * p.inv_m1,
+            (-df * gy - p.cy1 * dv[1] - p.ky1 * dq[1]) * p.inv_m1,
+            (-p.R1 * df * (p.cb - p.mu * (p.sb + x.fr1)) - p.k_in * dq[2] - p.c_in * dv[2])
+            * p.inv_I1,
+            (df * gx - p.cx2 * dv[3] - p.kx2 * dq[3]) * p.inv_m2,
+            (df * gy - p.cy2 * dv[4] - p.ky2 * dq[4]) * p.inv_m2,
+            p.R2 * df * (p.cb + p.mu * (p.sb + x.fr2)) * p.inv_I2,
+        )
+
+    @wp.func
+    def rk4_step(
+        q: vec6,
+        v: vec6,
+        a1: vec6,
+        flags: int,
+        dq: vec6,
+        dv: vec6,
+        ex0: Exc,
+        exh: Exc,
+        ex1: Exc,
+        h: real,
+        p: Params,
+    ):
+        """One classic RK4 step from stage-1 acceleration ``a1``, with the tangent vector
+        (dq, dv) carried along when ``p.lle`` is set; also says whether any stage saw a contact
+        state other than ``flags`` (a flank opened or closed inside the step)."""
         half = real(0.5) * h
+        sixth = h / real(6.0)
         q2 = q + half * v
         v2 = v + half * a1
-        a2, f2, t2, d2, g2 = accel(q2, v2, exh, p)
+        a2, f2, t2, d2, e2, g2 = accel(q2, v2, exh, p)
         q3 = q + half * v2
         v3 = v + half * a2
-        a3, f3, t3, d3, g3 = accel(q3, v3, exh, p)
+        a3, f3, t3, d3, e3, g3 = accel(q3, v3, exh, p)
         q4 = q + h * v3
         v4 = v + h * a3
-        a4, f4, t4, d4, g4 = accel(q4, v4, ex1, p)
-        sixth = h / real(6.0)
+        a4, f4, t4, d4, e4, g4 = accel(q4, v4, ex1, p)
         qn = q + sixth * (v + real(2.0) * (v2 + v3) + v4)
         vn = v + sixth * (a1 + real(2.0) * (a2 + a3) + a4)
         crossed = g2 != flags or g3 != flags or g4 != flags
-        return qn, vn, crossed
+        dqn = dq
+        dvn = dv
+        if p.lle != 0:
+            b1 = tangent_accel(q, v, dq, dv, ex0, p)
+            dq2 = dq + half * dv
+            dv2 = dv + half * b1
+            b2 = tangent_accel(q2, v2, dq2, dv2, exh, p)
+            dq3 = dq + half * dv2
+            dv3 = dv + half * b2
+            b3 = tangent_accel(q3, v3, dq3, dv3, exh, p)
+            dq4 = dq + h * dv3
+            dv4 = dv + h * b3
+            b4 = tangent_accel(q4, v4, dq4, dv4, ex1, p)
+            dqn = dq + sixth * (dv + real(2.0) * (dv2 + dv3) + dv4)
+            dvn = dv + sixth * (b1 + real(2.0) * (b2 + b3) + b4)
+        return qn, vn, dqn, dvn, crossed
 
     @wp.kernel(enable_backward=False, module="unique")
     def advance(
@@ -321,6 +415,7 @@ def build(precision: str):
         wm_c: wp.array2d(dtype=real),
         wm_s: wp.array2d(dtype=real),
         history: wp.array3d(dtype=real),
+        strobe: wp.array3d(dtype=f64),
         n_periods: int,
     ):
         i = wp.tid()
@@ -333,13 +428,22 @@ def build(precision: str):
         hr = real(h)
         q = st.q
         v = st.v
+        dq = st.dq
+        dv = st.dv
         k = st.step
+        n_strobe = strobe.shape[1]
         ex0 = excitation(f64(k) * h, p, i, wm_w, wm_c, wm_s)
         for _it in range(n_do):
             t = f64(k) * h
             exh = excitation(t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s)
             ex1 = excitation(t + h, p, i, wm_w, wm_c, wm_s)
-            a1, force, torque2, d, flags = accel(q, v, ex0, p)
+            a1, force, torque2, d, dd, flags = accel(q, v, ex0, p)
+            # Poincare section: (delta, delta_dot) once per mesh period, last n_strobe kept
+            if k >= p.warmup and (k - p.warmup) % p.spp == 0:
+                slot = st.strobes % n_strobe
+                strobe[i, slot, 0] = f64(d)
+                strobe[i, slot, 1] = f64(dd)
+                st.strobes += 1
             # streaming 4th-order high-pass of the mesh force
             fx = f64(force)
             y1 = p.h_b0 * fx + st.z1a
@@ -409,13 +513,15 @@ def build(precision: str):
                             history[s, j, 7] = d
                             history[s, j, 8] = ex0.bm
             st.flags = flags
-            qn, vn, crossed = rk4_step(q, v, a1, flags, ex0, exh, ex1, hr, p)
+            qn, vn, dqn, dvn, crossed = rk4_step(q, v, a1, flags, dq, dv, ex0, exh, ex1, hr, p)
             if crossed and p.substeps > 1:
                 # a flank opened or closed inside the step: redo it in substeps so the kink of
                 # the contact force costs less accuracy (energy error per impact ~ 1/substeps^2)
                 hs = h / f64(p.substeps)
                 qn = q
                 vn = v
+                dqn = dq
+                dvn = dv
                 exs = ex0
                 for j in range(p.substeps):
                     ts = t + f64(j) * hs
@@ -423,12 +529,37 @@ def build(precision: str):
                     exe = ex1
                     if j < p.substeps - 1:
                         exe = excitation(ts + hs, p, i, wm_w, wm_c, wm_s)
-                    a_s, f_s, t_s, d_s, g_s = accel(qn, vn, exs, p)
-                    qn, vn, c_s = rk4_step(qn, vn, a_s, g_s, exs, exm, exe, real(hs), p)
+                    a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
+                    qn, vn, dqn, dvn, c_s = rk4_step(
+                        qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p
+                    )
                     exs = exe
             q = qn
             v = vn
+            dq = dqn
+            dv = dvn
             k += 1
+            if p.lle != 0 and k % p.spp == 0:
+                # Benettin: renormalise the tangent vector once per mesh period
+                if p.rig_a != real(0.0) or p.rig_b != real(0.0):
+                    # remove the neutral rigid-body rotation (no drive coupling)
+                    cq = p.rig_a * dq[2] + p.rig_b * dq[5]
+                    cv = p.rig_a * dv[2] + p.rig_b * dv[5]
+                    rig = vec6(
+                        real(0.0), real(0.0), real(1.0) / p.R1, real(0.0), real(0.0),
+                        real(1.0) / p.R2,
+                    )
+                    dq = dq - cq * rig
+                    dv = dv - cv * rig
+                wq = vec6(real(1.0), real(1.0), p.R1, real(1.0), real(1.0), p.R2)
+                sq = wp.cw_mul(wq, dq)
+                sv = wp.cw_mul(wq, dv) * p.tan_wv
+                norm = wp.sqrt(wp.dot(sq, sq) + wp.dot(sv, sv))
+                if k > p.warmup:
+                    st.lle_sum += wp.log(f64(norm))
+                    st.lle_periods += f64(1.0)
+                dq = dq / norm
+                dv = dv / norm
             ex0 = ex1
             lim = p.div_limit
             dn = p.R1 * q[2] - p.R2 * q[5]
@@ -441,6 +572,8 @@ def build(precision: str):
                 break
         st.q = q
         st.v = v
+        st.dq = dq
+        st.dv = dv
         st.step = k
         states[i] = st
 

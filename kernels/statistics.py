@@ -37,6 +37,12 @@ STATISTICS: dict[str, str] = {
     "Butterworth high-pass)",
     "force_hf_ratio": "[-] force_hf_rms / force_std",
     "diverged": "[bool] state became non-finite or exceeded divergence_limit; stats are NaN",
+    "poincare_period": "[periods] period of the mesh-period Poincare section (0: none found)",
+    "poincare_distinct": "[-] distinct points among the last poincare_points strobe points",
+    "lle": "[1/s] largest Lyapunov exponent (NaN unless lyapunov = on)",
+    "lle_per_period": "[1/period] largest Lyapunov exponent times the mesh period",
+    "impact_class": "[label] NC, NI, SSI or DSI (Kahraman & Singh; NC: never in contact)",
+    "regime": "[label] periodic-NC/NI/SSI/DSI, subharmonic, chaotic, aperiodic or diverged",
 }
 
 

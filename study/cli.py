@@ -34,7 +34,7 @@ def _simulate(args: argparse.Namespace) -> int:
         device=args.device,
         history_ids=[args.instance] if args.series else (),
     )
-    stats = {k: (bool(v[0]) if v.dtype == bool else float(v[0])) for k, v in result.stats.items()}
+    stats = {k: _scalar(v[0]) for k, v in result.stats.items()}
     derived = {k: float(v[0]) for k, v in result.derived.items()}
     if args.series:
         _write_series(args.series, result.histories[args.instance], cols, args.instance)
@@ -47,6 +47,14 @@ def _simulate(args: argparse.Namespace) -> int:
     for name, value in stats.items():
         print(f"  {name:20s} {value!s:>24}   {STATISTICS[name]}")
     return 0
+
+
+def _scalar(value: object) -> object:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    return value if isinstance(value, str) else float(value)
 
 
 def _write_series(path: str, series: dict[str, np.ndarray], cols: dict, instance: int) -> None:

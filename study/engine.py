@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from kernels import integrator, statistics
+from kernels import integrator, regime, statistics
 from kernels.inputs import InputError, ModelInputs, build
 
 wp.config.log_level = wp.LOG_WARNING
@@ -36,6 +36,7 @@ class EnsembleResult:
     derived: dict[str, np.ndarray]
     state: np.ndarray
     histories: dict[int, dict[str, np.ndarray]]
+    strobes: np.ndarray  # [N, K, 2] chronological Poincare points (delta [m], delta_dot [m/s])
     wall_time: float  # [s]
     instance_steps: int
     completed: bool
@@ -114,6 +115,7 @@ def run_ensemble(
     threads = threads or os.cpu_count() or 1
     parts = _chunks(n, chunks or (threads if cpu else 1))
     wp.load_module(kernel.module, device=device)
+    n_strobe = int(cols["poincare_points"][0])
     arrays = []
     for part in parts:
         slots = p["hist_slot"][part]
@@ -132,6 +134,9 @@ def run_ensemble(
                     dtype=real,
                     device=device,
                 ),
+                "strobe": wp.zeros(
+                    (part.stop - part.start, n_strobe, 2), dtype=wp.float64, device=device
+                ),
                 "rows": np.flatnonzero(slots >= 0) + part.start,
             }
         )
@@ -143,7 +148,10 @@ def run_ensemble(
         wp.launch(
             kernel,
             dim=a["params"].shape[0],
-            inputs=[a["params"], a["state"], a["w"], a["c"], a["s"], a["hist"], n_periods],
+            inputs=[
+                a["params"], a["state"], a["w"], a["c"], a["s"], a["hist"], a["strobe"],
+                n_periods,
+            ],
             device=device,
         )
         wp.synchronize_device(device)
@@ -170,6 +178,13 @@ def run_ensemble(
         omega_pinion=inputs.derived["omega_pinion"],
         omega_gear=inputs.derived["omega_gear"],
     )
+    strobe = np.concatenate([a["strobe"].numpy() for a in arrays])
+    stats.update(
+        regime.indicators(
+            stats, strobe, state, mesh_frequency=inputs.derived["mesh_frequency"],
+            tol=cols["poincare_tol"], lyapunov=cols["lyapunov"] == "on",
+        )
+    )
     histories: dict[int, dict[str, np.ndarray]] = {}
     for a in arrays:
         h = a["hist"].numpy()
@@ -185,6 +200,7 @@ def run_ensemble(
         derived=inputs.derived,
         state=state,
         histories=histories,
+        strobes=regime.ordered_strobes(strobe, state["strobes"]),
         wall_time=wall,
         instance_steps=int(state["step"].sum()),
         completed=completed,

@@ -140,6 +140,12 @@ KEYS: dict[str, Key] = {
            hi=10_000_000),
         _k("impact_substeps", 8, "-", "RK4 substeps for a step in which a flank opens or "
            "closes (1: plain RK4)", kind="int", lo=1, hi=64),
+        _k("lyapunov", "off", "-", "largest Lyapunov exponent (tangent equations, Benettin)",
+           kind="choice", choices=("off", "on")),
+        _k("poincare_points", 32, "-", "Poincare strobe points kept per instance (last K "
+           "mesh periods)", kind="int", lo=4, hi=256),
+        _k("poincare_tol", 1e-3, "-", "relative tolerance of the period detection", lo=0,
+           lo_open=True, hi=0.5),
         _k("precision", "float64", "-", "floating-point precision of the state", kind="choice",
            choices=("float32", "float64")),
         _k("hf_cutoff_orders", 5.0, "mesh orders", "high-pass cutoff of the force_hf measure",
@@ -150,7 +156,7 @@ KEYS: dict[str, Key] = {
 }
 
 #: Keys that must take one value for a whole ensemble (they select the compiled kernel).
-ENSEMBLE_KEYS = ("precision",)
+ENSEMBLE_KEYS = ("precision", "poincare_points")
 
 
 def column_names() -> list[str]:
