@@ -162,10 +162,35 @@ def build(precision: str):
         lam: real  # mean sliding direction of the pairs in contact
         fr1: real  # mean lambda_j S_1j
         fr2: real  # mean lambda_j S_2j
+        at_wrap: int  # 1 where the flank position wraps (b_m may jump)
 
     @wp.func
     def frac(x: f64) -> f64:
         return x - wp.floor(x)
+
+    @wp.func
+    def backlash(
+        ff: real,
+        n_terms: int,
+        p: Params,
+        i: int,
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+        dphi: f64,
+    ):
+        """Fractal backlash b_m [m] and its rate [m/s] at flank fraction ``ff``."""
+        z = real(0.0)
+        zd = real(0.0)
+        for n in range(n_terms):
+            w = wm_w[i, n]
+            c = wm_c[i, n]
+            s = wm_s[i, n]
+            cw = wp.cos(w * ff)
+            sw = wp.sin(w * ff)
+            z += c * cw - s * sw
+            zd -= w * (c * sw + s * cw)
+        return p.b0 - z, -zd * p.flank_rate * real(dphi)
 
     @wp.func
     def excitation(
@@ -175,7 +200,10 @@ def build(precision: str):
         wm_w: wp.array2d(dtype=real),
         wm_c: wp.array2d(dtype=real),
         wm_s: wp.array2d(dtype=real),
+        side: int,
     ) -> Exc:
+        """Excitation at time ``t``; at a flank-sample wrap (x = s mod L jumps back to 0) the
+        left limit is taken for ``side`` < 0 (end of a step), the right limit otherwise."""
         x = Exc()
         # nominal rotation with the smoothstep start-up ramp
         phi = p.omega * t
@@ -198,19 +226,17 @@ def build(precision: str):
         x.e = p.e1 * wp.sin(phm + p.phase_e)
         x.edot = p.e1 * wp.cos(phm + p.phase_e) * z1dphi
         # W-M roughness at the flank fraction f = (R1 Phi1 / L) mod 1
-        ff = real(frac(p.flank_turns * phi))
-        z = real(0.0)
-        zd = real(0.0)
-        for n in range(p.n_terms):
-            w = wm_w[i, n]
-            c = wm_c[i, n]
-            s = wm_s[i, n]
-            cw = wp.cos(w * ff)
-            sw = wp.sin(w * ff)
-            z += c * cw - s * sw
-            zd -= w * (c * sw + s * cw)
-        x.bm = p.b0 - z
-        x.bmdot = -zd * p.flank_rate * real(dphi)
+        u = p.flank_turns * phi
+        ff = real(frac(u))
+        x.at_wrap = 0
+        if wp.abs(u - wp.round(u)) < f64(1e-9):
+            x.at_wrap = 1
+            ff = real(0.0)
+            if side < 0:
+                ff = real(1.0)
+        bm, bmdot = backlash(ff, p.n_terms, p, i, wm_w, wm_c, wm_s, dphi)
+        x.bm = bm
+        x.bmdot = bmdot
         # friction: tooth pairs on the path of contact, spaced one base pitch apart
         x.lam = real(0.0)
         x.fr1 = real(0.0)
@@ -432,11 +458,11 @@ def build(precision: str):
         dv = st.dv
         k = st.step
         n_strobe = strobe.shape[1]
-        ex0 = excitation(f64(k) * h, p, i, wm_w, wm_c, wm_s)
+        ex0 = excitation(f64(k) * h, p, i, wm_w, wm_c, wm_s, 1)
         for _it in range(n_do):
             t = f64(k) * h
-            exh = excitation(t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s)
-            ex1 = excitation(t + h, p, i, wm_w, wm_c, wm_s)
+            exh = excitation(t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s, 0)
+            ex1 = excitation(f64(k + 1) * h, p, i, wm_w, wm_c, wm_s, -1)
             a1, force, torque2, d, dd, flags = accel(q, v, ex0, p)
             # Poincare section: (delta, delta_dot) once per mesh period, last n_strobe kept
             if k >= p.warmup and (k - p.warmup) % p.spp == 0:
@@ -525,10 +551,8 @@ def build(precision: str):
                 exs = ex0
                 for j in range(p.substeps):
                     ts = t + f64(j) * hs
-                    exm = excitation(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s)
-                    exe = ex1
-                    if j < p.substeps - 1:
-                        exe = excitation(ts + hs, p, i, wm_w, wm_c, wm_s)
+                    exm = excitation(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0)
+                    exe = excitation(ts + hs, p, i, wm_w, wm_c, wm_s, -1)
                     a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
                     qn, vn, dqn, dvn, c_s = rk4_step(
                         qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p
@@ -560,7 +584,15 @@ def build(precision: str):
                     st.lle_periods += f64(1.0)
                 dq = dq / norm
                 dv = dv / norm
+            # at a flank wrap the next step starts from the right limit of b_m (the W-M sum is
+            # re-evaluated only there: zero terms elsewhere)
+            wrap = ex1.at_wrap != 0
+            bm_r, bmd_r = backlash(
+                real(0.0), wp.where(wrap, p.n_terms, 0), p, i, wm_w, wm_c, wm_s, ex1.dphi1
+            )
             ex0 = ex1
+            ex0.bm = wp.where(wrap, bm_r, ex1.bm)
+            ex0.bmdot = wp.where(wrap, bmd_r, ex1.bmdot)
             lim = p.div_limit
             dn = p.R1 * q[2] - p.R2 * q[5]
             size = wp.max(

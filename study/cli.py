@@ -78,6 +78,26 @@ def _keys(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    from study import runner
+
+    options = runner.RunOptions(
+        output=args.output,
+        device=args.device,
+        overwrite=args.overwrite,
+        shard=args.shard,
+        dask=args.dask,
+        threads=args.threads,
+    )
+    return runner.run(args.study, options)
+
+
+def _status(args: argparse.Namespace) -> int:
+    from study import runner
+
+    return runner.status(args.dataset, verify=args.verify, as_json=args.json)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of ``gearsweep``."""
     parser = argparse.ArgumentParser(
@@ -96,6 +116,29 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=_simulate)
     k = sub.add_parser("keys", help="list the model keys, defaults and ranges")
     k.set_defaults(func=_keys)
+    r = sub.add_parser("run", help="run (or resume) a study file into a Parquet dataset",
+                       description="Run a TOML study file into data/<name>/ (docs/study.md); "
+                       "running it again resumes.")
+    r.add_argument("study", metavar="STUDY.toml",
+                   help="study file, e.g. study/studies/default.toml")
+    r.add_argument("--output", metavar="DIR", help="dataset directory (default data/<name>)")
+    r.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0 (default cpu)")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace an existing dataset (another study, or a fresh start)")
+    r.add_argument("--shard", metavar="I/N",
+                   help="run only the I-th of N disjoint shares of the parts (default: from "
+                   "SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT, else all)")
+    r.add_argument("--dask", metavar="tcp://HOST:PORT",
+                   help="run the parts on this Dask distributed scheduler's workers")
+    r.add_argument("--threads", type=int, metavar="N",
+                   help="CPU threads of a local run (default: every core this process may use)")
+    r.set_defaults(func=_run)
+    st = sub.add_parser("status", help="report how far a dataset is")
+    st.add_argument("dataset", metavar="DATASET", help="dataset directory, e.g. data/default")
+    st.add_argument("--verify", action="store_true",
+                    help="read every part back and check its checksum (default: footers only)")
+    st.add_argument("--json", action="store_true", help="print JSON")
+    st.set_defaults(func=_status)
     return parser
 
 

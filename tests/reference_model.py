@@ -20,9 +20,17 @@ tooth pairs in contact and of their sliding directions, the end of the start-up 
 segment boundary. Inside a segment the discrete state (wrap index, contact set, lambda_j) is
 frozen at its value at the segment midpoint and the continuous expressions are continued
 smoothly, so the integrator never steps across such a jump. State-dependent switches (a flank
-entering or leaving contact) are left to the step-size control, with ``max_step`` a fraction of
-the mesh period and of the shortest W-M wavelength time so that no contact event is skipped.
-Samples are evaluated with the plain formulas (``x = s mod L`` etc.) at the sample instant.
+entering or leaving contact) are located as terminal events with a 1e-14 m hysteresis band;
+between them the contact state is frozen too (the force law continued smoothly through p = 0),
+and the extrema of the penetrations are tracked so that a contact or a separation that begins
+and ends inside one step is found and the integration restarted there. ``max_step`` is a
+fraction of the mesh period and of the shortest W-M wavelength time. Samples are evaluated with
+the plain formulas (``x = s mod L``, contact state from the signs) at the sample instant.
+
+Accuracy (see tests/test_reference_model.py): energy drift ~2e-10 over 200 mesh periods of
+impacting motion at rtol = 1e-12; the linear frequency response to ~1e-11; the rigid-bearing SDOF
+reduction to ~1e-9. Rattling runs are sensitive to initial conditions (differences grow about
+5-10x per mesh period in the seed 150 N case), so for those only statistics are comparable.
 """
 
 from __future__ import annotations

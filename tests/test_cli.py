@@ -27,8 +27,16 @@ def _error_lines(stderr: str) -> list[str]:
 
 def test_simulate_json_and_series(tmp_path):
     path = tmp_path / "s.parquet"
-    out = gearsweep("simulate", "--json", "--set", "load=150", "--set", "record_periods=20",
-                    "--series", str(path))
+    out = gearsweep(
+        "simulate",
+        "--json",
+        "--set",
+        "load=150",
+        "--set",
+        "record_periods=20",
+        "--series",
+        str(path),
+    )
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     assert set(data["statistics"]) == set(STATISTICS)

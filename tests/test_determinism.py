@@ -25,6 +25,9 @@ def _draws(n: int) -> dict:
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    if a.dtype == object:
+        return a.tolist() == b.tolist()
     return a.tobytes() == b.tobytes()
 
 
@@ -52,20 +55,27 @@ def test_chunks_and_threads_bit_identical(big, threads, chunks):
     assert _same(other.histories[500]["mesh_force"], big.histories[500]["mesh_force"])
 
 
-def test_segmenting_is_invisible(big):
-    """One launch per mesh period gives the same bits as the default segments."""
-    seg = run(_draws(1000), n=1000, segment_periods=1, history_ids=[7, 500])
-    assert _same(seg.state, big.state)
+@pytest.mark.parametrize("contact", ["linear", "hertz"])
+def test_segmenting_is_invisible(contact):
+    """One launch per mesh period gives the same bits as a single launch for the whole run
+    (random phases put b_m jumps at every mesh period, where segments begin)."""
+    settings = dict(_draws(50), contact=contact, lyapunov="on")
+    one = run(settings, n=50, segment_periods=1)
+    whole = run(settings, n=50, segment_periods=1000)
+    assert _same(one.state, whole.state)
+    assert _same(one.strobes, whole.strobes)
 
 
 def test_random_phases_differ_between_instances_and_seeds():
     from kernels import wm
 
     n, valid = wm.term_indices(np.zeros(3, int), np.full(3, 10))
-    a = wm.phases(np.array(["random"] * 3), seed=np.zeros(3, int), instance=np.arange(3),
-                  stream=1, n=n)
-    b = wm.phases(np.array(["random"] * 3), seed=np.ones(3, int), instance=np.arange(3),
-                  stream=1, n=n)
+    a = wm.phases(
+        np.array(["random"] * 3), seed=np.zeros(3, int), instance=np.arange(3), stream=1, n=n
+    )
+    b = wm.phases(
+        np.array(["random"] * 3), seed=np.ones(3, int), instance=np.arange(3), stream=1, n=n
+    )
     assert not np.allclose(a[0], a[1]) and not np.allclose(a, b)
     assert np.all((a >= 0) & (a < 2 * np.pi))
 

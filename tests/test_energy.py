@@ -21,8 +21,12 @@ CONSERVATIVE = {
     "warmup_periods": 0,
 }
 GEO = geometry.helical_geometry(
-    teeth_pinion=88, teeth_gear=88, normal_module=3.5e-3, pressure_angle_deg=15.0,
-    helix_angle_deg=18.0, face_width=0.05,
+    teeth_pinion=88,
+    teeth_gear=88,
+    normal_module=3.5e-3,
+    pressure_angle_deg=15.0,
+    helix_angle_deg=18.0,
+    face_width=0.05,
 )
 
 
@@ -34,7 +38,9 @@ def total_energy(q: np.ndarray, v: np.ndarray, k: float, b: float) -> float:
     kinetic += 0.5 * inertia * (v[2] ** 2 + v[5] ** 2)
     bearing = 0.5 * kb * (q[0] ** 2 + q[1] ** 2 + q[3] ** 2 + q[4] ** 2)
     d = (
-        float(GEO.rb1) * q[2] - float(GEO.rb2) * q[5] + (q[0] - q[3]) * np.sin(psi)
+        float(GEO.rb1) * q[2]
+        - float(GEO.rb2) * q[5]
+        + (q[0] - q[3]) * np.sin(psi)
         + (q[1] - q[4]) * np.cos(psi)
     )
     gap = max(abs(d) - b, 0.0)
@@ -47,8 +53,12 @@ def drift(speed: float, steps_per_period: int, periods: int, substeps: int, dof:
     v0 = np.zeros((1, 6))
     v0[0, dof] = speed
     r = run(
-        dict(CONSERVATIVE, record_periods=periods, dt=T_MESH / steps_per_period,
-             impact_substeps=substeps),
+        dict(
+            CONSERVATIVE,
+            record_periods=periods,
+            dt=T_MESH / steps_per_period,
+            impact_substeps=substeps,
+        ),
         initial_state=(q0, v0),
     )
     k = float(r.derived["mesh_stiffness_used"][0])

@@ -166,33 +166,42 @@ def _sdof_delta(inst: dict, t_eval: np.ndarray) -> np.ndarray:
     y0 = [g @ q0 - e1 * math.sin(ph), g @ v0 - e1 * wm * math.cos(ph)]
     T = 2.0 * math.pi / wm
     sol = solve_ivp(f, (0.0, float(t_eval[-1])), y0, method="DOP853", rtol=1e-13,
-                    atol=[1e-22, 1e-18], max_step=T / 4000, t_eval=t_eval)
+                    atol=[1e-22, 1e-18], max_step=T / 1000, t_eval=t_eval)
     assert sol.success
     return sol.y[0]
 
 
 @pytest.mark.parametrize(
-    "contact,contact_only",
-    [("linear", False), ("linear", True), ("hertz", False)],
+    "contact,contact_only,c_m,periods,tol",
+    [
+        # the rattling transient amplifies any difference about 5-10x per mesh period, so the
+        # pointwise comparison uses the first 5 periods (several impacts on both flanks) ...
+        ("linear", False, 2.5e3, 5, 1e-8),
+        ("linear", True, 2.5e3, 5, 1e-8),
+        # ... except where the motion settles onto a stable periodic impacting orbit
+        ("linear", False, 1e4, 20, 1e-8),
+        ("hertz", False, 2.5e3, 20, 1e-7),
+    ],
 )
-def test_rigid_bearings_reduce_to_sdof(contact, contact_only):
+def test_rigid_bearings_reduce_to_sdof(contact, contact_only, c_m, periods, tol):
     T = mesh_period(seed_instance())
     e1 = 8e-6 if contact == "linear" else 6e-6
     inst = seed_instance(
-        m1=1e12, m2=1e12, load=0.0, b0=5e-6, e1=e1, mu=0.0, contact=contact,
+        m1=1e12, m2=1e12, load=0.0, b0=5e-6, e1=e1, c_m=c_m, mu=0.0, contact=contact,
         damping_contact_only=contact_only, **SMOOTH,
-        dt=T / 64, warmup_steps=0, record_steps=64 * 20,
+        dt=T / 64, warmup_steps=0, record_steps=64 * periods,
     )
     r = simulate_reference(inst, rtol=1e-11, return_series=True)
     s = r["series"]
     d_ref = _sdof_delta(inst, s["t"])
     scale = np.max(np.abs(d_ref))
     err = np.max(np.abs(s["delta"] - d_ref)) / scale
-    print(f"SDOF {contact} contact_only={contact_only}: max |delta - delta_sdof| / max|delta| "
-          f"= {err:.2e}, drive {r['frac_drive']:.3f}, back {r['frac_back']:.3f}")
+    print(f"SDOF {contact} contact_only={contact_only} c_m={c_m:g} {periods} periods: "
+          f"max |delta - delta_sdof| / max|delta| = {err:.2e}, "
+          f"drive {r['frac_drive']:.3f}, back {r['frac_back']:.3f}")
     assert r["frac_drive"] > 0.02 and r["frac_back"] > 0.02  # impacts on both flanks
     assert r["bearing1_rms"] < 1e-6 * scale
-    assert err < 1e-6
+    assert err < tol
 
 
 # ---------------------------------------------------------------------------------------------

@@ -52,16 +52,23 @@ def test_ring_buffer_order():
 def _linear_exponent(derived, *, drive_k=0.0, drive_c=0.0, k=None, c_m=2500.0) -> float:
     """Least negative real part of the eigenvalues of the linearised 6-DOF system in contact
     (the rigid-body pair removed when there is no drive coupling)."""
-    g = geometry.helical_geometry(teeth_pinion=88, teeth_gear=88, normal_module=3.5e-3,
-                                  pressure_angle_deg=15.0, helix_angle_deg=18.0, face_width=0.05)
+    g = geometry.helical_geometry(
+        teeth_pinion=88,
+        teeth_gear=88,
+        normal_module=3.5e-3,
+        pressure_angle_deg=15.0,
+        helix_angle_deg=18.0,
+        face_width=0.05,
+    )
     psi, beta, rb = float(g.alpha_wt), float(g.beta_b), float(g.rb1)
     gv = np.array([np.sin(psi), np.cos(psi), rb, -np.sin(psi), -np.cos(psi), -rb])
     k = float(derived["mesh_stiffness_used"][0]) if k is None else k
     m = np.diag([25.0, 25.0, 0.4, 25.0, 25.0, 0.4])
     kb = np.diag([6e8, 6e8, drive_k, 6e8, 6e8, 0.0]) + np.cos(beta) * k * np.outer(gv, gv)
     cb = np.diag([2.8e4, 2.8e4, drive_c, 2.8e4, 2.8e4, 0.0]) + np.cos(beta) * c_m * np.outer(gv, gv)
-    a = np.block([[np.zeros((6, 6)), np.eye(6)],
-                  [-np.linalg.solve(m, kb), -np.linalg.solve(m, cb)]])
+    a = np.block(
+        [[np.zeros((6, 6)), np.eye(6)], [-np.linalg.solve(m, kb), -np.linalg.solve(m, cb)]]
+    )
     ev = np.linalg.eigvals(a)
     ev = ev[np.argsort(np.abs(ev))]
     if drive_k == 0.0:
@@ -69,8 +76,14 @@ def _linear_exponent(derived, *, drive_k=0.0, drive_c=0.0, k=None, c_m=2500.0) -
     return float(ev.real.max())
 
 
-IN_CONTACT = dict(load=5000.0, lyapunov="on", stiffness_variation=0.0, roughness_rms=0.0,
-                  warmup_periods=50, record_periods=400)
+IN_CONTACT = dict(
+    load=5000.0,
+    lyapunov="on",
+    stiffness_variation=0.0,
+    roughness_rms=0.0,
+    warmup_periods=50,
+    record_periods=400,
+)
 
 
 @pytest.mark.parametrize(
@@ -85,16 +98,26 @@ def test_lle_equals_linear_eigenvalue_when_always_in_contact(extra):
     r = run(dict(IN_CONTACT, **extra))
     assert r.stats["impact_class"][0] == "NI"
     if extra.get("contact") == "hertz":
-        beta = float(geometry.helical_geometry(
-            teeth_pinion=88, teeth_gear=88, normal_module=3.5e-3, pressure_angle_deg=15.0,
-            helix_angle_deg=18.0, face_width=0.05).beta_b)
+        beta = float(
+            geometry.helical_geometry(
+                teeth_pinion=88,
+                teeth_gear=88,
+                normal_module=3.5e-3,
+                pressure_angle_deg=15.0,
+                helix_angle_deg=18.0,
+                face_width=0.05,
+            ).beta_b
+        )
         kh = float(r.derived["hertz_stiffness_used"][0])
         pen = (5000.0 / np.cos(beta) / kh) ** (2.0 / 3.0)
         # Hertz: local stiffness 1.5 K sqrt(p) at the static penetration, damping C_max
         expected = _linear_exponent(r.derived, k=1.5 * kh * np.sqrt(pen), c_m=2500.0)
     else:
-        expected = _linear_exponent(r.derived, drive_k=extra.get("drive_stiffness", 0.0),
-                                    drive_c=extra.get("drive_damping", 0.0))
+        expected = _linear_exponent(
+            r.derived,
+            drive_k=extra.get("drive_stiffness", 0.0),
+            drive_c=extra.get("drive_damping", 0.0),
+        )
     assert float(r.stats["lle"][0]) == pytest.approx(expected, rel=0.01)
 
 
@@ -130,6 +153,10 @@ def test_subharmonic_window_under_load():
 def test_labels_rules():
     cls = regime.impact_class([0, 1, 0.5, 0.4], [0, 0, 0, 0.1], [1, 0, 0.5, 0.5])
     assert list(cls) == ["NC", "NI", "SSI", "DSI"]
-    lab = regime.regime_label([False, False, False, False, True], np.array([1, 3, 0, 0, 0]),
-                              [np.nan, np.nan, 0.5, np.nan, np.nan], ["NI"] * 5)
+    lab = regime.regime_label(
+        [False, False, False, False, True],
+        np.array([1, 3, 0, 0, 0]),
+        [np.nan, np.nan, 0.5, np.nan, np.nan],
+        ["NI"] * 5,
+    )
     assert list(lab) == ["periodic-NI", "subharmonic", "chaotic", "aperiodic", "diverged"]
