@@ -41,6 +41,7 @@ class ModelInputs:
     wm_w: np.ndarray  # [N, T] W-M angular wavenumbers per sample length [rad]
     wm_c: np.ndarray  # [N, T] combined cosine amplitudes [m]
     wm_s: np.ndarray  # [N, T] combined sine amplitudes [m]
+    wm_rot: np.ndarray  # [N, T, 4] phasor rotation per half step and per step (cos, sin)
     derived: dict[str, np.ndarray]  # reported derived quantities (dt, steps per period, ...)
 
 
@@ -116,8 +117,8 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
             f"geometry keys (teeth, normal_module, pressure_angle_deg, helix_angle_deg, "
             f"profile_shift): allowed 1 <= eps_alpha < {integrator.MAX_PAIRS}"
         )
-    psi = geo.alpha_wt
-    beta = geo.beta_b
+    psi = _auto(np.deg2rad(f["loa_angle_deg"]), geo.alpha_wt)
+    beta = _auto(np.deg2rad(f["force_helix_angle_deg"]), geo.beta_b)
     omega = 2.0 * np.pi * f["speed_rph"] / 3600.0
     z1 = f["teeth_pinion"]
     t_mesh = 2.0 * np.pi / (z1 * omega)
@@ -246,6 +247,14 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
         raise InputError(
             "warmup_periods + record_periods give more than 2**31 steps: lower them or dt"
         )
+    nyquist = f["hf_cutoff_orders"] * dt / t_mesh >= 0.45
+    if nyquist.any():
+        i = np.flatnonzero(nyquist)[0]
+        raise InputError(
+            f"hf_cutoff_orders = {f['hf_cutoff_orders'][i]:g} is above 0.45 x the sampling rate "
+            f"of dt = {dt[i]:.4g} s ({spp[i]} steps per mesh period): allowed hf_cutoff_orders "
+            f"< {0.45 * spp[i]:.4g}, or a smaller dt"
+        )
     mu = f["mu"]
     nodrive = (mu > 0.0) & (f["drive_stiffness"] <= 0.0)
     if nodrive.any():
@@ -281,6 +290,15 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
     p["cx2"] = p["cy2"] = f["bearing_damping_gear"]
     p["k_mean"], p["kappa"], p["phase_k"] = k_mean, kappa, phase_k
     p["e1"], p["phase_e"] = f["te_amplitude"], f["te_phase"]
+    p["cpk"], p["spk"] = np.cos(phase_k), np.sin(phase_k)
+    p["cpe"], p["spe"] = np.cos(f["te_phase"]), np.sin(f["te_phase"])
+    steady = f["ramp_time"] <= 0.0
+    p["phasor"] = steady & (np.abs(L / geo.p_bt - 1.0) < 1e-12) & (c["wm_evaluation"] == "phasor")
+    p["mrh_c"], p["mrh_s"] = np.cos(np.pi / spp), np.sin(np.pi / spp)
+    p["mrf_c"], p["mrf_s"] = np.cos(2.0 * np.pi / spp), np.sin(2.0 * np.pi / spp)
+    # W-M phasor rotation: the flank fraction advances by 1/spp per step (L = p_bt)
+    half = wm_w / (2.0 * spp[:, None])
+    wm_rot = np.stack([np.cos(half), np.sin(half), np.cos(2 * half), np.sin(2 * half)], axis=-1)
     p["c_m"] = f["mesh_damping"]
     p["damp_contact_only"] = c["mesh_damping_mode"] == "contact"
     p["b0"] = f["backlash"]
@@ -352,7 +370,7 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
         "omega_pinion": omega,
         "omega_gear": omega * z1 / f["teeth_gear"],
     }
-    return ModelInputs(precision, p, s, wm_w, wm_c, wm_s, derived)
+    return ModelInputs(precision, p, s, wm_w, wm_c, wm_s, wm_rot, derived)
 
 
 def initial_positions(

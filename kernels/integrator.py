@@ -87,6 +87,15 @@ def build(precision: str):
         phase_k: real
         e1: real
         phase_e: real
+        cpk: real  # cos / sin of the stiffness and TE phases
+        spk: real
+        cpe: real
+        spe: real
+        phasor: int  # 1: steady speed, L = p_bt: harmonics by phasor rotation
+        mrh_c: real  # mesh phasor rotation by half a step and by a full step
+        mrh_s: real
+        mrf_c: real
+        mrf_s: real
         c_m: real
         damp_contact_only: int
         b0: real
@@ -163,6 +172,8 @@ def build(precision: str):
         fr1: real  # mean lambda_j S_1j
         fr2: real  # mean lambda_j S_2j
         at_wrap: int  # 1 where the flank position wraps (b_m may jump)
+        mzc: real  # mesh phasor cos(phi_m) at this time
+        mzs: real  # mesh phasor sin(phi_m)
 
     @wp.func
     def frac(x: f64) -> f64:
@@ -193,6 +204,53 @@ def build(precision: str):
         return p.b0 - z, -zd * p.flank_rate * real(dphi)
 
     @wp.func
+    def backlash_rotated(
+        mode: int,
+        p: Params,
+        i: int,
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+        wm_z: wp.array3d(dtype=real),
+        wm_rot: wp.array3d(dtype=real),
+        dphi: f64,
+    ):
+        """As :func:`backlash`, from the step-start phasors e^{i w_n f} rotated by half a step
+        (``mode`` 1) or a full step (``mode`` 2, stored back as the next step-start phasors)."""
+        z = real(0.0)
+        zd = real(0.0)
+        r = 2 * (mode - 1)
+        for n in range(p.n_terms):
+            zc = wm_z[i, n, 0]
+            zs = wm_z[i, n, 1]
+            rc = wm_rot[i, n, r]
+            rs = wm_rot[i, n, r + 1]
+            cw = zc * rc - zs * rs
+            sw = zc * rs + zs * rc
+            if mode == 2:
+                wm_z[i, n, 0] = cw
+                wm_z[i, n, 1] = sw
+            c = wm_c[i, n]
+            s = wm_s[i, n]
+            z += c * cw - s * sw
+            zd -= wm_w[i, n] * (c * sw + s * cw)
+        return p.b0 - z, -zd * p.flank_rate * real(dphi)
+
+    @wp.func
+    def anchor_phasors(
+        t: f64, p: Params, i: int, wm_w: wp.array2d(dtype=real), wm_z: wp.array3d(dtype=real)
+    ):
+        """Re-anchor the W-M phasors exactly at a step start (steady speed): e^{i w_n f(t)}."""
+        u = p.flank_turns * p.omega * t
+        ff = real(frac(u))
+        if wp.abs(u - wp.round(u)) < f64(1e-9):
+            ff = real(0.0)
+        for n in range(p.n_terms):
+            a = wm_w[i, n] * ff
+            wm_z[i, n, 0] = wp.cos(a)
+            wm_z[i, n, 1] = wp.sin(a)
+
+    @wp.func
     def excitation(
         t: f64,
         p: Params,
@@ -200,10 +258,19 @@ def build(precision: str):
         wm_w: wp.array2d(dtype=real),
         wm_c: wp.array2d(dtype=real),
         wm_s: wp.array2d(dtype=real),
+        wm_z: wp.array3d(dtype=real),
+        wm_rot: wp.array3d(dtype=real),
         side: int,
+        mode: int,
+        mzc: real,
+        mzs: real,
     ) -> Exc:
         """Excitation at time ``t``; at a flank-sample wrap (x = s mod L jumps back to 0) the
-        left limit is taken for ``side`` < 0 (end of a step), the right limit otherwise."""
+        left limit is taken for ``side`` < 0 (end of a step), the right limit otherwise.
+
+        ``mode`` 0 evaluates the harmonics directly; 1 and 2 (steady speed only) rotate the
+        step-start phasors (mesh phasor ``mzc, mzs`` and the W-M phasors ``wm_z``) by half and
+        by a full step, and mode 2 stores the rotated W-M phasors as the next step's."""
         x = Exc()
         # nominal rotation with the smoothstep start-up ramp
         phi = p.omega * t
@@ -220,11 +287,25 @@ def build(precision: str):
         x.dphi1 = dphi
         x.ddphi1 = real(ddphi)
         fm = frac(p.mesh_turns * phi)
-        phm = real(f64(6.283185307179586) * fm)
-        x.km = p.k_mean * (real(1.0) + p.kappa * wp.cos(phm + p.phase_k))
+        cm = real(0.0)
+        sm = real(0.0)
+        if mode == 0:
+            phm = real(f64(6.283185307179586) * fm)
+            cm = wp.cos(phm)
+            sm = wp.sin(phm)
+        elif mode == 1:
+            cm = mzc * p.mrh_c - mzs * p.mrh_s
+            sm = mzc * p.mrh_s + mzs * p.mrh_c
+        else:
+            cm = mzc * p.mrf_c - mzs * p.mrf_s
+            sm = mzc * p.mrf_s + mzs * p.mrf_c
+        x.mzc = cm
+        x.mzs = sm
+        # cos(phi_m + phase) and sin(phi_m + phase) from the mesh phasor
+        x.km = p.k_mean * (real(1.0) + p.kappa * (cm * p.cpk - sm * p.spk))
         z1dphi = real(f64(6.283185307179586) * p.mesh_turns * dphi)
-        x.e = p.e1 * wp.sin(phm + p.phase_e)
-        x.edot = p.e1 * wp.cos(phm + p.phase_e) * z1dphi
+        x.e = p.e1 * (sm * p.cpe + cm * p.spe)
+        x.edot = p.e1 * (cm * p.cpe - sm * p.spe) * z1dphi
         # W-M roughness at the flank fraction f = (R1 Phi1 / L) mod 1
         u = p.flank_turns * phi
         ff = real(frac(u))
@@ -234,7 +315,12 @@ def build(precision: str):
             ff = real(0.0)
             if side < 0:
                 ff = real(1.0)
-        bm, bmdot = backlash(ff, p.n_terms, p, i, wm_w, wm_c, wm_s, dphi)
+        bm = real(0.0)
+        bmdot = real(0.0)
+        if mode == 0:
+            bm, bmdot = backlash(ff, p.n_terms, p, i, wm_w, wm_c, wm_s, dphi)
+        else:
+            bm, bmdot = backlash_rotated(mode, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, dphi)
         x.bm = bm
         x.bmdot = bmdot
         # friction: tooth pairs on the path of contact, spaced one base pitch apart
@@ -440,6 +526,8 @@ def build(precision: str):
         wm_w: wp.array2d(dtype=real),
         wm_c: wp.array2d(dtype=real),
         wm_s: wp.array2d(dtype=real),
+        wm_z: wp.array3d(dtype=real),
+        wm_rot: wp.array3d(dtype=real),
         history: wp.array3d(dtype=real),
         strobe: wp.array3d(dtype=f64),
         n_periods: int,
@@ -458,12 +546,27 @@ def build(precision: str):
         dv = st.dv
         k = st.step
         n_strobe = strobe.shape[1]
-        ex0 = excitation(f64(k) * h, p, i, wm_w, wm_c, wm_s, 1)
+        ex0 = excitation(f64(k) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0))
+        mzc = ex0.mzc
+        mzs = ex0.mzs
+        if p.phasor != 0:
+            anchor_phasors(f64(k) * h, p, i, wm_w, wm_z)
         for _it in range(n_do):
             t = f64(k) * h
-            exh = excitation(t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s, 0)
-            ex1 = excitation(f64(k + 1) * h, p, i, wm_w, wm_c, wm_s, -1)
+            if p.phasor != 0 and k % p.spp == 0:
+                # once per mesh period: exact excitation and phasors (bounds the rotation drift,
+                # and makes every segment start the same as a step inside a segment)
+                ex0 = excitation(t, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0))
+                mzc = ex0.mzc
+                mzs = ex0.mzs
+                anchor_phasors(t, p, i, wm_w, wm_z)
+            exh = excitation(t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 0, p.phasor, mzc, mzs)
+            ex1 = excitation(f64(k + 1) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, -1, 2 * p.phasor, mzc, mzs)
+            mzc = ex1.mzc
+            mzs = ex1.mzs
             a1, force, torque2, d, dd, flags = accel(q, v, ex0, p)
+            if k == 0:
+                st.flags = flags  # the initial contact state is not an entry into contact
             # Poincare section: (delta, delta_dot) once per mesh period, last n_strobe kept
             if k >= p.warmup and (k - p.warmup) % p.spp == 0:
                 slot = st.strobes % n_strobe
@@ -551,8 +654,8 @@ def build(precision: str):
                 exs = ex0
                 for j in range(p.substeps):
                     ts = t + f64(j) * hs
-                    exm = excitation(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0)
-                    exe = excitation(ts + hs, p, i, wm_w, wm_c, wm_s, -1)
+                    exm = excitation(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 0, 0, mzc, mzs)
+                    exe = excitation(ts + hs, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, -1, 0, mzc, mzs)
                     a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
                     qn, vn, dqn, dvn, c_s = rk4_step(
                         qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p
@@ -594,7 +697,7 @@ def build(precision: str):
             ex0.bm = wp.where(wrap, bm_r, ex1.bm)
             ex0.bmdot = wp.where(wrap, bmd_r, ex1.bmdot)
             lim = p.div_limit
-            dn = p.R1 * q[2] - p.R2 * q[5]
+            dn, ddn = dte(q, v, ex0, p)
             size = wp.max(
                 wp.max(wp.abs(q[0]), wp.abs(q[1])), wp.max(wp.abs(q[3]), wp.abs(q[4]))
             )

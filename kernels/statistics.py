@@ -35,7 +35,7 @@ STATISTICS: dict[str, str] = {
     "bearing_gear_rms": "[m] RMS radial bearing displacement of the gear",
     "force_hf_rms": "[N] RMS of F_m above hf_cutoff_orders x mesh frequency (4th-order "
     "Butterworth high-pass)",
-    "force_hf_ratio": "[-] force_hf_rms / force_std",
+    "force_hf_ratio": "[-] force_hf_rms / force_std (0 where force_std = 0)",
     "diverged": "[bool] state became non-finite or exceeded divergence_limit; stats are NaN",
     "poincare_period": "[periods] period of the mesh-period Poincare section (0: none found)",
     "poincare_distinct": "[-] distinct points among the last poincare_points strobe points",
@@ -52,7 +52,7 @@ def _std(s: np.ndarray, sq: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 
 def finalize(
-    state: np.ndarray, *, record_periods: np.ndarray, omega_pinion: np.ndarray,
+    state: np.ndarray, *, steps_per_period: np.ndarray, omega_pinion: np.ndarray,
     omega_gear: np.ndarray
 ) -> dict[str, np.ndarray]:
     """Statistics (see :data:`STATISTICS`) from a structured ``State`` array after the run."""
@@ -76,8 +76,8 @@ def finalize(
             "frac_back": s["n_back"] / n,
             "frac_gap": s["n_gap"] / n,
             "frac_interference": s["n_interf"] / n,
-            "impacts_drive": s["imp_drive"] / record_periods,
-            "impacts_back": s["imp_back"] / record_periods,
+            "impacts_drive": s["imp_drive"] / (n / steps_per_period),
+            "impacts_back": s["imp_back"] / (n / steps_per_period),
             "omega_pinion_std": w1,
             "omega_pinion_p2p": s["w1_max"] - s["w1_min"],
             "omega_pinion_rel": w1 / omega_pinion,
@@ -92,7 +92,7 @@ def finalize(
             "bearing_pinion_rms": np.sqrt(s["x1_sq"] / n),
             "bearing_gear_rms": np.sqrt(s["x2_sq"] / n),
             "force_hf_rms": hf,
-            "force_hf_ratio": hf / f_std,
+            "force_hf_ratio": np.where(f_std > 0, hf / np.where(f_std > 0, f_std, 1.0), 0.0),
         }
     diverged = s["diverged"] != 0
     for v in out.values():

@@ -129,6 +129,9 @@ def run_ensemble(
                 "w": wp.array(inputs.wm_w[part], dtype=real, device=device),
                 "c": wp.array(inputs.wm_c[part], dtype=real, device=device),
                 "s": wp.array(inputs.wm_s[part], dtype=real, device=device),
+                "z": wp.zeros((part.stop - part.start,) + inputs.wm_w.shape[1:] + (2,),
+                              dtype=real, device=device),
+                "rot": wp.array(inputs.wm_rot[part], dtype=real, device=device),
                 "hist": wp.zeros(
                     (max(int((local >= 0).sum()), 1), width, len(integrator.HISTORY_CHANNELS)),
                     dtype=real,
@@ -149,7 +152,8 @@ def run_ensemble(
             kernel,
             dim=a["params"].shape[0],
             inputs=[
-                a["params"], a["state"], a["w"], a["c"], a["s"], a["hist"], a["strobe"],
+                a["params"], a["state"], a["w"], a["c"], a["s"], a["z"], a["rot"], a["hist"],
+                a["strobe"],
                 n_periods,
             ],
             device=device,
@@ -174,7 +178,7 @@ def run_ensemble(
     state = np.concatenate([a["state"].numpy() for a in arrays])
     stats = statistics.finalize(
         state,
-        record_periods=cols["record_periods"].astype(float),
+        steps_per_period=p["spp"].astype(float),
         omega_pinion=inputs.derived["omega_pinion"],
         omega_gear=inputs.derived["omega_gear"],
     )

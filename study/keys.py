@@ -138,6 +138,9 @@ KEYS: dict[str, Key] = {
            lo=0, hi=10_000_000),
         _k("record_periods", 50, "-", "mesh periods recorded", kind="int", lo=1,
            hi=10_000_000),
+        _k("wm_evaluation", "phasor", "-", "harmonics by phasor rotation (steady speed, L = "
+           "p_bt; exact re-anchoring every mesh period) or direct cosines",
+           kind="choice", choices=("phasor", "direct")),
         _k("impact_substeps", 8, "-", "RK4 substeps for a step in which a flank opens or "
            "closes (1: plain RK4)", kind="int", lo=1, hi=64),
         _k("lyapunov", "off", "-", "largest Lyapunov exponent (tangent equations, Benettin)",
@@ -152,6 +155,10 @@ KEYS: dict[str, Key] = {
            lo=0, lo_open=True, hi=30),
         _k("divergence_limit", 1e-3, "m", "|delta| or bearing displacement that counts as "
            "divergence", lo=0, lo_open=True, hi=1),
+        _k("loa_angle_deg", "auto", "deg", "line-of-action angle psi in delta and the force "
+           "projections (auto: operating transverse pressure angle)", lo=0, hi=60, auto=True),
+        _k("force_helix_angle_deg", "auto", "deg", "helix angle beta of the force projections "
+           "(auto: base helix angle)", lo=0, hi=60, auto=True),
     )
 }
 
