@@ -333,19 +333,22 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
         s[name] = np.inf
     for name in ("d_max", "f_max", "w1_max", "w2_max"):
         s[name] = -np.inf
-    s["q"] = initial_positions(
-        load_mesh=load_mesh,
-        b_mean=b_mean,
-        k_mean=k_mean,
-        hertz=hertz,
-        hertz_K=hertz_K,
-        hertz_exp=e_h,
-        psi=psi,
-        beta=beta,
-        R2=geo.rb2,
-        bearing_k=(f["bearing_stiffness_pinion"], f["bearing_stiffness_gear"]),
-        e0=f["te_amplitude"] * np.sin(f["te_phase"]),
-    ) * (f["ramp_time"] <= 0.0)[:, None]
+    s["q"] = (
+        initial_positions(
+            load_mesh=load_mesh,
+            b_mean=b_mean,
+            k_mean=k_mean,
+            hertz=hertz,
+            hertz_K=hertz_K,
+            hertz_exp=e_h,
+            psi=psi,
+            beta=beta,
+            R2=geo.rb2,
+            bearing_k=(f["bearing_stiffness_pinion"], f["bearing_stiffness_gear"]),
+            e0=f["te_amplitude"] * np.sin(f["te_phase"]),
+        )
+        * (f["ramp_time"] <= 0.0)[:, None]
+    )
     # tangent vector: a fixed unit direction without rigid-body rotation (theta_1 = theta_2 = 0)
     s["dq"] = np.array([1.0, 1.0, 0.0, -1.0, -1.0, 0.0]) / 2.0
 

@@ -10,7 +10,6 @@ bound); the state, the forces and the W-M sums use ``real`` (float32 or float64)
 accumulators and the high-pass filter are float64.
 """
 
-
 import functools
 
 import warp as wp
@@ -39,10 +38,40 @@ CONTACT_HERTZ = 1
 MAX_PAIRS = 4
 
 _ACCUMULATORS = (
-    "n_rec", "d_sum", "d_sq", "d_min", "d_max", "f_sum", "f_sq", "f_min", "f_max", "n_drive",
-    "n_back", "n_gap", "n_interf", "imp_drive", "imp_back", "w1_sum", "w1_sq", "w1_min", "w1_max",
-    "w2_sum", "w2_sq", "w2_min", "w2_max", "a1_sq", "a1_pk", "a2_sq", "a2_pk", "t2_sum", "t2_sq",
-    "x1_sq", "x2_sq", "hf_sq", "lle_sum", "lle_periods",
+    "n_rec",
+    "d_sum",
+    "d_sq",
+    "d_min",
+    "d_max",
+    "f_sum",
+    "f_sq",
+    "f_min",
+    "f_max",
+    "n_drive",
+    "n_back",
+    "n_gap",
+    "n_interf",
+    "imp_drive",
+    "imp_back",
+    "w1_sum",
+    "w1_sq",
+    "w1_min",
+    "w1_max",
+    "w2_sum",
+    "w2_sq",
+    "w2_min",
+    "w2_max",
+    "a1_sq",
+    "a1_pk",
+    "a2_sq",
+    "a2_pk",
+    "t2_sum",
+    "t2_sq",
+    "x1_sq",
+    "x2_sq",
+    "hf_sq",
+    "lle_sum",
+    "lle_periods",
 )
 
 
@@ -354,28 +383,17 @@ def build(precision: str):
         if pen <= real(0.0):
             return real(0.0)
         u = wp.min(pen * p.inv_dmax, real(1.0))
-        f = p.hertz_K * wp.pow(pen, p.hertz_exp) + p.hertz_cmax * u * u * (
-            real(3.0) - real(2.0) * u
-        ) * rate
+        f = (
+            p.hertz_K * wp.pow(pen, p.hertz_exp)
+            + p.hertz_cmax * u * u * (real(3.0) - real(2.0) * u) * rate
+        )
         return wp.max(f, real(0.0))
 
     @wp.func
     def dte(q: vec6, v: vec6, x: Exc, p: Params):
         """Dynamic transmission error delta [m] and its rate [m/s] (linear in q, v)."""
-        d = (
-            p.R1 * q[2]
-            - p.R2 * q[5]
-            + (q[0] - q[3]) * p.spsi
-            + (q[1] - q[4]) * p.cpsi
-            - x.e
-        )
-        dd = (
-            p.R1 * v[2]
-            - p.R2 * v[5]
-            + (v[0] - v[3]) * p.spsi
-            + (v[1] - v[4]) * p.cpsi
-            - x.edot
-        )
+        d = p.R1 * q[2] - p.R2 * q[5] + (q[0] - q[3]) * p.spsi + (q[1] - q[4]) * p.cpsi - x.e
+        dd = p.R1 * v[2] - p.R2 * v[5] + (v[0] - v[3]) * p.spsi + (v[1] - v[4]) * p.cpsi - x.edot
         return d, dd
 
     @wp.func
@@ -405,12 +423,7 @@ def build(precision: str):
         a = vec6(
             (-force * gx - p.cx1 * v[0] - p.kx1 * q[0]) * p.inv_m1,
             (-force * gy - p.cy1 * v[1] - p.ky1 * q[1]) * p.inv_m1,
-            (
-                p.T1
-                - p.R1 * force * (p.cb - p.mu * (p.sb + x.fr1))
-                - p.k_in * q[2]
-                - p.c_in * v[2]
-            )
+            (p.T1 - p.R1 * force * (p.cb - p.mu * (p.sb + x.fr1)) - p.k_in * q[2] - p.c_in * v[2])
             * p.inv_I1
             - x.ddphi1,
             (force * gx - p.cx2 * v[3] - p.kx2 * q[3]) * p.inv_m2,
@@ -546,7 +559,9 @@ def build(precision: str):
         dv = st.dv
         k = st.step
         n_strobe = strobe.shape[1]
-        ex0 = excitation(f64(k) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0))
+        ex0 = excitation(
+            f64(k) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0)
+        )
         mzc = ex0.mzc
         mzs = ex0.mzs
         if p.phasor != 0:
@@ -556,12 +571,18 @@ def build(precision: str):
             if p.phasor != 0 and k % p.spp == 0:
                 # once per mesh period: exact excitation and phasors (bounds the rotation drift,
                 # and makes every segment start the same as a step inside a segment)
-                ex0 = excitation(t, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0))
+                ex0 = excitation(
+                    t, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0)
+                )
                 mzc = ex0.mzc
                 mzs = ex0.mzs
                 anchor_phasors(t, p, i, wm_w, wm_z)
-            exh = excitation(t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 0, p.phasor, mzc, mzs)
-            ex1 = excitation(f64(k + 1) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, -1, 2 * p.phasor, mzc, mzs)
+            exh = excitation(
+                t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 0, p.phasor, mzc, mzs
+            )
+            ex1 = excitation(
+                f64(k + 1) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, -1, 2 * p.phasor, mzc, mzs
+            )
             mzc = ex1.mzc
             mzs = ex1.mzs
             a1, force, torque2, d, dd, flags = accel(q, v, ex0, p)
@@ -654,7 +675,9 @@ def build(precision: str):
                 exs = ex0
                 for j in range(p.substeps):
                     ts = t + f64(j) * hs
-                    exm = excitation(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 0, 0, mzc, mzs)
+                    exm = excitation(
+                        ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 0, 0, mzc, mzs
+                    )
                     exe = excitation(ts + hs, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, -1, 0, mzc, mzs)
                     a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
                     qn, vn, dqn, dvn, c_s = rk4_step(
@@ -673,7 +696,11 @@ def build(precision: str):
                     cq = p.rig_a * dq[2] + p.rig_b * dq[5]
                     cv = p.rig_a * dv[2] + p.rig_b * dv[5]
                     rig = vec6(
-                        real(0.0), real(0.0), real(1.0) / p.R1, real(0.0), real(0.0),
+                        real(0.0),
+                        real(0.0),
+                        real(1.0) / p.R1,
+                        real(0.0),
+                        real(0.0),
                         real(1.0) / p.R2,
                     )
                     dq = dq - cq * rig
@@ -698,9 +725,7 @@ def build(precision: str):
             ex0.bmdot = wp.where(wrap, bmd_r, ex1.bmdot)
             lim = p.div_limit
             dn, ddn = dte(q, v, ex0, p)
-            size = wp.max(
-                wp.max(wp.abs(q[0]), wp.abs(q[1])), wp.max(wp.abs(q[3]), wp.abs(q[4]))
-            )
+            size = wp.max(wp.max(wp.abs(q[0]), wp.abs(q[1])), wp.max(wp.abs(q[3]), wp.abs(q[4])))
             fin = wp.isfinite(q) and wp.isfinite(v)
             if not fin or wp.abs(dn) > lim or size > lim:
                 st.diverged = 1

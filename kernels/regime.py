@@ -22,8 +22,14 @@ import numpy as np
 CHAOS_TOL = 0.01
 IMPACT_CLASSES = ("NC", "NI", "SSI", "DSI")
 REGIMES = (
-    "periodic-NC", "periodic-NI", "periodic-SSI", "periodic-DSI", "subharmonic", "chaotic",
-    "aperiodic", "diverged",
+    "periodic-NC",
+    "periodic-NI",
+    "periodic-SSI",
+    "periodic-DSI",
+    "subharmonic",
+    "chaotic",
+    "aperiodic",
+    "diverged",
 )
 
 
@@ -79,8 +85,9 @@ def distinct_points(
 
 def impact_class(frac_drive, frac_back, frac_gap) -> np.ndarray:
     """Kahraman & Singh impact class per instance (NC / NI / SSI / DSI)."""
-    frac_drive, frac_back, frac_gap = (np.asarray(a, float) for a in (frac_drive, frac_back,
-                                                                       frac_gap))
+    frac_drive, frac_back, frac_gap = (
+        np.asarray(a, float) for a in (frac_drive, frac_back, frac_gap)
+    )
     return np.select(
         [frac_back > 0, frac_gap >= 1.0, frac_gap > 0, frac_drive > 0],
         ["DSI", "NC", "SSI", "NI"],
@@ -101,8 +108,13 @@ def regime_label(diverged, period, lle_per_period, cls) -> np.ndarray:
 
 
 def indicators(
-    stats: dict[str, np.ndarray], strobe: np.ndarray, state: np.ndarray, *,
-    mesh_frequency: np.ndarray, tol: np.ndarray, lyapunov: np.ndarray,
+    stats: dict[str, np.ndarray],
+    strobe: np.ndarray,
+    state: np.ndarray,
+    *,
+    mesh_frequency: np.ndarray,
+    tol: np.ndarray,
+    lyapunov: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """All regime columns for one ensemble (strobe ring buffer and final ``State`` array)."""
     points = ordered_strobes(strobe, state["strobes"])

@@ -168,8 +168,9 @@ def run_sdof(
     ``x_min``, ``x_max`` and ``frac_contact``.
     """
     par = np.stack(
-        np.broadcast_arrays(zeta, mean_force, alternating_force, stiffness_variation,
-                            frequency_ratio),
+        np.broadcast_arrays(
+            zeta, mean_force, alternating_force, stiffness_variation, frequency_ratio
+        ),
         axis=-1,
     ).astype(np.float64)
     n = par.shape[0]
@@ -180,8 +181,15 @@ def run_sdof(
     wp.launch(
         kernel,
         dim=n,
-        inputs=[wp.array(par, dtype=wp.float64, device=device), steps_per_period,
-                warmup_periods, record_periods, strobe, lyap, extent],
+        inputs=[
+            wp.array(par, dtype=wp.float64, device=device),
+            steps_per_period,
+            warmup_periods,
+            record_periods,
+            strobe,
+            lyap,
+            extent,
+        ],
         device=device,
     )
     period = 2.0 * np.pi / par[:, 4]

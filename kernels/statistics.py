@@ -52,8 +52,11 @@ def _std(s: np.ndarray, sq: np.ndarray, n: np.ndarray) -> np.ndarray:
 
 
 def finalize(
-    state: np.ndarray, *, steps_per_period: np.ndarray, omega_pinion: np.ndarray,
-    omega_gear: np.ndarray
+    state: np.ndarray,
+    *,
+    steps_per_period: np.ndarray,
+    omega_pinion: np.ndarray,
+    omega_gear: np.ndarray,
 ) -> dict[str, np.ndarray]:
     """Statistics (see :data:`STATISTICS`) from a structured ``State`` array after the run."""
     s = state

@@ -41,9 +41,11 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"statistics": stats, "derived": derived}, indent=2))
         return 0
-    print(f"gear pair instance {args.instance}: {result.instance_steps} RK4 steps, "
-          f"dt = {derived['dt']:.6g} s ({int(derived['steps_per_period'])} per mesh period), "
-          f"{result.wall_time:.3f} s wall")
+    print(
+        f"gear pair instance {args.instance}: {result.instance_steps} RK4 steps, "
+        f"dt = {derived['dt']:.6g} s ({int(derived['steps_per_period'])} per mesh period), "
+        f"{result.wall_time:.3f} s wall"
+    )
     for name, value in stats.items():
         print(f"  {name:20s} {value!s:>24}   {STATISTICS[name]}")
     return 0
@@ -106,37 +108,66 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="run one instance and print its statistics")
-    sim.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                     help="model setting (repeatable); `gearsweep keys` lists them")
+    sim.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="model setting (repeatable); `gearsweep keys` lists them",
+    )
     sim.add_argument("--json", action="store_true", help="print JSON")
     sim.add_argument("--series", metavar="FILE.parquet", help="write the time history")
-    sim.add_argument("--instance", type=int, default=0,
-                     help="instance id (keys the random W-M phases); default 0")
+    sim.add_argument(
+        "--instance",
+        type=int,
+        default=0,
+        help="instance id (keys the random W-M phases); default 0",
+    )
     sim.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0")
     sim.set_defaults(func=_simulate)
     k = sub.add_parser("keys", help="list the model keys, defaults and ranges")
     k.set_defaults(func=_keys)
-    r = sub.add_parser("run", help="run (or resume) a study file into a Parquet dataset",
-                       description="Run a TOML study file into data/<name>/ (docs/study.md); "
-                       "running it again resumes.")
-    r.add_argument("study", metavar="STUDY.toml",
-                   help="study file, e.g. study/studies/default.toml")
+    r = sub.add_parser(
+        "run",
+        help="run (or resume) a study file into a Parquet dataset",
+        description="Run a TOML study file into data/<name>/ (docs/study.md); "
+        "running it again resumes.",
+    )
+    r.add_argument(
+        "study", metavar="STUDY.toml", help="study file, e.g. study/studies/default.toml"
+    )
     r.add_argument("--output", metavar="DIR", help="dataset directory (default data/<name>)")
     r.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0 (default cpu)")
-    r.add_argument("--overwrite", action="store_true",
-                   help="replace an existing dataset (another study, or a fresh start)")
-    r.add_argument("--shard", metavar="I/N",
-                   help="run only the I-th of N disjoint shares of the parts (default: from "
-                   "SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT, else all)")
-    r.add_argument("--dask", metavar="tcp://HOST:PORT",
-                   help="run the parts on this Dask distributed scheduler's workers")
-    r.add_argument("--threads", type=int, metavar="N",
-                   help="CPU threads of a local run (default: every core this process may use)")
+    r.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing dataset (another study, or a fresh start)",
+    )
+    r.add_argument(
+        "--shard",
+        metavar="I/N",
+        help="run only the I-th of N disjoint shares of the parts (default: from "
+        "SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT, else all)",
+    )
+    r.add_argument(
+        "--dask",
+        metavar="tcp://HOST:PORT",
+        help="run the parts on this Dask distributed scheduler's workers",
+    )
+    r.add_argument(
+        "--threads",
+        type=int,
+        metavar="N",
+        help="CPU threads of a local run (default: every core this process may use)",
+    )
     r.set_defaults(func=_run)
     st = sub.add_parser("status", help="report how far a dataset is")
     st.add_argument("dataset", metavar="DATASET", help="dataset directory, e.g. data/default")
-    st.add_argument("--verify", action="store_true",
-                    help="read every part back and check its checksum (default: footers only)")
+    st.add_argument(
+        "--verify",
+        action="store_true",
+        help="read every part back and check its checksum (default: footers only)",
+    )
     st.add_argument("--json", action="store_true", help="print JSON")
     st.set_defaults(func=_status)
     return parser

@@ -129,8 +129,11 @@ def run_ensemble(
                 "w": wp.array(inputs.wm_w[part], dtype=real, device=device),
                 "c": wp.array(inputs.wm_c[part], dtype=real, device=device),
                 "s": wp.array(inputs.wm_s[part], dtype=real, device=device),
-                "z": wp.zeros((part.stop - part.start,) + inputs.wm_w.shape[1:] + (2,),
-                              dtype=real, device=device),
+                "z": wp.zeros(
+                    (part.stop - part.start,) + inputs.wm_w.shape[1:] + (2,),
+                    dtype=real,
+                    device=device,
+                ),
                 "rot": wp.array(inputs.wm_rot[part], dtype=real, device=device),
                 "hist": wp.zeros(
                     (max(int((local >= 0).sum()), 1), width, len(integrator.HISTORY_CHANNELS)),
@@ -152,7 +155,14 @@ def run_ensemble(
             kernel,
             dim=a["params"].shape[0],
             inputs=[
-                a["params"], a["state"], a["w"], a["c"], a["s"], a["z"], a["rot"], a["hist"],
+                a["params"],
+                a["state"],
+                a["w"],
+                a["c"],
+                a["s"],
+                a["z"],
+                a["rot"],
+                a["hist"],
                 a["strobe"],
                 n_periods,
             ],
@@ -185,8 +195,12 @@ def run_ensemble(
     strobe = np.concatenate([a["strobe"].numpy() for a in arrays])
     stats.update(
         regime.indicators(
-            stats, strobe, state, mesh_frequency=inputs.derived["mesh_frequency"],
-            tol=cols["poincare_tol"], lyapunov=cols["lyapunov"] == "on",
+            stats,
+            strobe,
+            state,
+            mesh_frequency=inputs.derived["mesh_frequency"],
+            tol=cols["poincare_tol"],
+            lyapunov=cols["lyapunov"] == "on",
         )
     )
     histories: dict[int, dict[str, np.ndarray]] = {}
