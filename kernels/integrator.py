@@ -201,6 +201,7 @@ def build(precision: str):
         fr1: real  # mean lambda_j S_1j
         fr2: real  # mean lambda_j S_2j
         at_wrap: int  # 1 where the flank position wraps (b_m may jump)
+        at_mesh: int  # 1 at a mesh-period boundary (a tooth pair enters: friction may jump)
         mzc: real  # mesh phasor cos(phi_m) at this time
         mzs: real  # mesh phasor sin(phi_m)
 
@@ -315,7 +316,15 @@ def build(precision: str):
                 phi = p.omega * (t - f64(0.5) * p.ramp_time)
         x.dphi1 = dphi
         x.ddphi1 = real(ddphi)
-        fm = frac(p.mesh_turns * phi)
+        um = p.mesh_turns * phi
+        fm = frac(um)
+        x.at_mesh = 0
+        if wp.abs(um - wp.round(um)) < f64(1e-9):
+            # a tooth pair enters at a mesh-period boundary: left / right limit as for b_m
+            x.at_mesh = 1
+            fm = f64(0.0)
+            if side < 0:
+                fm = f64(1.0)
         cm = real(0.0)
         sm = real(0.0)
         if mode == 0:
@@ -569,11 +578,8 @@ def build(precision: str):
         for _it in range(n_do):
             t = f64(k) * h
             if p.phasor != 0 and k % p.spp == 0:
-                # once per mesh period: exact excitation and phasors (bounds the rotation drift,
-                # and makes every segment start the same as a step inside a segment)
-                ex0 = excitation(
-                    t, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0)
-                )
+                # once per mesh period, where ex0 is exact: re-anchor the phasors (bounds their
+                # rotation drift; a segment start is then the same as a step inside a segment)
                 mzc = ex0.mzc
                 mzs = ex0.mzs
                 anchor_phasors(t, p, i, wm_w, wm_z)
@@ -714,15 +720,13 @@ def build(precision: str):
                     st.lle_periods += f64(1.0)
                 dq = dq / norm
                 dv = dv / norm
-            # at a flank wrap the next step starts from the right limit of b_m (the W-M sum is
-            # re-evaluated only there: zero terms elsewhere)
-            wrap = ex1.at_wrap != 0
-            bm_r, bmd_r = backlash(
-                real(0.0), wp.where(wrap, p.n_terms, 0), p, i, wm_w, wm_c, wm_s, ex1.dphi1
-            )
             ex0 = ex1
-            ex0.bm = wp.where(wrap, bm_r, ex1.bm)
-            ex0.bmdot = wp.where(wrap, bmd_r, ex1.bmdot)
+            if ex1.at_wrap != 0 or ex1.at_mesh != 0:
+                # b_m or the set of pairs in contact jumps here: the next step starts from the
+                # right limit, evaluated exactly (the phasor path re-anchors on it)
+                ex0 = excitation(
+                    f64(k) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0)
+                )
             lim = p.div_limit
             dn, ddn = dte(q, v, ex0, p)
             size = wp.max(wp.max(wp.abs(q[0]), wp.abs(q[1])), wp.max(wp.abs(q[3]), wp.abs(q[4])))
