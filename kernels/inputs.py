@@ -143,8 +143,8 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
         geometry.hertz_constant(
             r1=geo.r1,
             r2=geo.r2,
-            alpha_wt=psi,
-            beta_b=beta,
+            alpha_wt=geo.alpha_wt,
+            beta_b=geo.beta_b,
             youngs_pinion=f["youngs_modulus_pinion"],
             youngs_gear=f["youngs_modulus_gear"],
             poisson_pinion=f["poisson_ratio_pinion"],
