@@ -1,0 +1,480 @@
+"""The on-disk dataset of a study: layout, part files, checksums, locks and status.
+
+Layout of ``data/<name>/`` (``docs/schema.md`` documents the columns)::
+
+    _study.json                   resolved study, its hash and the partition into parts
+    instances/part-00000.parquet  one row per instance (the instance table)
+    _histories/part-00000.pq      time histories of the kept instances (Parquet, .pq)
+    .tmp/<run>/                   files being written; renamed into place when complete
+    .locks/<run>.lock             flock'ed by the run writing that shard
+
+Every file that is not an instance part starts with ``_`` or ``.`` (pyarrow's dataset discovery
+skips those) and no file but the instance parts ends in ``.parquet`` (duckdb's
+``read_parquet('data/<name>/**/*.parquet')`` takes exactly the instance table).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import socket
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from kernels.inputs import InputError
+from kernels.integrator import HISTORY_CHANNELS
+from kernels.statistics import STATISTICS
+
+FORMAT = "gearsweep-dataset/1"
+STUDY_FILE = "_study.json"
+INSTANCES = "instances"
+HISTORIES = "_histories"
+TMP = ".tmp"
+LOCKS = ".locks"
+COMPRESSION = "zstd"
+
+#: Units and meaning of the identifier columns.
+ID_COLUMNS = {
+    "instance": ("-", "instance id, 0..N-1, cell-major: instance = cell * replicates + replicate"),
+    "cell": ("-", "grid cell (combination of grid-axis values, C order, last axis fastest)"),
+    "replicate": ("-", "replicate within the grid cell, 0..replicates-1"),
+}
+#: Units and meaning of the derived per-instance quantities reported by the engine.
+DERIVED = {
+    "dt": ("s", "time step used (a whole number of steps per mesh period)"),
+    "steps_per_period": ("-", "RK4 steps per mesh period"),
+    "mesh_frequency": ("Hz", "mesh frequency z_pinion * n_pinion"),
+    "mesh_stiffness_used": ("N/m", "mean mesh stiffness used (after 'auto')"),
+    "stiffness_variation_used": ("-", "first-harmonic mesh-stiffness variation used"),
+    "stiffness_phase_used": ("rad", "phase of the stiffness harmonic used"),
+    "hertz_stiffness_used": ("N/m^e", "Hertz constant used"),
+    "sample_length_used": ("m", "W-M sample length L used"),
+    "wm_amplitude_pinion": ("m", "W-M prefactor A of the pinion"),
+    "wm_amplitude_gear": ("m", "W-M prefactor A of the gear"),
+    "wm_top_frequency": ("Hz", "frequency of the highest W-M term at the rolling speed"),
+    "backlash_mean": ("m", "mean backlash b_0 - mean(Z_1 + Z_2) over a sample length"),
+    "natural_frequency_max": ("Hz", "highest natural frequency of the linearised system"),
+    "eps_alpha": ("-", "transverse contact ratio"),
+    "eps_beta": ("-", "overlap ratio"),
+    "base_radius_pinion": ("m", "base radius of the pinion"),
+    "base_radius_gear": ("m", "base radius of the gear"),
+    "omega_pinion": ("rad/s", "nominal pinion speed"),
+    "omega_gear": ("rad/s", "nominal gear speed"),
+}
+#: Units and meaning of the history channels.
+HISTORY_COLUMNS = {
+    "sample": ("-", "sample index within the recorded window"),
+    "t": ("s", "time since the start of the run"),
+    "omega_pinion": ("rad/s", "total angular velocity of the pinion"),
+    "omega_gear": ("rad/s", "total angular velocity of the gear"),
+    "alpha_pinion": ("rad/s^2", "total angular acceleration of the pinion"),
+    "alpha_gear": ("rad/s^2", "total angular acceleration of the gear"),
+    "mesh_force": ("N", "mesh force F_m"),
+    "torque_gear": ("N m", "mesh torque on the driven gear"),
+    "dte": ("m", "dynamic transmission error delta"),
+    "backlash": ("m", "fractal backlash b_m"),
+}
+
+
+class DatasetError(InputError):
+    """The output location cannot take this run (another study, a lock, not a dataset)."""
+
+
+def stat_unit(name: str) -> tuple[str, str]:
+    """(unit, meaning) of a statistic from ``STATISTICS`` ("[m] text")."""
+    text = STATISTICS.get(name, "statistic reported by the engine")
+    if text.startswith("["):
+        unit, _, rest = text[1:].partition("] ")
+        return unit, rest
+    return "", text
+
+
+def _field(name: str, typ: pa.DataType, unit: str, doc: str) -> pa.Field:
+    return pa.field(name, typ, nullable=False, metadata={"unit": unit, "description": doc})
+
+
+def param_column(name: str, taken: set[str]) -> str:
+    """Column name of a study parameter; ``<name>_requested`` where a result has the name."""
+    return f"{name}_requested" if name in taken else name
+
+
+def _arrow(values: np.ndarray) -> tuple[pa.Array, pa.DataType]:
+    if values.dtype == object:
+        return pa.array([str(v) for v in values], pa.string()), pa.string()
+    arr = pa.array(values)
+    return arr, arr.type
+
+
+def digest(table: pa.Table) -> str:
+    """SHA-256 of a table's column names and values (not its metadata)."""
+    h = hashlib.sha256()
+    for name, col in zip(table.column_names, table.columns, strict=True):
+        h.update(name.encode() + b"\0")
+        if pa.types.is_string(col.type) or pa.types.is_large_string(col.type):
+            h.update("\0".join(col.to_pylist()).encode())
+        else:
+            values = np.ascontiguousarray(col.to_numpy())
+            h.update(values.dtype.str.encode() + b"\0")
+            h.update(values.tobytes())
+    return h.hexdigest()
+
+
+def instance_table(
+    ids: tuple[np.ndarray, np.ndarray, np.ndarray],
+    params: dict[str, np.ndarray],
+    stats: dict[str, np.ndarray],
+    derived: dict[str, np.ndarray],
+    param_units: dict[str, tuple[str, str]],
+) -> pa.Table:
+    """The instance table of a part: ids, parameters, statistics, derived quantities."""
+    arrays, fields = [], []
+    for (name, (unit, doc)), values in zip(ID_COLUMNS.items(), ids, strict=True):
+        arrays.append(pa.array(values, pa.int64()))
+        fields.append(_field(name, pa.int64(), unit, doc))
+    taken = set(stats) | set(derived) | set(ID_COLUMNS)
+    for name, values in params.items():
+        arr, typ = _arrow(np.asarray(values))
+        unit, doc = param_units[name]
+        arrays.append(arr)
+        fields.append(_field(param_column(name, taken), typ, unit, doc))
+    for name, values in stats.items():
+        arr, typ = _arrow(np.asarray(values))
+        unit, doc = stat_unit(name)
+        arrays.append(arr)
+        fields.append(_field(name, typ, unit, doc))
+    for name, values in derived.items():
+        arr, typ = _arrow(np.asarray(values))
+        unit, doc = DERIVED.get(name, ("", "derived quantity reported by the engine"))
+        arrays.append(arr)
+        fields.append(_field(name, typ, unit, doc))
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
+
+
+def history_table(histories: dict[int, dict[str, np.ndarray]], replicates: int) -> pa.Table:
+    """Long-format history table: one row per (instance, sample)."""
+    ids = sorted(histories)
+    lengths = [len(histories[i][HISTORY_CHANNELS[0]]) for i in ids]
+    inst = np.repeat(np.asarray(ids, dtype=np.int64), lengths)
+    cols: dict[str, np.ndarray] = {
+        "instance": inst,
+        "cell": inst // replicates,
+        "replicate": inst % replicates,
+        "sample": np.concatenate(
+            [np.arange(m, dtype=np.int64) for m in lengths] or [np.zeros(0, np.int64)]
+        ),
+    }
+    for ch in HISTORY_CHANNELS:
+        cols[ch] = np.concatenate([histories[i][ch] for i in ids] or [np.zeros(0)])
+    fields = []
+    for name, values in cols.items():
+        unit, doc = ID_COLUMNS.get(name) or HISTORY_COLUMNS.get(name, ("", name))
+        fields.append(_field(name, pa.from_numpy_dtype(values.dtype), unit, doc))
+    return pa.Table.from_arrays([pa.array(v) for v in cols.values()], schema=pa.schema(fields))
+
+
+@dataclass
+class Layout:
+    """Paths of one dataset."""
+
+    root: Path
+    n_parts: int = 0
+
+    @property
+    def study_file(self) -> Path:
+        return self.root / STUDY_FILE
+
+    def width(self) -> int:
+        return max(5, len(str(max(self.n_parts - 1, 0))))
+
+    def instance_part(self, k: int) -> Path:
+        return self.root / INSTANCES / f"part-{k:0{self.width()}d}.parquet"
+
+    def history_part(self, k: int) -> Path:
+        return self.root / HISTORIES / f"part-{k:0{self.width()}d}.pq"
+
+    def tmp_dir(self, run: str) -> Path:
+        return self.root / TMP / run
+
+
+def write_atomic(table: pa.Table, path: Path, tmp_dir: Path) -> None:
+    """Write a Parquet file under a temporary name in ``tmp_dir``, then rename it to ``path``."""
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_dir / f"{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
+    try:
+        pq.write_table(table, tmp, compression=COMPRESSION)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+    with contextlib.suppress(OSError):
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def with_metadata(table: pa.Table, meta: dict[str, object]) -> pa.Table:
+    """``table`` with schema-level key/value metadata (values JSON-encoded unless str)."""
+    kv = {k: (v if isinstance(v, str) else json.dumps(v, sort_keys=True)) for k, v in meta.items()}
+    return table.replace_schema_metadata(kv)
+
+
+def read_metadata(path: Path) -> dict[str, str]:
+    """Schema-level metadata of a Parquet file (footer only)."""
+    meta = pq.read_schema(path).metadata or {}
+    return {k.decode(): v.decode() for k, v in meta.items()}
+
+
+@dataclass
+class PartCheck:
+    """Result of reading a part back."""
+
+    index: int
+    state: str  # "complete", "missing" or "broken"
+    reason: str = ""
+    rows: int = 0
+    diverged: int = 0
+    device: str = ""
+
+
+def check_part(
+    layout: Layout,
+    k: int,
+    start: int,
+    stop: int,
+    study_hash: str,
+    history_ids: np.ndarray,
+    *,
+    full: bool = True,
+) -> PartCheck:
+    """Read part ``k`` back: its row count, instance range, study hash and checksums.
+
+    ``full=False`` reads only the footers (for a quick status).
+    """
+    path = layout.instance_part(k)
+    if not path.exists():
+        return PartCheck(k, "missing")
+    try:
+        meta = read_metadata(path)
+        part = json.loads(meta["gearsweep.part"])
+        if meta.get("gearsweep.study_hash") != study_hash:
+            return PartCheck(k, "broken", "written for another study")
+        if (part["start"], part["stop"]) != (start, stop):
+            return PartCheck(
+                k,
+                "broken",
+                f"holds instances {part['start']}..{part['stop'] - 1},"
+                f" expected {start}..{stop - 1}",
+            )
+        device = meta.get("gearsweep.device", "")
+        if not full:
+            rows = pq.ParquetFile(path).metadata.num_rows
+            if rows != stop - start:
+                return PartCheck(k, "broken", f"{rows} rows, expected {stop - start}")
+            return PartCheck(
+                k, "complete", rows=rows, diverged=part.get("diverged", 0), device=device
+            )
+        table = pq.read_table(path)
+        if table.num_rows != stop - start:
+            return PartCheck(k, "broken", f"{table.num_rows} rows, expected {stop - start}")
+        inst = table.column("instance").to_numpy()
+        if not np.array_equal(inst, np.arange(start, stop)):
+            return PartCheck(k, "broken", "instance column does not match the part's range")
+        if digest(table.replace_schema_metadata(None)) != part["checksum"]:
+            return PartCheck(k, "broken", "checksum mismatch")
+        hist = history_ids[(history_ids >= start) & (history_ids < stop)]
+        if len(hist):
+            hpath = layout.history_part(k)
+            if not hpath.exists():
+                return PartCheck(k, "broken", "its history file is missing")
+            htable = pq.read_table(hpath)
+            if digest(htable.replace_schema_metadata(None)) != part["history_checksum"]:
+                return PartCheck(k, "broken", "history checksum mismatch")
+            if not np.array_equal(np.unique(htable.column("instance").to_numpy()), hist):
+                return PartCheck(k, "broken", "history instances do not match")
+        diverged = int(np.count_nonzero(table.column("diverged").to_numpy()))
+        return PartCheck(k, "complete", rows=table.num_rows, diverged=diverged, device=device)
+    except Exception as err:  # any unreadable file is a broken part
+        return PartCheck(k, "broken", f"unreadable ({type(err).__name__}: {err})")
+
+
+def remove_part(layout: Layout, k: int) -> None:
+    for path in (layout.instance_part(k), layout.history_part(k)):
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+# --- the resolved study on disk -------------------------------------------------------------
+
+
+def read_study_file(root: Path) -> dict | None:
+    """Contents of ``_study.json``, or None where there is none."""
+    path = Path(root) / STUDY_FILE
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:
+        raise DatasetError(f"{path} is unreadable ({err}): remove it or use --overwrite") from None
+
+
+def check_output(root: Path, content: dict, overwrite: bool) -> str:
+    """Decide, without writing, what a run does with ``root``: 'new', 'resume' or 'replace'."""
+    root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise DatasetError(f"output '{root}' exists and is not a directory")
+    if not root.exists() or not any(root.iterdir()):
+        return "new"
+    try:
+        old = read_study_file(root)
+    except DatasetError:
+        if overwrite:
+            return "replace"
+        raise
+    if old is None:
+        if set(p.name for p in root.iterdir()) <= {LOCKS, TMP}:
+            return "new"
+        raise DatasetError(
+            f"output '{root}' is a non-empty directory without {STUDY_FILE}, "
+            "not a gearsweep dataset: choose another --output"
+        )
+    if overwrite:
+        return "replace"
+    if old.get("hash") != content["hash"]:
+        raise DatasetError(
+            f"output '{root}' holds study '{old.get('study', {}).get('name')}' (hash "
+            f"{old.get('hash')}), not this study (hash {content['hash']}): use --overwrite to "
+            "replace it, or another --output"
+        )
+    return "resume"
+
+
+def clear(root: Path) -> None:
+    """Remove a dataset's contents (not its locks)."""
+    for name in (INSTANCES, HISTORIES, TMP, STUDY_FILE):
+        path = Path(root) / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
+def write_study_file(root: Path, content: dict) -> None:
+    """Create ``_study.json`` atomically, or check that the existing one matches."""
+    root = Path(root)
+    path = root / STUDY_FILE
+    tmp_dir = root / TMP
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_dir / f"{STUDY_FILE}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
+    tmp.write_text(json.dumps(content, indent=2, sort_keys=False) + "\n", encoding="utf-8")
+    try:
+        os.link(tmp, path)  # atomic create-if-absent
+    except FileExistsError:
+        old = read_study_file(root)
+        if old is None or old.get("hash") != content["hash"]:
+            raise DatasetError(
+                f"{path} changed while this run started: another study was written there"
+            ) from None
+    finally:
+        tmp.unlink()
+
+
+# --- locks -----------------------------------------------------------------------------------
+
+
+@dataclass
+class RunLock:
+    """An exclusive ``flock`` on ``.locks/<run>.lock``; released when the process ends."""
+
+    path: Path
+    fd: int | None = None
+    info: dict = field(default_factory=dict)
+
+    def release(self) -> None:
+        if self.fd is not None:
+            with contextlib.suppress(OSError):
+                fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = None
+
+
+def _try_flock(fd: int, kind: int) -> bool:
+    for _ in range(5):
+        try:
+            fcntl.flock(fd, kind | fcntl.LOCK_NB)
+            return True
+        except OSError as err:
+            if err.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise
+            time.sleep(0.05)
+    return False
+
+
+def _holder(path: Path) -> str:
+    try:
+        info = json.loads(path.read_text())
+        since = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(info["started"]))
+        return f"pid {info['pid']} on {info['host']}, since {since}"
+    except (OSError, ValueError, KeyError):
+        return "unknown process"
+
+
+def running(root: Path) -> dict[str, str]:
+    """Runs holding a lock on ``root`` now: run name -> who."""
+    out = {}
+    lock_dir = Path(root) / LOCKS
+    if not lock_dir.is_dir():
+        return out
+    for path in sorted(lock_dir.glob("*.lock")):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            if not _try_flock(fd, fcntl.LOCK_SH):
+                out[path.stem] = _holder(path)
+        finally:
+            os.close(fd)
+    return out
+
+
+def acquire(root: Path, run: str, conflicts) -> RunLock:
+    """Lock ``run`` on ``root``; refuse where it or a conflicting run is running.
+
+    ``conflicts(other_run_name) -> bool`` says whether another run overlaps this one.
+    """
+    lock_dir = Path(root) / LOCKS
+    lock_dir.mkdir(parents=True, exist_ok=True)
+    path = lock_dir / f"{run}.lock"
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    if not _try_flock(fd, fcntl.LOCK_EX):
+        who = _holder(path)
+        os.close(fd)
+        raise DatasetError(
+            f"another gearsweep run ({who}) is writing {run} of '{root}': wait "
+            "for it to finish (`gearsweep status` shows progress)"
+        )
+    info = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time(), "run": run}
+    os.ftruncate(fd, 0)
+    os.write(fd, json.dumps(info).encode())
+    lock = RunLock(path, fd, info)
+    for other, who in running(root).items():
+        if other != run and conflicts(other):
+            lock.release()
+            raise DatasetError(
+                f"another gearsweep run ({who}) is writing {other} of '{root}', "
+                f"which overlaps {run}: wait for it to finish"
+            )
+    return lock

@@ -1,0 +1,154 @@
+"""Helpers shared by the study-runner tests (tiny study files, the CLI, dataset comparison)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: A tiny study: 2 x 2 grid cells x 4 replicates = 16 instances in 6 parts of 3, with random
+#: draws (scrambled Sobol) and histories for replicate 0 of every cell.
+TINY = """\
+name = "{name}"
+seed = {seed}
+replicates = 4
+
+[model]
+load = 150.0
+n_max = 6
+
+[grid]
+D = [1.3, 1.7]
+speed_rph = [12000, 18000]
+
+[random.mesh_damping]
+dist = "uniform"
+low = 2000.0
+high = 3000.0
+
+[random.te_amplitude]
+dist = "truncnormal"
+mean = 2e-6
+std = 1e-6
+low = 0.5e-6
+high = 4e-6
+
+[sampling]
+method = "sobol"
+
+[integration]
+warmup_periods = {warmup}
+record_periods = {record}
+part_size = {part_size}
+
+[histories]
+replicates = [0]
+samples_per_period = 16
+"""
+
+
+def write_study(
+    directory: Path,
+    name: str = "tiny",
+    *,
+    seed: int = 7,
+    warmup: int = 3,
+    record: int = 3,
+    part_size: int = 3,
+    text: str | None = None,
+) -> Path:
+    """Write a study file and return its path."""
+    path = Path(directory) / f"{name}.toml"
+    body = text if text is not None else TINY
+    path.write_text(
+        body.format(name=name, seed=seed, warmup=warmup, record=record, part_size=part_size)
+    )
+    return path
+
+
+def cli_env(**extra: str) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SLURM_")}
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env.update(extra)
+    return env
+
+
+def gearsweep(
+    *args: str,
+    env: dict | None = None,
+    timeout: float = 300,
+) -> subprocess.CompletedProcess:
+    """Run the real ``gearsweep`` CLI in a subprocess."""
+    return subprocess.run(
+        [sys.executable, "-m", "study.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env or cli_env(),
+        cwd=ROOT,
+    )
+
+
+def error_lines(stderr: str) -> list[str]:
+    """Our lines on stderr (Warp prints a CUDA-driver notice on machines without a GPU)."""
+    return [ln for ln in stderr.splitlines() if ln and not ln.startswith("Warp CUDA warning")]
+
+
+def _columns(table) -> dict[str, np.ndarray]:
+    out = {}
+    for name in table.column_names:
+        col = table.column(name)
+        out[name] = (
+            np.asarray(col.to_pylist(), dtype=object) if col.type == "string" else col.to_numpy()
+        )
+    return out
+
+
+def read_tables(root: Path) -> tuple[dict, dict, dict]:
+    """(instance columns, history columns, study file) of a dataset, sorted by instance."""
+    import json
+
+    inst = ds.dataset(Path(root) / "instances").to_table().sort_by("instance")
+    hist_dir = Path(root) / "_histories"
+    hist = (
+        ds.dataset(hist_dir, format="parquet")
+        .to_table()
+        .sort_by([("instance", "ascending"), ("sample", "ascending")])
+        if hist_dir.exists()
+        else None
+    )
+    study = json.loads((Path(root) / "_study.json").read_text())
+    return _columns(inst), (_columns(hist) if hist is not None else {}), study
+
+
+def assert_same_dataset(a: Path, b: Path) -> None:
+    """Both datasets hold bit-identical instance and history tables and the same study."""
+    ia, ha, sa = read_tables(a)
+    ib, hb, sb = read_tables(b)
+    assert sa["hash"] == sb["hash"]
+    assert list(ia) == list(ib)
+    for name in ia:
+        assert ia[name].dtype == ib[name].dtype, name
+        if ia[name].dtype == object:
+            assert list(ia[name]) == list(ib[name]), name
+        else:
+            assert ia[name].tobytes() == ib[name].tobytes(), name
+    assert list(ha) == list(hb)
+    for name in ha:
+        assert ha[name].tobytes() == hb[name].tobytes(), name
+
+
+def part_files(root: Path) -> list[Path]:
+    return sorted((Path(root) / "instances").glob("part-*.parquet"))
+
+
+def part_meta(path: Path) -> dict[str, str]:
+    meta = pq.read_schema(path).metadata
+    return {k.decode(): v.decode() for k, v in meta.items()}
