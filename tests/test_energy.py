@@ -82,7 +82,7 @@ def test_energy_free_flight_matches_rk4_amplification(steps):
 
 
 def test_energy_with_impacts_long_run():
-    """About 300 flank impacts in 200 mesh periods: measured relative drift 1.2e-6 (float64)."""
+    """297 flank impacts in 200 mesh periods: measured relative drift -2.4e-6 (float64)."""
     rel, impacts = drift(0.05, 1336, 200, 8)
     assert impacts > 200
     assert abs(rel) < 1e-5
@@ -97,7 +97,8 @@ def test_energy_error_shrinks_fast_with_dt(steps):
 
 
 def test_impact_substeps_reduce_kink_error():
-    """At a fine dt the error is made at the kinks; substepping the crossing steps cuts it."""
+    """At a fine dt the error is made at the kinks; substepping the crossing steps cuts it
+    (measured over 100 periods: 3.1e-4 plain RK4, -3.7e-6 with 8 substeps)."""
     plain, _ = drift(0.05, 1336, 100, 1)
     sub, _ = drift(0.05, 1336, 100, 8)
     assert abs(sub) < abs(plain) / 20
