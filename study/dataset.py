@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from kernels.inputs import InputError
@@ -72,6 +73,12 @@ DERIVED = {
     "omega_pinion": ("rad/s", "nominal pinion speed"),
     "omega_gear": ("rad/s", "nominal gear speed"),
 }
+#: Unit and meaning of the per-instance Poincare-section column (list<float64>).
+POINCARE_COLUMN = (
+    "m",
+    "delta at the start of each of the last poincare_points recorded mesh periods, oldest "
+    "first (NaN where fewer were recorded)",
+)
 #: Units and meaning of the history channels.
 HISTORY_COLUMNS = {
     "sample": ("-", "sample index within the recorded window"),
@@ -123,6 +130,10 @@ def digest(table: pa.Table) -> str:
         h.update(name.encode() + b"\0")
         if pa.types.is_string(col.type) or pa.types.is_large_string(col.type):
             h.update("\0".join(col.to_pylist()).encode())
+        elif pa.types.is_list(col.type):  # lengths, then the flattened values
+            lengths = pc.list_value_length(col).to_numpy().astype(np.int64)
+            values = np.ascontiguousarray(pc.list_flatten(col).to_numpy())
+            h.update(lengths.tobytes() + values.dtype.str.encode() + b"\0" + values.tobytes())
         else:
             values = np.ascontiguousarray(col.to_numpy())
             h.update(values.dtype.str.encode() + b"\0")
@@ -136,8 +147,10 @@ def instance_table(
     stats: dict[str, np.ndarray],
     derived: dict[str, np.ndarray],
     param_units: dict[str, tuple[str, str]],
+    poincare_dte: np.ndarray | None = None,
 ) -> pa.Table:
-    """The instance table of a part: ids, parameters, statistics, derived quantities."""
+    """The instance table of a part: ids, parameters, statistics, derived quantities and
+    (``poincare_dte`` [N, K], optional) the Poincare-section DTE samples as a list column."""
     arrays, fields = [], []
     for (name, (unit, doc)), values in zip(ID_COLUMNS.items(), ids, strict=True):
         arrays.append(pa.array(values, pa.int64()))
@@ -158,6 +171,10 @@ def instance_table(
         unit, doc = DERIVED.get(name, ("", "derived quantity reported by the engine"))
         arrays.append(arr)
         fields.append(_field(name, typ, unit, doc))
+    if poincare_dte is not None:
+        typ = pa.list_(pa.field("item", pa.float64(), nullable=False))
+        arrays.append(pa.array([np.asarray(row, np.float64) for row in poincare_dte], typ))
+        fields.append(_field("poincare_dte", typ, *POINCARE_COLUMN))
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
 
 

@@ -324,7 +324,9 @@ def compute(
         params = {n: v[rows] for n, v in task.params.items()}
         stats = {n: v[rows] for n, v in result.stats.items()}
         derived = {n: v[rows] for n, v in result.derived.items()}
-        table = dataset.instance_table(ids, params, stats, derived, task.param_units)
+        table = dataset.instance_table(
+            ids, params, stats, derived, task.param_units, result.strobes[rows, :, 0]
+        )
         hist = {i: h for i, h in result.histories.items() if a <= i < b}
         part = {
             "index": k,

@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
@@ -105,6 +107,10 @@ def _columns(table) -> dict[str, np.ndarray]:
     out = {}
     for name in table.column_names:
         col = table.column(name)
+        if pa.types.is_list(col.type):  # list column (poincare_dte): lengths + flat values
+            lengths = pc.list_value_length(col).to_numpy().astype(np.float64)
+            out[name] = np.concatenate([lengths, pc.list_flatten(col).to_numpy()])
+            continue
         out[name] = (
             np.asarray(col.to_pylist(), dtype=object) if col.type == "string" else col.to_numpy()
         )

@@ -171,7 +171,9 @@ def test_shipped_studies_validate(path):
     assert study.name == path.stem
     plan = make_plan(study)
     assert plan.n == study.n_instances and plan.n_parts >= 1
-    assert study.constant_settings()["wm_phases"] == "random"
+    # Monte Carlo studies draw the W-M phases; the bifurcation sweep keeps one fixed surface
+    expected = "zero" if path.stem == "bifurcation_speed" else "random"
+    assert study.constant_settings()["wm_phases"] == expected
 
 
 def test_shipped_studies_cover_default_and_paper_cases():

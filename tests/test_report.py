@@ -1,0 +1,332 @@
+"""``gearsweep report``: the report builds from a tiny dataset, the figures have the expected
+axes, bad input is refused in one line, and the statistics (Wilson, bootstrap, Spearman
+verdicts, the D = 1.5 balance) behave on synthetic data with known trends."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_study_common import error_lines
+
+from study import cli, figures, maps, paper, report
+
+#: A tiny study with regimes, histories and Poincare points: 2 D x 2 speeds x 4 replicates.
+TINY = """\
+name = "{name}"
+seed = 11
+replicates = 4
+
+[model]
+load = {load}
+speed_rph = {speed}
+te_amplitude = 4e-6
+roughness_rms = 2e-6
+n_max = 6
+lyapunov = "on"
+poincare_points = 8
+ramp_time = 0.01
+drive_stiffness = 5e4
+drive_damping = 20.0
+
+[grid]
+D = {d}
+
+[integration]
+warmup_periods = 0
+record_periods = 10
+
+[histories]
+replicates = [0]
+samples_per_period = 16
+"""
+
+
+def _run(tmp: Path, name: str, capsys, *, load=150.0, speed="12000", d="[1.3, 1.7]", grid=""):
+    text = TINY.format(name=name, load=load, speed=speed, d=d)
+    if grid:
+        text = text.replace("speed_rph = 12000\n", "").replace(f"D = {d}\n", f"D = {d}\n{grid}\n")
+    path = tmp / f"{name}.toml"
+    path.write_text(text)
+    out = tmp / "data" / name
+    assert cli.main(["run", str(path), "--output", str(out)]) == 0
+    capsys.readouterr()
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("report")
+    capsys = _NullCapsys()
+    out = _run(tmp, "tiny", capsys, grid="speed_rph = [12000, 18000]")
+    return tmp, out
+
+
+class _NullCapsys:
+    def readouterr(self):
+        return None
+
+
+def test_dataset_has_the_poincare_column(tiny):
+    _, out = tiny
+    frame = pd.read_parquet(out)
+    pts = np.stack(frame["poincare_dte"].to_numpy())
+    assert pts.shape == (16, 8) and np.isfinite(pts).all()
+    assert (np.abs(pts) < 1e-3).all()  # metres
+    # the last strobe point lies inside the recorded DTE range
+    assert (pts.max(axis=1) <= frame["dte_max"] + 1e-12).all()
+    assert (pts.min(axis=1) >= frame["dte_min"] - 1e-12).all()
+
+
+def test_report_builds_from_a_tiny_dataset(tiny, capsys):
+    tmp, out = tiny
+    dest = tmp / "reports" / "tiny"
+    assert (
+        cli.main(
+            [
+                "report",
+                str(out),
+                "--out",
+                str(dest),
+                "--bootstrap",
+                "200",
+                "--stat",
+                "dte_rms,force_std",
+            ]
+        )
+        == 0
+    )
+    printed = capsys.readouterr().out
+    assert "map_unstable_D_speed_rph.png" in printed
+    for stem in (
+        "map_unstable_D_speed_rph",
+        "map_regimes_D_speed_rph",
+        "map_dte_rms_D_speed_rph",
+        "map_force_std_D_speed_rph",
+        "bifurcation_D",
+        "history_speed_rph-12000",
+        "history_speed_rph-18000",
+        "spectrum_speed_rph-12000",
+    ):
+        for ext in ("png", "svg"):
+            assert (dest / f"{stem}.{ext}").stat().st_size > 1000, f"{stem}.{ext}"
+    regimes = pd.read_csv(dest / "map_regimes_D_speed_rph.csv")
+    assert {"facet", "D", "speed_rph", "label", "k", "n", "p", "lo", "hi", "wide"} <= set(regimes)
+    uns = regimes[regimes["label"] == "unstable"]
+    assert len(uns) == 4 and (uns["n"] == 4).all()
+    assert ((uns["lo"] <= uns["p"]) & (uns["p"] <= uns["hi"])).all()
+    med = pd.read_csv(dest / "map_dte_rms_D_speed_rph.csv")
+    assert len(med) == 4 and ((med["lo"] <= med["median"]) & (med["median"] <= med["hi"])).all()
+    page = (dest / "index.html").read_text()
+    study_hash = (out / "_study.json").read_text().split('"hash": "')[1][:16]
+    assert study_hash in page and "<title>gearsweep report: tiny (16 instances)</title>" in page
+    srcs = re.findall(r'<img[^>]*src="([^"]*)"', page)
+    assert len(srcs) >= 8 and all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert "unstable = regime" in page and "warp" in page  # definition, versions
+
+
+def test_report_refuses_bad_input_in_one_line(tiny, capsys, tmp_path):
+    _, out = tiny
+    cases = [
+        ([str(tmp_path / "nothing")], "does not exist"),
+        ([str(tmp_path)], "is not a gearsweep dataset"),
+        ([str(out), "--axes", "D,mass"], "'mass' is not a swept axis"),
+        ([str(out), "--axes", "D,D"], "one or two different axes"),
+        ([str(out), "--stat", "nonsense"], "'nonsense' is not a numeric statistic"),
+        ([str(out), "--bifurcation", "load"], "'load' is not a swept axis"),
+        ([str(out), "--paper", "a,b"], "give three datasets"),
+    ]
+    for args, text in cases:
+        assert cli.main(["report", *args, "--out", str(tmp_path / "r")]) == 2, args
+        lines = error_lines(capsys.readouterr().err)
+        assert len(lines) == 1 and lines[0].startswith("gearsweep: error: "), lines
+        assert text in lines[0], lines[0]
+
+
+def test_figures_have_the_expected_axes(tiny):
+    _, out = tiny
+    data = report.load(out)
+    spec = maps.map_spec(
+        data.frame,
+        ["D", "speed_rph"],
+        grid_axes=data.grid_axes,
+        drawn_axes=data.drawn_axes,
+        units=data.units,
+    )
+    table = maps.probability_map(data.frame, spec, maps.regime_labels(data.frame))
+    fig = figures.probability_figure(
+        table, spec, ["unstable"], units=data.units, title="tiny: P(unstable) — 16 instances"
+    )
+    panels = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    bars = [a for a in fig.axes if a.get_label() == "<colorbar>"]
+    assert panels[0].get_xlabel() == "fractal dimension D [-]"
+    assert panels[0].get_ylabel() == "input speed [r/h]"
+    assert [t.get_text() for t in panels[0].get_xticklabels()] == ["1.3", "1.7"]
+    assert [t.get_text() for t in panels[0].get_yticklabels()] == ["12,000", "18,000"]
+    assert len(bars) == 1 and bars[0].get_ylabel() == "probability"
+    assert "16 instances" in fig._suptitle.get_text()
+    figures.plt().close(fig)
+    mt = maps.median_map(data.frame, spec, "dte_rms", n_boot=200)
+    fig = figures.median_figure(mt, spec, "dte_rms", "m", units=data.units, title="t")
+    bars = [a for a in fig.axes if a.get_label() == "<colorbar>"]
+    assert bars[0].get_ylabel() == "median dte_rms [µm]"
+    figures.plt().close(fig)
+    kept = data.hist[data.hist["instance"] == 0]
+    fig = figures.history_figure([("D = 1.3", kept)], title="h", ramp_time=0.01)
+    ylabels = [a.get_ylabel() for a in fig.axes]
+    assert ylabels == [
+        "gear angular velocity\n[rad/s]",
+        "gear angular acceleration\n[rad/s²]",
+        "mesh force F_m\n[N]",
+        "driven-gear torque\n[N m]",
+    ]
+    assert fig.axes[-1].get_xlabel() == "time t [s]"
+    figures.plt().close(fig)
+    fm = float(data.frame["mesh_frequency"].iloc[0])
+    fig = figures.spectrum_figure([("D = 1.3", kept, fm)], title="s", t0=0.0)
+    assert fig.axes[-1].get_xlabel() == "frequency / mesh frequency (mesh order)"
+    assert fig.axes[0].get_yscale() == "log"
+    figures.plt().close(fig)
+
+
+def test_spectrum_is_in_mesh_orders():
+    fm = 293.0
+    t = np.arange(0, 2.0, 1.0 / (64 * fm))
+    y = 3.0 * np.sin(2 * np.pi * 2.0 * fm * t)  # order 2, amplitude 3
+    order, amp = figures.amplitude_spectrum(t, y, fm, 0.0)
+    k = int(np.argmax(amp))
+    assert abs(order[k] - 2.0) < 0.07
+    assert abs(amp[k] - 3.0 / math.sqrt(2.0)) < 0.05 * 3.0
+
+
+def test_paper_section_with_three_tiny_cases(tmp_path, capsys):
+    roots = [
+        _run(tmp_path, f"paper_case{c}", capsys, load=load, speed=speed, d="[1.1, 1.5, 1.9]")
+        for c, (load, speed) in enumerate([(0.0, 12000), (150.0, 12000), (0.0, 18000)], 1)
+    ]
+    dest = tmp_path / "rep"
+    summary = report.report(str(roots[0]), out=str(dest), n_boot=200)
+    assert [v["group"] for v in summary["verdicts"]] == ["1", "2", "3"]
+    verdicts = pd.read_csv(dest / "paper_verdicts.csv")
+    assert set(verdicts["verdict"]) <= {"reproduced", "not reproduced", "inconclusive"}
+    claims = pd.read_csv(dest / "paper_claims.csv")
+    assert {"1a", "2b", "3a"} <= set(claims["claim"]) and (claims["n"] == 12).all()
+    for stem in ("paper_claims", "paper_balance", "paper_case1_history", "paper_case3_spectrum"):
+        assert (dest / f"{stem}.png").exists(), stem
+    assert len(pd.read_csv(dest / "seed_table.csv")) == 5
+    page = (dest / "index.html").read_text()
+    assert "Verdicts" in page and "D = 1.5 as a balance" in page and "323.86" in page
+
+
+# --- statistics on synthetic data --------------------------------------------------------------
+
+
+def test_wilson_interval_known_values():
+    p, lo, hi = maps.wilson(np.array([0, 5, 10]), np.array([10, 10, 10]))
+    assert np.allclose(p, [0.0, 0.5, 1.0])
+    assert np.allclose(lo, [0.0, 0.2366, 0.7225], atol=1e-4)
+    assert np.allclose(hi, [0.2775, 0.7634, 1.0], atol=1e-4)
+    p, lo, hi = maps.wilson(0, 0)
+    assert np.isnan(p) and np.isnan(lo)
+
+
+def test_bootstrap_median_interval_covers_the_median():
+    rng = np.random.default_rng(1)
+    x = rng.normal(5.0, 1.0, 400)
+    med, lo, hi, n = maps.bootstrap_median(np.append(x, np.nan), rng=rng)
+    assert n == 400 and lo < med < hi and lo < 5.0 < hi and hi - lo < 0.4
+
+
+def _frames(trend, *, n=64, noise=1.0, seed=0, d=paper.PAPER_D):
+    rng = np.random.default_rng(seed)
+    out = {}
+    for case in (1, 2, 3):
+        rows = []
+        for dv in d:
+            for r in range(n):
+                row = {"D": dv, "replicate": r}
+                for claim in (c for c in paper.CLAIMS if c.case == case):
+                    row[claim.stat] = trend(dv, claim) + noise * rng.normal()
+                rows.append(row)
+        out[case] = pd.DataFrame(rows)
+    return out
+
+
+def test_verdicts_follow_known_trends():
+    # every statistic follows its claimed sign: all reproduced
+    tab = paper.evaluate_claims(_frames(lambda d, c: 10 + 5 * c.sign * d), n_boot=300)
+    assert (tab["verdict"] == "reproduced").all()
+    assert (np.sign(tab["rho"]) == tab["sign"]).all()
+    assert ((tab["rho_lo"] <= tab["rho"]) & (tab["rho"] <= tab["rho_hi"])).all()
+    assert set(paper.group_verdicts(tab)["verdict"]) == {"reproduced"}
+    # the opposite trend: not reproduced, with the reason
+    tab = paper.evaluate_claims(_frames(lambda d, c: 10 - 5 * c.sign * d), n_boot=300)
+    assert (tab["verdict"] == "not reproduced").all()
+    assert tab["reason"].str.contains("opposite").all()
+    # no trend, many replicates: the interval lies inside the band -> not reproduced
+    tab = paper.evaluate_claims(_frames(lambda d, c: 10.0, n=2000, seed=3), n_boot=200)
+    assert (tab["verdict"] == "not reproduced").all()
+    assert tab["reason"].str.contains("no trend").all()
+    # no trend, few replicates: inconclusive (a false positive is a 5 % event per claim)
+    tab = paper.evaluate_claims(_frames(lambda d, c: 10.0, n=8, seed=4), n_boot=300)
+    assert (tab["verdict"] == "inconclusive").mean() >= 0.75
+    assert ((tab["rho_hi"] - tab["rho_lo"]) > 2 * paper.NULL_BAND).all()
+
+
+def test_verdict_rule_directly():
+    assert paper.verdict(0.2, 0.5, +1)[0] == "reproduced"
+    assert paper.verdict(-0.5, -0.2, +1)[0] == "not reproduced"
+    assert paper.verdict(-0.05, 0.08, -1) == (
+        "not reproduced",
+        "no trend: the 95 % interval lies inside |rho| < 0.1",
+    )
+    assert paper.verdict(-0.3, 0.2, -1)[0] == "inconclusive"
+    assert paper.verdict(0.02, 0.07, +1)[0] == "not reproduced"  # significant but negligible
+    assert paper.verdict(math.nan, math.nan, 1)[0] == "inconclusive"
+
+
+def test_spearman_matches_scipy():
+    from scipy.stats import spearmanr
+
+    rng = np.random.default_rng(2)
+    d = np.repeat(paper.PAPER_D, 20)
+    s = d + rng.normal(0, 0.3, len(d))
+    rho, lo, hi = paper.spearman_ci(d, s, n_boot=300)
+    assert math.isclose(rho, spearmanr(d, s).statistic, rel_tol=1e-12)
+    assert lo < rho < hi
+    flo, fhi = paper.fisher_ci(rho, len(d))
+    assert flo < rho < fhi
+
+
+def test_balance_criterion():
+    # U-shaped in D with the minimum at 1.5: reproduced
+    bal = paper.balance(_frames(lambda d, c: 10 + 20 * (d - 1.5) ** 2, noise=0.2), n_boot=200)
+    assert bal["verdict"] == "reproduced" and bal["best_D"] == 1.5 and bal["rank_of_target"] == 1
+    # monotone: D = 1.5 is the middle one, never among the best two -> not reproduced
+    bal = paper.balance(_frames(lambda d, c: 10 + 5 * d, noise=0.2), n_boot=200)
+    assert bal["verdict"] == "not reproduced" and bal["best_D"] == 1.1
+    # a missing case: inconclusive
+    frames = _frames(lambda d, c: 1.0)
+    del frames[3]
+    assert paper.balance(frames, n_boot=50)["verdict"] == "inconclusive"
+
+
+def test_unstable_definition():
+    frame = pd.DataFrame(
+        {
+            "regime": [
+                "chaotic",
+                "diverged",
+                "aperiodic",
+                "aperiodic",
+                "periodic-DSI",
+                "subharmonic",
+            ],
+            "impact_class": ["DSI", "diverged", "DSI", "SSI", "DSI", "DSI"],
+        }
+    )
+    assert list(maps.unstable(frame)) == [True, True, True, False, False, False]
