@@ -11,7 +11,9 @@ from the kernel's initial state, with the kernel's impact substeps and streaming
   (T cosines and T sines), the excitation at t, t + h/2 and t + h with the t + h/2 value shared
   by stages 2 and 3 and the t + h value reused as the next step's t (with the b_m right limit
   at a flank wrap), and -- with ``wm_evaluation = phasor``, the default -- the mesh and W-M
-  harmonics advanced by phasor rotation, re-anchored exactly once per mesh period.
+  harmonics advanced by phasor rotation (the W-M terms as amplitude phasors
+  ``(C_n + i S_n) e^{i w_n f}``), re-anchored exactly once per mesh period, the W-M sums at
+  t + h/2 and t + h accumulated in one pass over the terms (``backlash_pair``).
 
 The per-instance inputs are plain arrays extracted from the structured ``Params`` array: ``pf``
 [N, 16] float64 (time / phase rates, high-pass coefficients), ``pr`` [N, 50] in the working
@@ -223,33 +225,48 @@ def backlash_merged(ff, n_terms, pr, ww, wc, ws, dphi):
 
 
 @njit(**_JIT)
-def backlash_rotated(mode, n_terms, pr, ww, wc, ws, wz, rot, dphi):
-    """The kernel's backlash_rotated(): the step-start W-M phasors ``wz`` [T, 2] rotated by half
-    a step (mode 1) or a full step (mode 2, stored back as the next step-start phasors)."""
+def backlash_pair(n_terms, pr, ww, wz, rot, dphi_h, dphi_1):
+    """The kernel's backlash_pair(): b_m and its rate half a step and a full step after the
+    step start in one pass over the terms, from the amplitude phasors
+    ``wz`` = Q_n = (C_n + i S_n) e^{i w_n f} [T, 2] rotated by half and by a full step (the
+    kernel's operations in the kernel's order, so the same bits); the full-step phasors are
+    stored back into ``wz``."""
     z = pr[R_R1]
-    zs = cast(0.0, z)
-    zd = cast(0.0, z)
-    r = 2 * (mode - 1)
+    zh = cast(0.0, z)
+    zdh = cast(0.0, z)
+    z1 = cast(0.0, z)
+    zd1 = cast(0.0, z)
     for n in range(n_terms):
-        zc = wz[n, 0]
-        zn = wz[n, 1]
-        rc = rot[n, r]
-        rs = rot[n, r + 1]
-        cw = zc * rc - zn * rs
-        sw = zc * rs + zn * rc
-        if mode == 2:
-            wz[n, 0] = cw
-            wz[n, 1] = sw
-        c = wc[n]
-        s = ws[n]
-        zs += c * cw - s * sw
-        zd -= ww[n] * (c * sw + s * cw)
-    return pr[R_B0] - zs, -zd * pr[R_FLANK_RATE] * cast(dphi, z)
+        qc = wz[n, 0]
+        qs = wz[n, 1]
+        w = ww[n]
+        hc = rot[n, 0]
+        hs = rot[n, 1]
+        fc = rot[n, 2]
+        fs = rot[n, 3]
+        zh += qc * hc - qs * hs
+        zdh -= w * (qc * hs + qs * hc)
+        c1 = qc * fc - qs * fs
+        s1 = qc * fs + qs * fc
+        wz[n, 0] = c1
+        wz[n, 1] = s1
+        z1 += c1
+        zd1 -= w * s1
+    return (pr[R_B0] - zh, -zdh * pr[R_FLANK_RATE] * cast(dphi_h, z),
+            pr[R_B0] - z1, -zd1 * pr[R_FLANK_RATE] * cast(dphi_1, z))
 
 
 @njit(**_JIT)
-def anchor_phasors(t, pf, pr, n_terms, ww, wz):
-    """The kernel's anchor_phasors(): W-M phasors e^{i w_n f(t)} exactly at a step start."""
+def _with_backlash(ex, bm, bmdot):
+    """``ex`` (an excitation tuple) with b_m and its rate replaced."""
+    return (ex[0], ex[1], ex[2], bm, bmdot, ex[5], ex[6], ex[7], ex[8], ex[9], ex[10], ex[11],
+            ex[12])
+
+
+@njit(**_JIT)
+def anchor_phasors(t, pf, pr, n_terms, ww, wc, ws, wz):
+    """The kernel's anchor_phasors(): W-M amplitude phasors Q_n = (C_n + i S_n) e^{i w_n f(t)}
+    exactly at a step start."""
     u = pf[F_FLANK] * pf[F_OMEGA] * t
     ffd = u - math.floor(u)
     if abs(u - math.floor(u + 0.5)) < WRAP_TOL:
@@ -257,8 +274,12 @@ def anchor_phasors(t, pf, pr, n_terms, ww, wz):
     ff = cast(ffd, pr[R_R1])
     for n in range(n_terms):
         a = ww[n] * ff
-        wz[n, 0] = math.cos(a)
-        wz[n, 1] = math.sin(a)
+        ca = math.cos(a)
+        sa = math.sin(a)
+        c = wc[n]
+        s = ws[n]
+        wz[n, 0] = c * ca - s * sa
+        wz[n, 1] = c * sa + s * ca
 
 
 @njit(**_JIT)
@@ -272,8 +293,9 @@ def _at_mesh(t, pf):
 @njit(**_JIT)
 def excitation_merged(t, side, mode, mzc, mzs, pf, pr, n_terms, ww, wc, ws, wz, rot):
     """The kernel's excitation(): ``mode`` 0 evaluates the harmonics directly (one cos/sin of
-    phi_m, merged W-M coefficients); 1 and 2 rotate the step-start phasors (mesh ``mzc, mzs``
-    and W-M ``wz``) by half and by a full step (mode 2 stores the rotated W-M phasors)."""
+    phi_m, merged W-M coefficients); 1 and 2 rotate the step-start mesh phasor ``mzc, mzs``
+    by half and by a full step and leave b_m and its rate 0: the caller takes them from
+    :func:`backlash_pair` (the kernel's main loop)."""
     z = pr[R_R1]
     one = cast(1.0, z)
     phi, dphi, ddphi = _nominal(t, pf)
@@ -299,7 +321,8 @@ def excitation_merged(t, side, mode, mzc, mzs, pf, pr, n_terms, ww, wc, ws, wz, 
     if mode == 0:
         bm, bmdot = backlash_merged(ff, n_terms, pr, ww, wc, ws, dphi)
     else:
-        bm, bmdot = backlash_rotated(mode, n_terms, pr, ww, wc, ws, wz, rot, dphi)
+        bm = cast(0.0, z)
+        bmdot = cast(0.0, z)
     lam, fr1, fr2 = _friction(fm, pr)
     return km, e, edot, bm, bmdot, dphi, cast(ddphi, z), lam, fr1, fr2, at_wrap, cm, sm
 
@@ -620,18 +643,24 @@ def _instance_merged(i, pf_all, pr_all, pi_all, ww_all, wc_all, ws_all, rot_all,
     mzc = ex0[11]
     mzs = ex0[12]
     if phasor != 0:
-        anchor_phasors(np.float64(k) * h, pf, pr, nt, ww, wz)
+        anchor_phasors(np.float64(k) * h, pf, pr, nt, ww, wc, ws, wz)
     while k < pi[I_TOTAL]:
         t = np.float64(k) * h
         if phasor != 0 and k % spp == 0:
             # once per mesh period (where ex0 is exact): re-anchor the phasors
             mzc = ex0[11]
             mzs = ex0[12]
-            anchor_phasors(t, pf, pr, nt, ww, wz)
+            anchor_phasors(t, pf, pr, nt, ww, wc, ws, wz)
+        # the phasor path: the mesh phasor rotated in excitation_merged (modes 1, 2), both
+        # W-M sums in one pass over the terms (the kernel's backlash_pair)
         exh = excitation_merged(t + 0.5 * h, 0, phasor, mzc, mzs, pf, pr, nt, ww, wc, ws, wz,
                                 rot)
-        ex1 = excitation_merged(np.float64(k + 1) * h, -1, 2 * phasor, mzc, mzs, pf, pr, nt, ww,
-                                wc, ws, wz, rot)
+        ex1 = excitation_merged(np.float64(k + 1) * h, -1, 2 * phasor, mzc, mzs, pf, pr, nt,
+                                ww, wc, ws, wz, rot)
+        if phasor != 0:
+            bh, bhd, b1, b1d = backlash_pair(nt, pr, ww, wz, rot, exh[5], ex1[5])
+            exh = _with_backlash(exh, bh, bhd)
+            ex1 = _with_backlash(ex1, b1, b1d)
         mzc = ex1[11]
         mzs = ex1[12]
         force, torque2, d, flags = accel(q, v, ex0, pr, pi, a1)

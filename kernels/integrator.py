@@ -81,6 +81,9 @@ def build(precision: str):
     real = {"float32": wp.float32, "float64": wp.float64}[precision]
     f64 = wp.float64
     vec6 = wp.types.vector(length=6, dtype=real)
+    #: one W-M term of the phasor path: w_n, the rotation by half a step and by a full step
+    #: (cos, sin each), padding -- one contiguous load per term
+    vec8 = wp.types.vector(length=8, dtype=real)
 
     @wp.struct
     class Params:
@@ -204,6 +207,13 @@ def build(precision: str):
         at_mesh: int  # 1 at a mesh-period boundary (a tooth pair enters: friction may jump)
         mzc: real  # mesh phasor cos(phi_m) at this time
         mzs: real  # mesh phasor sin(phi_m)
+        # force projections and torque arms (depend on t through the friction terms only;
+        # hoisted out of accel(), which uses each excitation up to twice)
+        gx: real
+        gy: real
+        arm1: real  # cos(beta) - mu (sin(beta) + fr1)
+        arm2: real  # cos(beta) + mu (sin(beta) + fr2)
+        ddphi2: real  # nominal gear acceleration [rad/s^2]
 
     @wp.func
     def frac(x: f64) -> f64:
@@ -234,51 +244,71 @@ def build(precision: str):
         return p.b0 - z, -zd * p.flank_rate * real(dphi)
 
     @wp.func
-    def backlash_rotated(
-        mode: int,
+    def backlash_pair(
+        p: Params,
+        i: int,
+        wm_t: wp.array2d(dtype=vec8),
+        wm_z: wp.array3d(dtype=real),
+        dphi_h: f64,
+        dphi_1: f64,
+    ):
+        """Fractal backlash and its rate half a step and a full step after a step start (steady
+        speed), in one pass over the terms, from the step-start amplitude phasors
+        Q_n = (C_n + i S_n) e^{i w_n f} rotated by half and by a full step:
+        Z_1 + Z_2 = sum_n Re Q_n, dZ/df = -sum_n w_n Im Q_n. The full-step phasors are stored
+        as the next step's."""
+        zh = real(0.0)
+        zdh = real(0.0)
+        z1 = real(0.0)
+        zd1 = real(0.0)
+        for n in range(p.n_terms):
+            qc = wm_z[i, n, 0]
+            qs = wm_z[i, n, 1]
+            tt = wm_t[i, n]
+            w = tt[0]
+            hc = tt[1]
+            hs = tt[2]
+            fc = tt[3]
+            fs = tt[4]
+            zh += qc * hc - qs * hs
+            zdh -= w * (qc * hs + qs * hc)
+            c1 = qc * fc - qs * fs
+            s1 = qc * fs + qs * fc
+            wm_z[i, n, 0] = c1
+            wm_z[i, n, 1] = s1
+            z1 += c1
+            zd1 -= w * s1
+        return (
+            p.b0 - zh,
+            -zdh * p.flank_rate * real(dphi_h),
+            p.b0 - z1,
+            -zd1 * p.flank_rate * real(dphi_1),
+        )
+
+    @wp.func
+    def anchor_phasors(
+        t: f64,
         p: Params,
         i: int,
         wm_w: wp.array2d(dtype=real),
         wm_c: wp.array2d(dtype=real),
         wm_s: wp.array2d(dtype=real),
         wm_z: wp.array3d(dtype=real),
-        wm_rot: wp.array3d(dtype=real),
-        dphi: f64,
     ):
-        """As :func:`backlash`, from the step-start phasors e^{i w_n f} rotated by half a step
-        (``mode`` 1) or a full step (``mode`` 2, stored back as the next step-start phasors)."""
-        z = real(0.0)
-        zd = real(0.0)
-        r = 2 * (mode - 1)
-        for n in range(p.n_terms):
-            zc = wm_z[i, n, 0]
-            zs = wm_z[i, n, 1]
-            rc = wm_rot[i, n, r]
-            rs = wm_rot[i, n, r + 1]
-            cw = zc * rc - zs * rs
-            sw = zc * rs + zs * rc
-            if mode == 2:
-                wm_z[i, n, 0] = cw
-                wm_z[i, n, 1] = sw
-            c = wm_c[i, n]
-            s = wm_s[i, n]
-            z += c * cw - s * sw
-            zd -= wm_w[i, n] * (c * sw + s * cw)
-        return p.b0 - z, -zd * p.flank_rate * real(dphi)
-
-    @wp.func
-    def anchor_phasors(
-        t: f64, p: Params, i: int, wm_w: wp.array2d(dtype=real), wm_z: wp.array3d(dtype=real)
-    ):
-        """Re-anchor the W-M phasors exactly at a step start (steady speed): e^{i w_n f(t)}."""
+        """Re-anchor the W-M amplitude phasors exactly at a step start (steady speed):
+        Q_n = (C_n + i S_n) e^{i w_n f(t)}."""
         u = p.flank_turns * p.omega * t
         ff = real(frac(u))
         if wp.abs(u - wp.round(u)) < f64(1e-9):
             ff = real(0.0)
         for n in range(p.n_terms):
             a = wm_w[i, n] * ff
-            wm_z[i, n, 0] = wp.cos(a)
-            wm_z[i, n, 1] = wp.sin(a)
+            ca = wp.cos(a)
+            sa = wp.sin(a)
+            c = wm_c[i, n]
+            s = wm_s[i, n]
+            wm_z[i, n, 0] = c * ca - s * sa
+            wm_z[i, n, 1] = c * sa + s * ca
 
     @wp.func
     def excitation(
@@ -288,8 +318,6 @@ def build(precision: str):
         wm_w: wp.array2d(dtype=real),
         wm_c: wp.array2d(dtype=real),
         wm_s: wp.array2d(dtype=real),
-        wm_z: wp.array3d(dtype=real),
-        wm_rot: wp.array3d(dtype=real),
         side: int,
         mode: int,
         mzc: real,
@@ -299,8 +327,9 @@ def build(precision: str):
         left limit is taken for ``side`` < 0 (end of a step), the right limit otherwise.
 
         ``mode`` 0 evaluates the harmonics directly; 1 and 2 (steady speed only) rotate the
-        step-start phasors (mesh phasor ``mzc, mzs`` and the W-M phasors ``wm_z``) by half and
-        by a full step, and mode 2 stores the rotated W-M phasors as the next step's."""
+        step-start mesh phasor ``mzc, mzs`` by half and by a full step and leave ``bm`` and
+        ``bmdot`` at 0: the caller fills them from :func:`backlash_pair` (both W-M sums in one
+        pass over the terms)."""
         x = Exc()
         # nominal rotation with the smoothstep start-up ramp
         phi = p.omega * t
@@ -357,8 +386,6 @@ def build(precision: str):
         bmdot = real(0.0)
         if mode == 0:
             bm, bmdot = backlash(ff, p.n_terms, p, i, wm_w, wm_c, wm_s, dphi)
-        else:
-            bm, bmdot = backlash_rotated(mode, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, dphi)
         x.bm = bm
         x.bmdot = bmdot
         # friction: tooth pairs on the path of contact, spaced one base pitch apart
@@ -384,6 +411,11 @@ def build(precision: str):
                 x.lam = lsum / nc
                 x.fr1 = s1 / nc
                 x.fr2 = s2 / nc
+        x.gx = p.cb * p.spsi - p.mu * (p.sb * p.cpsi + x.lam * p.spsi)
+        x.gy = p.cb * p.cpsi + p.mu * (p.sb * p.spsi - x.lam * p.cpsi)
+        x.arm1 = p.cb - p.mu * (p.sb + x.fr1)
+        x.arm2 = p.cb + p.mu * (p.sb + x.fr2)
+        x.ddphi2 = x.ddphi1 * real(p.z_ratio)
         return x
 
     @wp.func
@@ -425,19 +457,16 @@ def build(precision: str):
             force = flank_force(d - x.bm, dd - x.bmdot, p) - flank_force(
                 -d - x.bm, -dd - x.bmdot, p
             )
-        gx = p.cb * p.spsi - p.mu * (p.sb * p.cpsi + x.lam * p.spsi)
-        gy = p.cb * p.cpsi + p.mu * (p.sb * p.spsi - x.lam * p.cpsi)
-        torque2 = p.R2 * force * (p.cb + p.mu * (p.sb + x.fr2))
-        ddphi2 = x.ddphi1 * real(p.z_ratio)
+        gx = x.gx
+        gy = x.gy
+        torque2 = p.R2 * force * x.arm2
         a = vec6(
             (-force * gx - p.cx1 * v[0] - p.kx1 * q[0]) * p.inv_m1,
             (-force * gy - p.cy1 * v[1] - p.ky1 * q[1]) * p.inv_m1,
-            (p.T1 - p.R1 * force * (p.cb - p.mu * (p.sb + x.fr1)) - p.k_in * q[2] - p.c_in * v[2])
-            * p.inv_I1
-            - x.ddphi1,
+            (p.T1 - p.R1 * force * x.arm1 - p.k_in * q[2] - p.c_in * v[2]) * p.inv_I1 - x.ddphi1,
             (force * gx - p.cx2 * v[3] - p.kx2 * q[3]) * p.inv_m2,
             (force * gy - p.cy2 * v[4] - p.ky2 * q[4]) * p.inv_m2,
-            (torque2 - p.T2) * p.inv_I2 - ddphi2,
+            (torque2 - p.T2) * p.inv_I2 - x.ddphi2,
         )
         return a, force, torque2, d, dd, flags
 
@@ -481,16 +510,15 @@ def build(precision: str):
             df = flank_tangent(d - x.bm, dd - x.bmdot, ddl, dddl, p) - flank_tangent(
                 -d - x.bm, -dd - x.bmdot, -ddl, -dddl, p
             )
-        gx = p.cb * p.spsi - p.mu * (p.sb * p.cpsi + x.lam * p.spsi)
-        gy = p.cb * p.cpsi + p.mu * (p.sb * p.spsi - x.lam * p.cpsi)
+        gx = x.gx
+        gy = x.gy
         return vec6(
             (-df * gx - p.cx1 * dv[0] - p.kx1 * dq[0]) * p.inv_m1,
             (-df * gy - p.cy1 * dv[1] - p.ky1 * dq[1]) * p.inv_m1,
-            (-p.R1 * df * (p.cb - p.mu * (p.sb + x.fr1)) - p.k_in * dq[2] - p.c_in * dv[2])
-            * p.inv_I1,
+            (-p.R1 * df * x.arm1 - p.k_in * dq[2] - p.c_in * dv[2]) * p.inv_I1,
             (df * gx - p.cx2 * dv[3] - p.kx2 * dq[3]) * p.inv_m2,
             (df * gy - p.cy2 * dv[4] - p.ky2 * dq[4]) * p.inv_m2,
-            p.R2 * df * (p.cb + p.mu * (p.sb + x.fr2)) * p.inv_I2,
+            p.R2 * df * x.arm2 * p.inv_I2,
         )
 
     @wp.func
@@ -549,7 +577,7 @@ def build(precision: str):
         wm_c: wp.array2d(dtype=real),
         wm_s: wp.array2d(dtype=real),
         wm_z: wp.array3d(dtype=real),
-        wm_rot: wp.array3d(dtype=real),
+        wm_t: wp.array2d(dtype=vec8),
         history: wp.array3d(dtype=real),
         strobe: wp.array3d(dtype=f64),
         n_periods: int,
@@ -568,34 +596,37 @@ def build(precision: str):
         dv = st.dv
         k = st.step
         n_strobe = strobe.shape[1]
-        ex0 = excitation(
-            f64(k) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0)
-        )
+        ex0 = excitation(f64(k) * h, p, i, wm_w, wm_c, wm_s, 1, 0, real(1.0), real(0.0))
+        # k mod spp, kept as a counter (no integer division per step); warm-up is a whole
+        # number of periods, so it is also (k - warmup) mod spp
+        kp = k % p.spp
         mzc = ex0.mzc
         mzs = ex0.mzs
         if p.phasor != 0:
-            anchor_phasors(f64(k) * h, p, i, wm_w, wm_z)
+            anchor_phasors(f64(k) * h, p, i, wm_w, wm_c, wm_s, wm_z)
         for _it in range(n_do):
             t = f64(k) * h
-            if p.phasor != 0 and k % p.spp == 0:
+            if p.phasor != 0 and kp == 0:
                 # once per mesh period, where ex0 is exact: re-anchor the phasors (bounds their
                 # rotation drift; a segment start is then the same as a step inside a segment)
                 mzc = ex0.mzc
                 mzs = ex0.mzs
-                anchor_phasors(t, p, i, wm_w, wm_z)
-            exh = excitation(
-                t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 0, p.phasor, mzc, mzs
-            )
-            ex1 = excitation(
-                f64(k + 1) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, -1, 2 * p.phasor, mzc, mzs
-            )
+                anchor_phasors(t, p, i, wm_w, wm_c, wm_s, wm_z)
+            exh = excitation(t + f64(0.5) * h, p, i, wm_w, wm_c, wm_s, 0, p.phasor, mzc, mzs)
+            ex1 = excitation(f64(k + 1) * h, p, i, wm_w, wm_c, wm_s, -1, 2 * p.phasor, mzc, mzs)
+            if p.phasor != 0:
+                bh, bhd, b1, b1d = backlash_pair(p, i, wm_t, wm_z, exh.dphi1, ex1.dphi1)
+                exh.bm = bh
+                exh.bmdot = bhd
+                ex1.bm = b1
+                ex1.bmdot = b1d
             mzc = ex1.mzc
             mzs = ex1.mzs
             a1, force, torque2, d, dd, flags = accel(q, v, ex0, p)
             if k == 0:
                 st.flags = flags  # the initial contact state is not an entry into contact
             # Poincare section: (delta, delta_dot) once per mesh period, last n_strobe kept
-            if k >= p.warmup and (k - p.warmup) % p.spp == 0:
+            if k >= p.warmup and kp == 0:
                 slot = st.strobes % n_strobe
                 strobe[i, slot, 0] = f64(d)
                 strobe[i, slot, 1] = f64(dd)
@@ -681,10 +712,8 @@ def build(precision: str):
                 exs = ex0
                 for j in range(p.substeps):
                     ts = t + f64(j) * hs
-                    exm = excitation(
-                        ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 0, 0, mzc, mzs
-                    )
-                    exe = excitation(ts + hs, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, -1, 0, mzc, mzs)
+                    exm = excitation(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 0, mzc, mzs)
+                    exe = excitation(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 0, mzc, mzs)
                     a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
                     qn, vn, dqn, dvn, c_s = rk4_step(
                         qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p
@@ -695,7 +724,10 @@ def build(precision: str):
             dq = dqn
             dv = dvn
             k += 1
-            if p.lle != 0 and k % p.spp == 0:
+            kp += 1
+            if kp == p.spp:
+                kp = 0
+            if p.lle != 0 and kp == 0:
                 # Benettin: renormalise the tangent vector once per mesh period
                 if p.rig_a != real(0.0) or p.rig_b != real(0.0):
                     # remove the neutral rigid-body rotation (no drive coupling)
@@ -724,13 +756,17 @@ def build(precision: str):
             if ex1.at_wrap != 0 or ex1.at_mesh != 0:
                 # b_m or the set of pairs in contact jumps here: the next step starts from the
                 # right limit, evaluated exactly (the phasor path re-anchors on it)
-                ex0 = excitation(
-                    f64(k) * h, p, i, wm_w, wm_c, wm_s, wm_z, wm_rot, 1, 0, real(1.0), real(0.0)
-                )
+                ex0 = excitation(f64(k) * h, p, i, wm_w, wm_c, wm_s, 1, 0, real(1.0), real(0.0))
             lim = p.div_limit
             dn, ddn = dte(q, v, ex0, p)
             size = wp.max(wp.max(wp.abs(q[0]), wp.abs(q[1])), wp.max(wp.abs(q[3]), wp.abs(q[4])))
-            fin = wp.isfinite(q) and wp.isfinite(v)
+            # finite <=> |x| < inf (false for inf and NaN): inline, where wp.isfinite calls into
+            # the Warp runtime once per component on the CPU
+            big = real(wp.inf)
+            fin = True
+            for c in range(6):
+                if not (wp.abs(q[c]) < big and wp.abs(v[c]) < big):
+                    fin = False
             if not fin or wp.abs(dn) > lim or size > lim:
                 st.diverged = 1
                 break

@@ -100,6 +100,24 @@ def _status(args: argparse.Namespace) -> int:
     return runner.status(args.dataset, verify=args.verify, as_json=args.json)
 
 
+def _report(args: argparse.Namespace) -> int:
+    from study import report
+
+    return report.main(args)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    try:
+        from bench import run as bench_run
+    except ImportError:  # an install that predates the `bench` package: use the checkout
+        from pathlib import Path
+
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+        from bench import run as bench_run
+
+    return bench_run.main(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of ``gearsweep``."""
     parser = argparse.ArgumentParser(
@@ -170,6 +188,61 @@ def build_parser() -> argparse.ArgumentParser:
     )
     st.add_argument("--json", action="store_true", help="print JSON")
     st.set_defaults(func=_status)
+    rp = sub.add_parser(
+        "report",
+        help="stability maps, bifurcation diagram, histories and paper verdicts of a dataset",
+        description="Turn a dataset into reports/<name>/: an HTML page with the figures "
+        "(PNG, SVG) and the CSV tables behind them (docs/report.md).",
+    )
+    rp.add_argument("dataset", metavar="DATASET", help="dataset directory, e.g. data/default")
+    rp.add_argument("--out", metavar="DIR", help="output directory (default reports/<name>)")
+    rp.add_argument(
+        "--axes",
+        metavar="A[,B]",
+        help="one or two swept axes of the maps (default: the first two grid axes)",
+    )
+    rp.add_argument(
+        "--stat", metavar="NAME[,NAME]", help="statistic(s) of the median maps (default dte_rms)"
+    )
+    rp.add_argument(
+        "--paper",
+        metavar="C1,C2,C3",
+        help="the three paper-case datasets (default: paper_case1..3 beside a paper case)",
+    )
+    rp.add_argument(
+        "--conventions",
+        metavar="DIR",
+        help="amplitude-convention comparison dataset (default: paper_conventions next to the "
+        "paper datasets)",
+    )
+    rp.add_argument("--bifurcation", metavar="AXIS", help="axis of the bifurcation diagram")
+    rp.add_argument(
+        "--bootstrap", type=int, default=2000, metavar="N", help="bootstrap resamples (2000)"
+    )
+    rp.set_defaults(func=_report)
+    be = sub.add_parser(
+        "bench",
+        help="throughput of the Warp kernel against NumPy and Numba RK4 baselines",
+        description="Instance-steps/s of the Warp kernel, NumPy and Numba baselines on the "
+        "same instances; scaling in N and cores, peak memory, compile time, flop count; "
+        "writes reports/benchmarks.md (bench/run.py).",
+    )
+    be.add_argument(
+        "--quick", action="store_true", help="tiny sizes, one round (CI); no file unless --out"
+    )
+    be.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0 (default cpu)")
+    be.add_argument(
+        "--out", metavar="FILE.md", help="report (default reports/benchmarks.md; none if --quick)"
+    )
+    be.add_argument("--json", metavar="FILE.json", help="also write the raw results")
+    be.add_argument(
+        "--sizes", metavar="N,N,...", help="instance counts (default 100,1000,10000,100000)"
+    )
+    be.add_argument("--threads", metavar="K,K,...", help="core counts (default 1 and all)")
+    be.add_argument("--repeat", type=int, help="interleaved rounds (default 3; --quick 1)")
+    be.add_argument("--target", type=float, help="seconds per measurement (default 1.5)")
+    be.add_argument("--no-numba", action="store_true", help="skip the Numba rows")
+    be.set_defaults(func=_bench)
     return parser
 
 

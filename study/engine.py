@@ -116,6 +116,11 @@ def run_ensemble(
     parts = _chunks(n, chunks or (threads if cpu else 1))
     wp.load_module(kernel.module, device=device)
     n_strobe = int(cols["poincare_points"][0])
+    vec8 = wp.types.vector(length=8, dtype=real)
+    # per-term table of the phasor path: w_n, half-step and full-step rotations (cos, sin)
+    table = np.zeros(inputs.wm_w.shape + (8,))
+    table[..., 0] = inputs.wm_w
+    table[..., 1:5] = inputs.wm_rot
     arrays = []
     for part in parts:
         slots = p["hist_slot"][part]
@@ -134,7 +139,7 @@ def run_ensemble(
                     dtype=real,
                     device=device,
                 ),
-                "rot": wp.array(inputs.wm_rot[part], dtype=real, device=device),
+                "table": wp.array(table[part], dtype=vec8, device=device),
                 "hist": wp.zeros(
                     (max(int((local >= 0).sum()), 1), width, len(integrator.HISTORY_CHANNELS)),
                     dtype=real,
@@ -161,7 +166,7 @@ def run_ensemble(
                 a["c"],
                 a["s"],
                 a["z"],
-                a["rot"],
+                a["table"],
                 a["hist"],
                 a["strobe"],
                 n_periods,

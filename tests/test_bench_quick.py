@@ -1,0 +1,69 @@
+"""`gearsweep bench --quick` runs end to end (no timing is asserted: the machine may be shared)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import pytest
+import warp as wp
+
+from study import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from bench import flops  # noqa: E402
+from bench import run as bench_run  # noqa: E402
+
+
+def test_quick_benchmark_writes_report(tmp_path, capsys):
+    out, raw = tmp_path / "bench.md", tmp_path / "bench.json"
+    assert cli.main(["bench", "--quick", "--out", str(out), "--json", str(raw)]) == 0
+    text = out.read_text()
+    for section in ("## Machine", "## Throughput", "## Scaling in N", "## Statistics agreement",
+                    "## Peak memory", "## Compile time", "## Floating-point work",
+                    "## Goal check"):
+        assert section in text, section
+    res = json.loads(raw.read_text())
+    impls = {c["impl"] for c in res["configs"]}
+    assert {"Warp", "NumPy"} <= impls
+    if bench_run.numba is not None:
+        assert {"Numba direct", "Numba merged"} <= impls
+    for c in res["configs"]:
+        assert c["rates"] and all(r > 0 for r in c["rates"]), c
+    # the same instances give the same statistics (tolerance per precision)
+    assert res["agreement"] and all(row["ok"] for row in res["agreement"]), res["agreement"]
+    assert all(m["peak"] > 0 for m in res["memory"])
+    assert all(c["cold"] > 0 and c["warm"] > 0 for c in res["compile"])
+    assert "instance-steps/s" in capsys.readouterr().out
+
+
+@pytest.mark.skipif(wp.is_cuda_available(), reason="a CUDA device exists here")
+def test_missing_cuda_device_is_a_one_line_error(capsys):
+    assert cli.main(["bench", "--quick", "--device", "cuda:0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("gearsweep: error:") and "cuda:0" in err and "\n" not in err
+
+
+def test_flop_count_matches_the_kernel_source():
+    """bench/flops.py's per-piece counts are those of the current kernel source."""
+    assert flops.source_counts() == {"dte": flops.DTE, "wm_term": flops.WM_TERM}
+    table = flops.per_step()
+    assert table["total"] == sum(v for k, v in table.items() if k not in ("total",)
+                                 and not k.startswith("once"))
+
+
+def test_cli_and_module_take_the_same_options():
+    """`gearsweep bench` and `python -m bench.run` accept the same options."""
+    sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    p = argparse.ArgumentParser()
+    bench_run.add_arguments(p)
+
+    def opts(parser):
+        return {s for a in parser._actions for s in a.option_strings} - {"-h", "--help"}
+
+    assert opts(sub.choices["bench"]) == opts(p)
