@@ -100,16 +100,17 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
     c = {k: np.asarray(v) for k, v in cols.items()}
     n = len(instance)
     f = {k: v.astype(float) for k, v in c.items() if v.dtype.kind in "fiu"}
-    geo = geometry.helical_geometry(
-        teeth_pinion=f["teeth_pinion"],
-        teeth_gear=f["teeth_gear"],
-        normal_module=f["normal_module"],
-        pressure_angle_deg=f["pressure_angle_deg"],
-        helix_angle_deg=f["helix_angle_deg"],
-        face_width=f["face_width"],
-        shift_pinion=f["profile_shift_pinion"],
-        shift_gear=f["profile_shift_gear"],
-    )
+    gear_keys = {
+        "teeth_pinion": f["teeth_pinion"],
+        "teeth_gear": f["teeth_gear"],
+        "normal_module": f["normal_module"],
+        "pressure_angle_deg": f["pressure_angle_deg"],
+        "helix_angle_deg": f["helix_angle_deg"],
+        "face_width": f["face_width"],
+        "shift_pinion": f["profile_shift_pinion"],
+        "shift_gear": f["profile_shift_gear"],
+    }
+    geo = geometry.helical_geometry(**gear_keys)
     bad = (geo.eps_alpha < 1.0) | (geo.eps_alpha >= integrator.MAX_PAIRS)
     if bad.any():
         raise InputError(
@@ -123,17 +124,7 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
     z1 = f["teeth_pinion"]
     t_mesh = 2.0 * np.pi / (z1 * omega)
 
-    k_iso = geometry.iso6336_mesh_stiffness(
-        teeth_pinion=f["teeth_pinion"],
-        teeth_gear=f["teeth_gear"],
-        normal_module=f["normal_module"],
-        pressure_angle_deg=f["pressure_angle_deg"],
-        helix_angle_deg=f["helix_angle_deg"],
-        face_width=f["face_width"],
-        eps_alpha=geo.eps_alpha,
-        shift_pinion=f["profile_shift_pinion"],
-        shift_gear=f["profile_shift_gear"],
-    )
+    k_iso = geometry.iso6336_mesh_stiffness(**gear_keys, eps_alpha=geo.eps_alpha)
     kap, kph = geometry.stiffness_harmonics(eps_alpha=geo.eps_alpha, eps_beta=geo.eps_beta)
     k_mean = _auto(f["mesh_stiffness"], k_iso)
     kappa = _auto(f["stiffness_variation"], kap[..., 0])

@@ -5,7 +5,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from kernels import geometry
 from study import engine, keys
+
+#: The seed paper's gear pair (MODEL.md section 1), derived geometry.
+SEED_GEOMETRY = geometry.helical_geometry(
+    teeth_pinion=88,
+    teeth_gear=88,
+    normal_module=3.5e-3,
+    pressure_angle_deg=15.0,
+    helix_angle_deg=18.0,
+    face_width=0.05,
+)
 
 
 def run(settings: dict, n: int = 1, **kwargs) -> engine.EnsembleResult:

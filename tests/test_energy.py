@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import run
-
-from kernels import geometry
+from conftest import SEED_GEOMETRY, run
 
 T_MESH = 3600.0 / (88 * 12000.0)  # mesh period at 12,000 r/h [s]
 CONSERVATIVE = {
@@ -20,14 +18,7 @@ CONSERVATIVE = {
     "precision": "float64",
     "warmup_periods": 0,
 }
-GEO = geometry.helical_geometry(
-    teeth_pinion=88,
-    teeth_gear=88,
-    normal_module=3.5e-3,
-    pressure_angle_deg=15.0,
-    helix_angle_deg=18.0,
-    face_width=0.05,
-)
+GEO = SEED_GEOMETRY
 
 
 def total_energy(q: np.ndarray, v: np.ndarray, k: float, b: float) -> float:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import run
+from conftest import SEED_GEOMETRY, run
 
-from kernels import geometry, regime
+from kernels import regime
 
 W = 2.0 * np.pi * 300.0  # an arbitrary mesh angular frequency [rad/s]
 
@@ -52,14 +52,7 @@ def test_ring_buffer_order():
 def _linear_exponent(derived, *, drive_k=0.0, drive_c=0.0, k=None, c_m=2500.0) -> float:
     """Least negative real part of the eigenvalues of the linearised 6-DOF system in contact
     (the rigid-body pair removed when there is no drive coupling)."""
-    g = geometry.helical_geometry(
-        teeth_pinion=88,
-        teeth_gear=88,
-        normal_module=3.5e-3,
-        pressure_angle_deg=15.0,
-        helix_angle_deg=18.0,
-        face_width=0.05,
-    )
+    g = SEED_GEOMETRY
     psi, beta, rb = float(g.alpha_wt), float(g.beta_b), float(g.rb1)
     gv = np.array([np.sin(psi), np.cos(psi), rb, -np.sin(psi), -np.cos(psi), -rb])
     k = float(derived["mesh_stiffness_used"][0]) if k is None else k
@@ -98,16 +91,7 @@ def test_lle_equals_linear_eigenvalue_when_always_in_contact(extra):
     r = run(dict(IN_CONTACT, **extra))
     assert r.stats["impact_class"][0] == "NI"
     if extra.get("contact") == "hertz":
-        beta = float(
-            geometry.helical_geometry(
-                teeth_pinion=88,
-                teeth_gear=88,
-                normal_module=3.5e-3,
-                pressure_angle_deg=15.0,
-                helix_angle_deg=18.0,
-                face_width=0.05,
-            ).beta_b
-        )
+        beta = float(SEED_GEOMETRY.beta_b)
         kh = float(r.derived["hertz_stiffness_used"][0])
         pen = (5000.0 / np.cos(beta) / kh) ** (2.0 / 3.0)
         # Hertz: local stiffness 1.5 K sqrt(p) at the static penetration, damping C_max

@@ -13,19 +13,12 @@ import math
 
 import numpy as np
 import pytest
-from conftest import run
+from conftest import SEED_GEOMETRY, run
 from harmonic_balance import hb_solutions
 
 from kernels import geometry
 
-GEO = geometry.helical_geometry(
-    teeth_pinion=88,
-    teeth_gear=88,
-    normal_module=3.5e-3,
-    pressure_angle_deg=15.0,
-    helix_angle_deg=18.0,
-    face_width=0.05,
-)
+GEO = SEED_GEOMETRY
 COS_B = math.cos(float(GEO.beta_b))
 M_E = float(
     geometry.mesh_equivalent_mass(rb1=GEO.rb1, rb2=GEO.rb2, inertia_pinion=0.4, inertia_gear=0.4)
