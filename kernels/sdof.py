@@ -43,6 +43,24 @@ def build():
     def jac(x: f64, tau: f64, alpha: f64, w: f64) -> f64:
         return -(f64(1.0) + alpha * wp.cos(w * tau)) * slope(x)
 
+    @wp.func
+    def tangent_step(dx: f64, dv: f64, j1: f64, j2: f64, j3: f64, j4: f64, zeta: f64, h: f64):
+        """One RK4 step of the tangent equations d' = (dv, J dx - 2 zeta dv), with the
+        Jacobians J at the state's four stages."""
+        tz = f64(2.0) * zeta
+        a1x = dv
+        a1v = j1 * dx - tz * dv
+        a2x = dv + f64(0.5) * h * a1v
+        a2v = j2 * (dx + f64(0.5) * h * a1x) - tz * a2x
+        a3x = dv + f64(0.5) * h * a2v
+        a3v = j3 * (dx + f64(0.5) * h * a2x) - tz * a3x
+        a4x = dv + h * a3v
+        a4v = j4 * (dx + h * a3x) - tz * a4x
+        return (
+            dx + h / f64(6.0) * (a1x + f64(2.0) * (a2x + a3x) + a4x),
+            dv + h / f64(6.0) * (a1v + f64(2.0) * (a2v + a3v) + a4v),
+        )
+
     @wp.kernel(enable_backward=False, module="unique")
     def sweep(
         par: wp.array2d(dtype=f64),  # [N, 5]: zeta, F_m, F_a, alpha, W
@@ -103,29 +121,10 @@ def build():
                 j2 = jac(x2, th, alpha, w)
                 j3 = jac(x3, th, alpha, w)
                 j4 = jac(x4, te, alpha, w)
-                tz = f64(2.0) * zeta
-                a1x = av
-                a1v = j1 * ax - tz * av
-                a2x = av + f64(0.5) * h * a1v
-                a2v = j2 * (ax + f64(0.5) * h * a1x) - tz * a2x
-                a3x = av + f64(0.5) * h * a2v
-                a3v = j3 * (ax + f64(0.5) * h * a2x) - tz * a3x
-                a4x = av + h * a3v
-                a4v = j4 * (ax + h * a3x) - tz * a4x
-                b1x = bv
-                b1v = j1 * bx - tz * bv
-                b2x = bv + f64(0.5) * h * b1v
-                b2v = j2 * (bx + f64(0.5) * h * b1x) - tz * b2x
-                b3x = bv + f64(0.5) * h * b2v
-                b3v = j3 * (bx + f64(0.5) * h * b2x) - tz * b3x
-                b4x = bv + h * b3v
-                b4v = j4 * (bx + h * b3x) - tz * b4x
+                ax, av = tangent_step(ax, av, j1, j2, j3, j4, zeta, h)
+                bx, bv = tangent_step(bx, bv, j1, j2, j3, j4, zeta, h)
                 x = x + h / f64(6.0) * (k1x + f64(2.0) * (k2x + k3x) + k4x)
                 v = v + h / f64(6.0) * (k1v + f64(2.0) * (k2v + k3v) + k4v)
-                ax = ax + h / f64(6.0) * (a1x + f64(2.0) * (a2x + a3x) + a4x)
-                av = av + h / f64(6.0) * (a1v + f64(2.0) * (a2v + a3v) + a4v)
-                bx = bx + h / f64(6.0) * (b1x + f64(2.0) * (b2x + b3x) + b4x)
-                bv = bv + h / f64(6.0) * (b1v + f64(2.0) * (b2v + b3v) + b4v)
             # Gram-Schmidt once per period
             na = wp.sqrt(ax * ax + av * av)
             ax = ax / na
