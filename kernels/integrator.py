@@ -34,6 +34,9 @@ FLAG_BACK = 2
 CONTACT_LINEAR = 0
 CONTACT_HERTZ = 1
 
+#: |u - round(u)| below which a mesh or flank phase u [cycles] counts as exactly on a boundary.
+BOUNDARY_TOL = 1e-9
+
 #: Largest number of tooth pairs looked at on the path of contact (needs eps_alpha < 4).
 MAX_PAIRS = 4
 
@@ -220,6 +223,19 @@ def build(precision: str):
         return x - wp.floor(x)
 
     @wp.func
+    def boundary_frac(u: f64, side: int):
+        """Fractional part of ``u`` and whether ``u`` sits on an integer (a wrap); there the
+        left limit 1 is taken for ``side`` < 0, the right limit 0 otherwise."""
+        f = frac(u)
+        at = 0
+        if wp.abs(u - wp.round(u)) < f64(BOUNDARY_TOL):
+            at = 1
+            f = f64(0.0)
+            if side < 0:
+                f = f64(1.0)
+        return f, at
+
+    @wp.func
     def backlash(
         ff: real,
         n_terms: int,
@@ -297,10 +313,8 @@ def build(precision: str):
     ):
         """Re-anchor the W-M amplitude phasors exactly at a step start (steady speed):
         Q_n = (C_n + i S_n) e^{i w_n f(t)}."""
-        u = p.flank_turns * p.omega * t
-        ff = real(frac(u))
-        if wp.abs(u - wp.round(u)) < f64(1e-9):
-            ff = real(0.0)
+        fu, at = boundary_frac(p.flank_turns * p.omega * t, 1)
+        ff = real(fu)
         for n in range(p.n_terms):
             a = wm_w[i, n] * ff
             ca = wp.cos(a)
@@ -345,15 +359,9 @@ def build(precision: str):
                 phi = p.omega * (t - f64(0.5) * p.ramp_time)
         x.dphi1 = dphi
         x.ddphi1 = real(ddphi)
-        um = p.mesh_turns * phi
-        fm = frac(um)
-        x.at_mesh = 0
-        if wp.abs(um - wp.round(um)) < f64(1e-9):
-            # a tooth pair enters at a mesh-period boundary: left / right limit as for b_m
-            x.at_mesh = 1
-            fm = f64(0.0)
-            if side < 0:
-                fm = f64(1.0)
+        # a tooth pair enters at a mesh-period boundary: left / right limit as for b_m
+        fm, at_mesh = boundary_frac(p.mesh_turns * phi, side)
+        x.at_mesh = at_mesh
         cm = real(0.0)
         sm = real(0.0)
         if mode == 0:
@@ -374,14 +382,9 @@ def build(precision: str):
         x.e = p.e1 * (sm * p.cpe + cm * p.spe)
         x.edot = p.e1 * (cm * p.cpe - sm * p.spe) * z1dphi
         # W-M roughness at the flank fraction f = (R1 Phi1 / L) mod 1
-        u = p.flank_turns * phi
-        ff = real(frac(u))
-        x.at_wrap = 0
-        if wp.abs(u - wp.round(u)) < f64(1e-9):
-            x.at_wrap = 1
-            ff = real(0.0)
-            if side < 0:
-                ff = real(1.0)
+        fu, at_wrap = boundary_frac(p.flank_turns * phi, side)
+        ff = real(fu)
+        x.at_wrap = at_wrap
         bm = real(0.0)
         bmdot = real(0.0)
         if mode == 0:
