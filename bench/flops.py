@@ -87,7 +87,7 @@ def source_counts(path: str | Path | None = None) -> dict[str, int]:
     """Operator counts of ``dte`` and of one loop iteration of ``backlash_pair`` in the kernel
     source (``kernels/integrator.py`` by default)."""
     if path is None:
-        from kernels import integrator
+        from gearsweep.kernels import integrator
 
         path = inspect.getsourcefile(integrator)
     tree = ast.parse(Path(path).read_text())

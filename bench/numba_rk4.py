@@ -30,8 +30,8 @@ import numpy as np
 from numba import njit, prange, types
 from numba.extending import overload
 
-from bench import numpy_rk4
-from bench.numpy_rk4 import (
+from gearsweep.bench import numpy_rk4
+from gearsweep.bench.numpy_rk4 import (
     ACCUMULATORS,
     F64_FIELDS,
     HP_FIELDS,
@@ -41,7 +41,7 @@ from bench.numpy_rk4 import (
     finish,
     prepare,
 )
-from kernels import integrator
+from gearsweep.kernels import integrator
 
 # --- column indices of the plain parameter arrays (compile-time constants for Numba) --------
 (

@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from kernels import integrator, rng, statistics, wm
-from kernels.inputs import ModelInputs, build
+from gearsweep.kernels import integrator, rng, statistics, wm
+from gearsweep.kernels.inputs import ModelInputs, build
 
 TWO_PI = 6.283185307179586
 #: |f - round(f)| below which the flank fraction counts as exactly at a wrap (as the kernel).

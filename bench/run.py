@@ -28,7 +28,7 @@ off, direct against phasor W-M evaluation in the kernel, a rattling regime (150 
 step (:mod:`bench.flops`) against the CPU's peak. ``--out`` writes it all as Markdown.
 
 Run ``gearsweep bench`` (about 6 minutes on 2 cores), ``gearsweep bench --quick`` (tiny sizes,
-for CI: no file unless ``--out``), or ``python -m bench.run``.
+for CI: no file unless ``--out``). Files are written under the current directory.
 """
 
 from __future__ import annotations
@@ -51,19 +51,14 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # pragma: no cover - run as a script
-    sys.path.insert(0, str(ROOT))
-
-from bench import flops, numpy_rk4  # noqa: E402
-from kernels.inputs import InputError  # noqa: E402
-from kernels.inputs import build as build_inputs  # noqa: E402
-from study import engine, keys  # noqa: E402
+from gearsweep.bench import flops, numpy_rk4
+from gearsweep.kernels.inputs import build as build_inputs
+from gearsweep.study import engine, keys
 
 try:  # Numba is optional (the `bench` / `test` extras)
     import numba
 
-    from bench import numba_rk4
+    from gearsweep.bench import numba_rk4
 except ImportError:  # pragma: no cover - depends on the environment
     numba = numba_rk4 = None
 
@@ -371,7 +366,7 @@ def compile_child(spec: dict) -> None:  # pragma: no cover - runs in a subproces
 
     wp.config.quiet = True
     wp.init()
-    from kernels import integrator
+    from gearsweep.kernels import integrator
 
     t0 = time.perf_counter()
     _, _, kernel = integrator.build(spec["precision"])
@@ -380,12 +375,11 @@ def compile_child(spec: dict) -> None:  # pragma: no cover - runs in a subproces
 
 
 def _child(func: str, spec: dict, env: dict | None = None, timeout: float = 900) -> dict:
-    code = (f"import sys, json; sys.path.insert(0, {str(ROOT)!r}); "
-            f"from bench.run import {func}; {func}(json.loads(sys.argv[1]))")
+    code = (f"import sys, json; "
+            f"from gearsweep.bench.run import {func}; {func}(json.loads(sys.argv[1]))")
     full_env = dict(os.environ, **(env or {}))
-    full_env["PYTHONPATH"] = os.pathsep.join([str(ROOT), full_env.get("PYTHONPATH", "")])
     out = subprocess.run([sys.executable, "-c", code, json.dumps(spec)], capture_output=True,
-                         text=True, env=full_env, timeout=timeout, cwd=str(ROOT))
+                         text=True, env=full_env, timeout=timeout)
     for line in reversed(out.stdout.splitlines()):
         if line.startswith("{"):
             return json.loads(line)
@@ -880,25 +874,11 @@ on the shared machine; results are the same bits for any chunking).
 """
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--quick", action="store_true",
-                   help="tiny sizes, one round (CI); writes no file unless --out is given")
-    p.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0 (default cpu)")
-    p.add_argument("--out", metavar="FILE.md",
-                   help="Markdown report (default reports/benchmarks.md; none with --quick)")
-    p.add_argument("--json", metavar="FILE.json", help="also write the raw results")
-    p.add_argument("--sizes", metavar="N,N,...",
-                   help="instance counts (default 100,1000,10000,100000; --quick 64)")
-    p.add_argument("--threads", metavar="K,K,...", help="core counts (default 1 and all)")
-    p.add_argument("--repeat", type=int, help="interleaved rounds (default 3; --quick 1)")
-    p.add_argument("--target", type=float, help="seconds per measurement (default 1.5)")
-    p.add_argument("--no-numba", action="store_true", help="skip the Numba rows")
-
-
 def main(args: argparse.Namespace) -> int:
-    """Run the benchmark for parsed ``args`` (see :func:`add_arguments`); exit code."""
+    """Run the benchmark for the parsed ``gearsweep bench`` arguments; exit code. The report
+    goes to ``--out`` or ``reports/benchmarks.md`` under the current directory."""
     res = run(args)
-    out = args.out or (None if args.quick else str(ROOT / "reports" / "benchmarks.md"))
+    out = args.out or (None if args.quick else str(Path("reports") / "benchmarks.md"))
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(report(res))
@@ -906,13 +886,3 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1, default=str))
     return 0
-
-
-if __name__ == "__main__":
-    parser = argparse.ArgumentParser(prog="python -m bench.run", description=__doc__.split("\n")[0])
-    add_arguments(parser)
-    try:
-        sys.exit(main(parser.parse_args()))
-    except InputError as err:
-        print(f"bench: error: {err}", file=sys.stderr)
-        sys.exit(2)

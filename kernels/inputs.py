@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from kernels import geometry, integrator, rng, wm
+from gearsweep.errors import InputError
+from gearsweep.kernels import geometry, integrator, rng, wm
 
 #: Automatic time step: at least this many steps per mesh period, per period of the highest
 #: natural frequency and per wavelength of the highest W-M term.
@@ -25,10 +26,6 @@ STEPS_PER_WM = 8
 #: A user-given dt is refused below these resolutions (RK4 stability is omega dt < 2.83).
 MIN_STEPS_PER_WM = 4
 MAX_OMEGA_DT = 2.0
-
-
-class InputError(ValueError):
-    """A setting outside its allowed range; the message names the key, value and range."""
 
 
 @dataclass

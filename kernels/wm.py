@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kernels import rng
+from gearsweep.kernels import rng
 
 #: Amplitude conventions (MODEL.md section 4).
 AMPLITUDE_CONVENTIONS = ("seed", "mb", "rms")
@@ -85,12 +85,6 @@ def combined_coefficients(
     c = a1 * np.cos(phase_pinion) + a2 * np.cos(phase_gear)
     s = a1 * np.sin(phase_pinion) + a2 * np.sin(phase_gear)
     return 2.0 * np.pi * g**n, c, s
-
-
-def roughness_sum(f: np.ndarray, w: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Z_1 + Z_2 [m] at flank fractions ``f`` (shape [N, M]) from coefficients [N, T]."""
-    arg = w[:, None, :] * f[:, :, None]
-    return np.sum(c[:, None, :] * np.cos(arg) - s[:, None, :] * np.sin(arg), axis=2)
 
 
 def mean_roughness(w: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:

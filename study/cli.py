@@ -9,9 +9,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from kernels.inputs import InputError
-from kernels.integrator import HISTORY_CHANNELS
-from kernels.statistics import STATISTICS
+from gearsweep.errors import InputError
+from gearsweep.kernels.integrator import HISTORY_CHANNELS
+from gearsweep.kernels.statistics import STATISTICS
 
 
 def _parse_sets(pairs: Sequence[str]) -> dict[str, str]:
@@ -25,7 +25,7 @@ def _parse_sets(pairs: Sequence[str]) -> dict[str, str]:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from study import engine, keys
+    from gearsweep.study import engine, keys
 
     cols = keys.resolve(_parse_sets(args.set), 1)
     result = engine.run_ensemble(
@@ -71,7 +71,7 @@ def _write_series(path: str, series: dict[str, np.ndarray], cols: dict, instance
 
 
 def _keys(args: argparse.Namespace) -> int:
-    from study.keys import KEYS
+    from gearsweep.study.keys import KEYS
 
     for key in KEYS.values():
         gear = " (per gear: _pinion/_gear)" if key.per_gear else ""
@@ -81,7 +81,7 @@ def _keys(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from study import runner
+    from gearsweep.study import runner
 
     options = runner.RunOptions(
         output=args.output,
@@ -95,25 +95,19 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _status(args: argparse.Namespace) -> int:
-    from study import runner
+    from gearsweep.study import runner
 
     return runner.status(args.dataset, verify=args.verify, as_json=args.json)
 
 
 def _report(args: argparse.Namespace) -> int:
-    from study import report
+    from gearsweep.study import report
 
     return report.main(args)
 
 
 def _bench(args: argparse.Namespace) -> int:
-    try:
-        from bench import run as bench_run
-    except ImportError:  # an install that predates the `bench` package: use the checkout
-        from pathlib import Path
-
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-        from bench import run as bench_run
+    from gearsweep.bench import run as bench_run
 
     return bench_run.main(args)
 
@@ -225,14 +219,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="throughput of the Warp kernel against NumPy and Numba RK4 baselines",
         description="Instance-steps/s of the Warp kernel, NumPy and Numba baselines on the "
         "same instances; scaling in N and cores, peak memory, compile time, flop count; "
-        "writes reports/benchmarks.md (bench/run.py).",
+        "writes reports/benchmarks.md under the current directory (bench/run.py).",
     )
     be.add_argument(
         "--quick", action="store_true", help="tiny sizes, one round (CI); no file unless --out"
     )
     be.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0 (default cpu)")
     be.add_argument(
-        "--out", metavar="FILE.md", help="report (default reports/benchmarks.md; none if --quick)"
+        "--out", metavar="FILE.md", help="report (default ./reports/benchmarks.md; none if --quick)"
     )
     be.add_argument("--json", metavar="FILE.json", help="also write the raw results")
     be.add_argument(

@@ -33,9 +33,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from kernels.inputs import InputError
-from kernels.integrator import HISTORY_CHANNELS
-from kernels.statistics import STATISTICS
+from gearsweep.errors import DatasetError
+from gearsweep.kernels.integrator import HISTORY_CHANNELS
+from gearsweep.kernels.statistics import STATISTICS
 
 FORMAT = "gearsweep-dataset/1"
 STUDY_FILE = "_study.json"
@@ -92,10 +92,6 @@ HISTORY_COLUMNS = {
     "dte": ("m", "dynamic transmission error delta"),
     "backlash": ("m", "fractal backlash b_m"),
 }
-
-
-class DatasetError(InputError):
-    """The output location cannot take this run (another study, a lock, not a dataset)."""
 
 
 def stat_unit(name: str) -> tuple[str, str]:
@@ -495,3 +491,24 @@ def acquire(root: Path, run: str, conflicts) -> RunLock:
                 f"which overlaps {run}: wait for it to finish"
             )
     return lock
+
+
+def open_dataset(path: str | Path):
+    """The instance table of a dataset as a pandas DataFrame, one row per instance, sorted by
+    instance id; ``frame.attrs["units"]`` and ``frame.attrs["descriptions"]`` map each column
+    to its unit and meaning (the Parquet field metadata). Raises :class:`DatasetError` when
+    ``path`` is not a dataset or has no complete part."""
+    import pyarrow.dataset as pads
+
+    root = Path(path)
+    if read_study_file(root) is None:
+        raise DatasetError(f"'{root}' is not a gearsweep dataset (no {STUDY_FILE} there)")
+    parts = sorted((root / INSTANCES).glob("part-*.parquet"))
+    if not parts:
+        raise DatasetError(f"dataset '{root}' has no complete parts yet: run the study first")
+    table = pads.dataset([str(p) for p in parts], format="parquet").to_table()
+    frame = table.to_pandas().sort_values("instance").reset_index(drop=True)
+    meta = {f.name: f.metadata or {} for f in table.schema}
+    frame.attrs["units"] = {k: m.get(b"unit", b"").decode() for k, m in meta.items()}
+    frame.attrs["descriptions"] = {k: m.get(b"description", b"").decode() for k, m in meta.items()}
+    return frame

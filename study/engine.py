@@ -18,8 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
-from kernels import integrator, regime, statistics
-from kernels.inputs import InputError, ModelInputs, build
+from gearsweep.errors import InputError
+from gearsweep.kernels import integrator, regime, statistics
+from gearsweep.kernels.inputs import ModelInputs, build
 
 wp.config.log_level = wp.LOG_WARNING
 

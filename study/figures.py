@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from study import maps
+from gearsweep.study import maps
 
 #: PNG resolution.
 DPI = 120

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kernels.inputs import InputError
+from gearsweep.errors import InputError
 
 GEARS = ("pinion", "gear")
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from kernels.regime import REGIMES
+from gearsweep.kernels.regime import REGIMES
 
 #: Two-sided 95 % normal quantile.
 Z95 = 1.959963984540054

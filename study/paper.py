@@ -404,7 +404,7 @@ def amplitude_conventions(
     conventions, with G of ``seed`` and ``mb`` chosen so that they equal ``rms`` at D =
     ``match_at``: where the conventions differ, a trend with D under ``seed``/``mb`` is a trend
     of the roughness amplitude."""
-    from kernels import wm
+    from gearsweep.kernels import wm
 
     n = np.arange(n_min, n_max + 1)[None, :]
     valid = np.ones_like(n, dtype=bool)

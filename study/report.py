@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from kernels.inputs import InputError
-from study import dataset as ds_mod
-from study import figures, maps, paper
+from gearsweep.errors import InputError
+from gearsweep.study import dataset as ds_mod
+from gearsweep.study import figures, maps, paper
 
 #: Default statistic of the median maps.
 DEFAULT_STATS = ("dte_rms",)
@@ -275,7 +275,7 @@ def _check_stats(data: Data, stats: list[str]) -> None:
     ]
     for s in stats:
         if s not in numeric:
-            from kernels.statistics import STATISTICS
+            from gearsweep.kernels.statistics import STATISTICS
 
             known = [k for k in STATISTICS if k in numeric]
             raise InputError(
@@ -1031,7 +1031,7 @@ def _paper_section(
             result["steady_groups"] = g
     # seed table
     sec.html.append("<h3>Backlash ↔ centre distance: the seed's table</h3>")
-    from kernels.geometry import seed_table_comparison
+    from gearsweep.kernels.geometry import seed_table_comparison
 
     seed_rows = pd.DataFrame(seed_table_comparison())
     rep.csv(seed_rows, "seed_table")

@@ -24,11 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from kernels import inputs
-from kernels.inputs import InputError
-from study import dataset, keys
-from study.sampling import Design, build_design
-from study.studyfile import Study, StudyError, key_of, load
+from gearsweep.errors import InputError
+from gearsweep.kernels import inputs
+from gearsweep.study import dataset, keys
+from gearsweep.study.sampling import Design, build_design
+from gearsweep.study.studyfile import Study, StudyError, key_of, load
 
 #: Automatic part size: about this many instance-steps per part (~5 s on 2 cores).
 TARGET_PART_STEPS = 2**22
@@ -40,10 +40,6 @@ LOG_INTERVAL = float(os.environ.get("GEARSWEEP_LOG_INTERVAL", "10"))
 MIN_PER_THREAD = 4
 #: A CUDA batch holds at least this many instances.
 MIN_CUDA_BATCH = 16384
-
-
-class Interrupted(Exception):
-    """SIGINT / SIGTERM arrived; the parts written so far are kept."""
 
 
 # --- shards ----------------------------------------------------------------------------------
@@ -179,7 +175,7 @@ def make_plan(study: Study) -> Plan:
     resolved = study.to_dict()
     resolved["integration"]["part_size"] = part_size
     varied = {}
-    from study.studyfile import targets
+    from gearsweep.study.studyfile import targets
 
     for name in study.grid:
         for col in targets(name):
@@ -293,7 +289,7 @@ def compute(
     """Run the task's instances in one ensemble and write each part; [] if stopped early."""
     import warp as wp
 
-    from study import engine
+    from gearsweep.study import engine
 
     inst = np.arange(task.start, task.stop, dtype=np.int64)
     started = time.time()
@@ -538,7 +534,7 @@ def run(study_path: str, options: RunOptions, out=None, err=None) -> int:
         raise InputError(f"--threads {options.threads}: allowed --threads >= 1")
     plan = make_plan(study)
     if options.dask is None:
-        from study import engine
+        from gearsweep.study import engine
 
         engine.check_device(options.device)
     root = Path(options.output or Path("data") / study.name)
@@ -684,7 +680,7 @@ def _summary(
 def _run_local(plan, layout, shard, todo, options, progress, stopper) -> list[PartResult]:
     import warp as wp
 
-    from study import engine
+    from gearsweep.study import engine
 
     threads = options.threads or _cores()
     cpu = wp.get_device(engine.check_device(options.device)).is_cpu

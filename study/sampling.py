@@ -20,11 +20,11 @@ import numpy as np
 from scipy import stats
 from scipy.stats import qmc
 
-from kernels.inputs import InputError
-from study import keys
+from gearsweep.errors import InputError
+from gearsweep.study import keys
 
 if TYPE_CHECKING:
-    from study.studyfile import Study
+    from gearsweep.study.studyfile import Study
 
 #: Unit-cube sampling methods.
 METHODS = ("random", "sobol", "halton", "lhs")
@@ -254,7 +254,7 @@ class Design:
 
     def columns(self, start: int, stop: int) -> dict[str, np.ndarray]:
         """Canonical model columns (as :func:`study.keys.resolve` gives) of a range."""
-        from study.studyfile import targets
+        from gearsweep.study.studyfile import targets
 
         _, cell, _ = self.ids(start, stop)
         cols = {name: values[cell] for name, values in self.cell_cols.items()}
@@ -265,7 +265,7 @@ class Design:
 
     def parameters(self, start: int, stop: int) -> dict[str, np.ndarray]:
         """Grid and random parameter values of a range, under the names the study uses."""
-        from study.studyfile import targets
+        from gearsweep.study.studyfile import targets
 
         _, cell, _ = self.ids(start, stop)
         out = {}
@@ -278,7 +278,7 @@ class Design:
 
 def build_design(study: Study) -> Design:
     """Resolve every grid cell and draw every random parameter (raises InputError)."""
-    from study.studyfile import StudyError
+    from gearsweep.study.studyfile import StudyError
 
     const = study.constant_settings()
     axes = list(study.grid.items())

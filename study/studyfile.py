@@ -15,9 +15,15 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from kernels.inputs import InputError
-from study import keys
-from study.sampling import DISTRIBUTIONS, METHODS, Distribution, check_design, make_distribution
+from gearsweep.errors import InputError, StudyError
+from gearsweep.study import keys
+from gearsweep.study.sampling import (
+    DISTRIBUTIONS,
+    METHODS,
+    Distribution,
+    check_design,
+    make_distribution,
+)
 
 #: Keys that belong in ``[integration]`` rather than ``[model]``.
 INTEGRATION_KEYS = (
@@ -48,10 +54,6 @@ MAX_INSTANCES = 100_000_000
 #: Largest total number of history samples (instances x samples) accepted.
 MAX_HISTORY_SAMPLES = 500_000_000
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
-
-
-class StudyError(InputError):
-    """A mistake in a study file; the message names the file, the place and the fix."""
 
 
 def _hint(name: str, choices) -> str:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kernels import geometry
-from study import engine, keys
+from gearsweep.kernels import geometry
+from gearsweep.study import engine, keys
 
 #: The seed paper's gear pair (MODEL.md section 1), derived geometry.
 SEED_GEOMETRY = geometry.helical_geometry(

@@ -16,24 +16,16 @@ are few; the Numba tests are skipped when Numba is not installed.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from study import engine, keys
-
-try:
-    import bench.numpy_rk4 as numpy_rk4
-except ImportError:  # pytest run without the repository root on sys.path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    import bench.numpy_rk4 as numpy_rk4
+from gearsweep.bench import numpy_rk4
+from gearsweep.study import engine, keys
 
 try:
     import numba  # noqa: F401
 
-    from bench import numba_rk4
+    from gearsweep.bench import numba_rk4
 except ImportError:  # pragma: no cover - depends on the environment
     numba_rk4 = None
 

@@ -4,20 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
-from pathlib import Path
 
 import pytest
 import warp as wp
 
-from study import cli
-
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-from bench import flops  # noqa: E402
-from bench import run as bench_run  # noqa: E402
+from gearsweep.bench import flops
+from gearsweep.bench import run as bench_run
+from gearsweep.study import cli
 
 
 def test_quick_benchmark_writes_report(tmp_path, capsys):

@@ -10,8 +10,8 @@ import sys
 import pandas as pd
 import pytest
 
-from kernels.integrator import HISTORY_CHANNELS
-from kernels.statistics import STATISTICS
+from gearsweep.kernels.integrator import HISTORY_CHANNELS
+from gearsweep.kernels.statistics import STATISTICS
 
 
 def gearsweep(*args: str) -> subprocess.CompletedProcess:
@@ -83,7 +83,7 @@ def test_bad_input_one_line_exit_2(setting, expected):
 
 
 def test_keys_lists_every_key():
-    from study.keys import KEYS
+    from gearsweep.study.keys import KEYS
 
     out = gearsweep("keys")
     assert out.returncode == 0

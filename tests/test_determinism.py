@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import run
 
-from kernels import rng
+from gearsweep.kernels import rng
 
 SHORT = {
     "load": 150.0,
@@ -67,7 +67,7 @@ def test_segmenting_is_invisible(contact):
 
 
 def test_random_phases_differ_between_instances_and_seeds():
-    from kernels import wm
+    from gearsweep.kernels import wm
 
     n, valid = wm.term_indices(np.zeros(3, int), np.full(3, 10))
     a = wm.phases(

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from kernels.geometry import (
+from gearsweep.kernels.geometry import (
     SEED_TABLE,
     HelicalGeometry,
     centre_distance_seed_formula,

@@ -9,9 +9,9 @@ import pytest
 from conftest import run
 from reference_model import simulate_reference
 
-from kernels import geometry, rng, wm
-from kernels.inputs import build
-from study import keys
+from gearsweep.kernels import geometry, rng, wm
+from gearsweep.kernels.inputs import build
+from gearsweep.study import keys
 
 COMPARED = {  # kernel statistic -> reference statistic
     "dte_mean": "dte_mean",

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import SEED_GEOMETRY, run
 
-from kernels import regime
+from gearsweep.kernels import regime
 
 W = 2.0 * np.pi * 300.0  # an arbitrary mesh angular frequency [rad/s]
 

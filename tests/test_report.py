@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 from test_study_common import error_lines
 
-from study import cli, figures, maps, paper, report
+from gearsweep.study import cli, figures, maps, paper, report
 
 #: A tiny study with regimes, histories and Poincare points: 2 D x 2 speeds x 4 replicates.
 TINY = """\

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sdof_kernel import run_sdof
 
-from kernels import regime, sdof
+from gearsweep.kernels import regime
 
 ZETA, FM, FA = 0.05, 0.1, 0.1
 
@@ -20,7 +21,7 @@ def _period(r: dict) -> np.ndarray:
 @pytest.fixture(scope="module")
 def cascade():
     w = np.array([0.8, 1.25, 1.47, 1.7])
-    return sdof.run_sdof(
+    return run_sdof(
         zeta=ZETA, mean_force=FM, alternating_force=FA, stiffness_variation=0.0, frequency_ratio=w
     )
 
@@ -38,7 +39,7 @@ def test_period_doubling_route_to_chaos(cascade):
 def test_exponents_sum_to_trace(zeta):
     """Exact: lle1 + lle2 = trace of the Jacobian = -2 zeta, for periodic and chaotic orbits."""
     w = np.linspace(0.5, 1.8, 6)
-    r = sdof.run_sdof(
+    r = run_sdof(
         zeta=zeta,
         mean_force=FM,
         alternating_force=FA,
@@ -54,7 +55,7 @@ def test_exponents_sum_to_trace(zeta):
 def test_linear_non_impacting_orbit_exponents_equal_minus_zeta(w):
     """Large mean force: the drive flank never opens, the system is linear and underdamped,
     so both exponents equal -zeta (the real part of the eigenvalues)."""
-    r = sdof.run_sdof(
+    r = run_sdof(
         zeta=ZETA,
         mean_force=10.0,
         alternating_force=0.05,

@@ -16,7 +16,7 @@ import pytest
 from conftest import SEED_GEOMETRY, run
 from harmonic_balance import hb_solutions
 
-from kernels import geometry
+from gearsweep.kernels import geometry
 
 GEO = SEED_GEOMETRY
 COS_B = math.cos(float(GEO.beta_b))

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from test_study_common import ROOT, TINY, error_lines, write_study
 
-from kernels.inputs import InputError
-from study import cli, keys
-from study.runner import Progress, Shard, make_plan, parse_shard
-from study.sampling import build_design
-from study.studyfile import load, loads
+from gearsweep.errors import InputError
+from gearsweep.study import cli, keys
+from gearsweep.study.runner import Progress, Shard, make_plan, parse_shard
+from gearsweep.study.sampling import build_design
+from gearsweep.study.studyfile import load, loads
 
 BASE = TINY.format(name="tiny", seed=7, warmup=3, record=3, part_size=3)
 UNIFORM = '[random.bearing_damping]\ndist = "uniform"\nlow = 2e4\nhigh = 3e4\n'
@@ -254,7 +254,7 @@ def test_draws_inside_bounds_and_stratified(method):
 
 
 def test_distributions():
-    from study.sampling import make_distribution
+    from gearsweep.study.sampling import make_distribution
 
     u = np.linspace(0.001, 0.999, 999)
     ln = make_distribution({"dist": "lognormal", "median": 2e-6, "sigma": 0.5, "high": 1e-5})
@@ -323,7 +323,7 @@ def test_progress_bar_on_a_terminal_and_lines_otherwise(monkeypatch):
     bar.update(1000)
     bar.close()
     assert "100/100 instances" in tty.getvalue() and "inst/s" in tty.getvalue()
-    import study.runner as runner
+    import gearsweep.study.runner as runner
 
     monkeypatch.setattr(runner, "LOG_INTERVAL", 0.0)
     plain = io.StringIO()

@@ -28,9 +28,9 @@ from test_study_common import (
     write_study,
 )
 
-from kernels.integrator import HISTORY_CHANNELS
-from kernels.statistics import STATISTICS
-from study import cli
+from gearsweep.kernels.integrator import HISTORY_CHANNELS
+from gearsweep.kernels.statistics import STATISTICS
+from gearsweep.study import cli
 
 #: A study slow enough on one thread to be killed in the middle: 48 instances in 16 parts.
 SLOW = dict(warmup=20, record=240, part_size=3)

@@ -1,0 +1,45 @@
+"""gearsweep: Monte Carlo dynamics of a helical gear pair with fractal (W-M) backlash.
+
+The public API (imported lazily, so ``import gearsweep`` is cheap and loads no Warp):
+
+* :func:`resolve` -- validate settings into per-instance columns
+  (:func:`gearsweep.study.keys.resolve`);
+* :func:`run_ensemble` -- integrate them with the Warp kernel
+  (:func:`gearsweep.study.engine.run_ensemble`);
+* :func:`open_dataset` -- a study's instance table as a pandas DataFrame with units
+  (:func:`gearsweep.study.dataset.open_dataset`);
+* :class:`InputError`, :class:`StudyError`, :class:`DatasetError` -- the error types.
+
+Subpackages: :mod:`gearsweep.kernels` (Warp kernels and pure numerics, no I/O),
+:mod:`gearsweep.study` (study files, runs, datasets, reports, CLI), :mod:`gearsweep.bench`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from importlib.metadata import PackageNotFoundError, version
+
+from gearsweep.errors import DatasetError, InputError, StudyError
+
+try:
+    __version__ = version("gearsweep")
+except PackageNotFoundError:  # pragma: no cover - running from a checkout without install
+    __version__ = "0+unknown"
+
+_LAZY = {
+    "resolve": "gearsweep.study.keys",
+    "run_ensemble": "gearsweep.study.engine",
+    "open_dataset": "gearsweep.study.dataset",
+}
+
+__all__ = ["DatasetError", "InputError", "StudyError", "__version__", *_LAZY]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'gearsweep' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
