@@ -396,8 +396,9 @@ def column_names() -> list[str]:
     return out
 
 
-def _lookup(name: str) -> tuple[Key, tuple[str, ...]]:
-    """Key for a user-typed name and the canonical columns it sets."""
+def lookup(name: str) -> tuple[Key, tuple[str, ...]]:
+    """Key for a user-typed name and the canonical columns it sets (``D_gear`` -> ``D``,
+    ``("D_gear",)``); raises :class:`InputError` for an unknown name, with a did-you-mean."""
     if name in KEYS:
         key = KEYS[name]
         return key, tuple(column_names_of(key))
@@ -472,7 +473,7 @@ def resolve(settings: Mapping[str, object], n: int = 1) -> dict[str, np.ndarray]
             cols[col] = _column(key, col, key.default, n)
     ordered = sorted(settings.items(), key=lambda kv: kv[0] not in KEYS)
     for name, value in ordered:
-        key, targets = _lookup(name)
+        key, targets = lookup(name)
         col = _column(key, name, value, n)
         for target in targets:
             cols[target] = col

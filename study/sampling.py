@@ -1,12 +1,10 @@
-"""The design of a study: grid cells, replicates, random draws, and the per-instance columns.
+"""Random draws of a study: the distributions of ``[random.KEY]`` and the unit-cube designs
+(``[sampling]``) behind them; :mod:`study.design` applies them to a validated study.
 
-Instances are numbered cell-major, ``instance = cell * replicates + replicate``, with the grid
-cells in C order over the axes as written (the last axis varies fastest). Random draws come from
-a unit-cube design per grid cell (plain pseudo-random numbers or a ``scipy.stats.qmc`` Sobol,
-Halton or Latin-hypercube design over the ``replicates`` instances of the cell), seeded by
-``(study seed, cell)`` and mapped through each distribution's quantile function. The whole design
-is a pure function of the study, so any part of it (a range of instance ids) can be built alone
-and equals the same rows of the full design: sharding and chunking cannot change a draw.
+The draws come from a unit-cube design per grid cell (plain pseudo-random numbers or a
+``scipy.stats.qmc`` Sobol, Halton or Latin-hypercube design over the ``replicates`` instances of
+the cell), seeded by ``(study seed, cell)`` and mapped through each distribution's quantile
+function, so a cell's draws do not depend on any other cell, shard or chunk.
 """
 
 from __future__ import annotations
@@ -14,17 +12,12 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import stats
 from scipy.stats import qmc
 
 from gearsweep.errors import InputError
-from gearsweep.study import keys
-
-if TYPE_CHECKING:
-    from gearsweep.study.studyfile import Study
 
 #: Unit-cube sampling methods.
 METHODS = ("random", "sobol", "halton", "lhs")
@@ -232,90 +225,3 @@ def unit_draws(options: dict, d: int, replicates: int, *, seed: int, cell: int) 
     if options["method"] == "random":
         return gen.random((replicates, d))
     return np.asarray(_engine(options, d, gen).random(replicates), dtype=np.float64)
-
-
-@dataclass
-class Design:
-    """Per-cell resolved settings and per-instance draws; rows are built on demand."""
-
-    study: Study
-    cell_cols: dict[str, np.ndarray]  # canonical columns, one row per grid cell
-    draws: dict[str, np.ndarray]  # user name of a [random] key -> values per instance
-    history_ids: np.ndarray
-
-    @property
-    def n(self) -> int:
-        return self.study.n_instances
-
-    def ids(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(instance, cell, replicate) for instances ``start <= i < stop``."""
-        inst = np.arange(start, stop, dtype=np.int64)
-        return inst, inst // self.study.replicates, inst % self.study.replicates
-
-    def columns(self, start: int, stop: int) -> dict[str, np.ndarray]:
-        """Canonical model columns (as :func:`study.keys.resolve` gives) of a range."""
-        from gearsweep.study.studyfile import targets
-
-        _, cell, _ = self.ids(start, stop)
-        cols = {name: values[cell] for name, values in self.cell_cols.items()}
-        for name, values in self.draws.items():
-            for col in targets(name):
-                cols[col] = values[start:stop].copy()
-        return cols
-
-    def parameters(self, start: int, stop: int) -> dict[str, np.ndarray]:
-        """Grid and random parameter values of a range, under the names the study uses."""
-        from gearsweep.study.studyfile import targets
-
-        _, cell, _ = self.ids(start, stop)
-        out = {}
-        for name in self.study.grid:
-            out[name] = self.cell_cols[targets(name)[0]][cell]
-        for name, values in self.draws.items():
-            out[name] = values[start:stop].copy()
-        return out
-
-
-def build_design(study: Study) -> Design:
-    """Resolve every grid cell and draw every random parameter (raises InputError)."""
-    from gearsweep.study.studyfile import StudyError
-
-    const = study.constant_settings()
-    axes = list(study.grid.items())
-    shape = tuple(len(v) for _, v in axes)
-    n_cells = study.n_cells
-    index = np.indices(shape).reshape(len(shape), -1) if axes else np.zeros((0, 1), int)
-    settings = dict(const)
-    for a, (name, values) in enumerate(axes):
-        settings[name] = [values[i] for i in index[a]]
-    try:
-        cell_cols = keys.resolve(settings, n_cells)
-    except InputError as err:
-        raise StudyError(f"{study.source}: [grid]: {err}") from None
-    n = study.n_instances
-    dists = list(study.random.items())
-    draws: dict[str, np.ndarray] = {}
-    if dists:
-        u = np.empty((n, len(dists)))
-        r = study.replicates
-        for c in range(n_cells):
-            u[c * r : (c + 1) * r] = unit_draws(
-                study.sampling, len(dists), r, seed=study.seed, cell=c
-            )
-        for j, (name, dist) in enumerate(dists):
-            values = dist.ppf(u[:, j])
-            bad = ~np.isfinite(values)
-            if bad.any():
-                i = int(np.flatnonzero(bad)[0])
-                raise StudyError(
-                    f"{study.source}: [random.{name}]: instance {i} drew "
-                    f"{values[i]!r} from {dist.describe()}"
-                )
-            for v in (values.min(), values.max()):
-                try:
-                    keys.resolve({name: float(v)}, 1)
-                except InputError as err:
-                    raise StudyError(f"{study.source}: [random.{name}]: {err}") from None
-            draws[name] = values
-    history = np.asarray(study.histories.select(n_cells, study.replicates), dtype=np.int64)
-    return Design(study, cell_cols, draws, history)

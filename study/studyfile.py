@@ -61,24 +61,6 @@ def _hint(name: str, choices) -> str:
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
-def targets(name: str) -> tuple[str, ...]:
-    """Canonical columns that a user-typed key sets; raises InputError for an unknown key."""
-    if name in keys.KEYS:
-        return tuple(keys.column_names_of(keys.KEYS[name]))
-    base, _, gear = name.rpartition("_")
-    if gear in keys.GEARS and base in keys.KEYS and keys.KEYS[base].per_gear:
-        return (name,)
-    keys.resolve({name: 0}, 1)  # raises the vocabulary's own "unknown key" message
-    raise InputError(f"unknown key '{name}'")  # pragma: no cover
-
-
-def key_of(name: str) -> keys.Key:
-    """The :class:`keys.Key` behind a user-typed name (``D_gear`` -> ``D``)."""
-    if name in keys.KEYS:
-        return keys.KEYS[name]
-    return keys.KEYS[name.rpartition("_")[0]]
-
-
 @dataclass
 class HistorySpec:
     """Which instances keep time histories (union of explicit ids and cells x replicates)."""
@@ -100,7 +82,7 @@ class HistorySpec:
 
 @dataclass
 class Study:
-    """A validated study; :mod:`study.sampling` turns it into per-instance columns."""
+    """A validated study; :mod:`study.design` turns it into per-instance columns."""
 
     source: str
     name: str
@@ -298,7 +280,7 @@ def _model(ck: _Checker, table: dict) -> dict:
 
 def _known(ck: _Checker, where: str, name: str) -> None:
     try:
-        targets(name)
+        keys.lookup(name)
     except InputError as err:
         raise ck.fail(where, str(err)) from None
 
@@ -366,7 +348,7 @@ def _random(ck: _Checker, table: dict) -> dict[str, Distribution]:
     for name, spec in table.items():
         where = f"[random.{name}]"
         _known(ck, "[random]", name)
-        key = key_of(name)
+        key, _ = keys.lookup(name)
         if key.kind != "float":
             what = "an integer" if key.kind == "int" else "a choice"
             raise ck.fail(
@@ -406,7 +388,7 @@ def _check_overlaps(ck: _Checker, model, integration, grid, random) -> None:
     places = [(f"[grid] {name}", name) for name in grid]
     places += [(f"[random.{name}]", name) for name in random]
     for where, name in places:
-        for col in targets(name):
+        for col in keys.lookup(name)[1]:
             if col in owner:
                 raise ck.fail(
                     where,
@@ -416,7 +398,7 @@ def _check_overlaps(ck: _Checker, model, integration, grid, random) -> None:
             owner[col] = where
     for section, names in (("[model]", model), ("[integration]", integration)):
         for name in names:
-            for col in targets(name):
+            for col in keys.lookup(name)[1]:
                 if col in owner:
                     raise ck.fail(
                         f"{section} {name}",
@@ -484,4 +466,4 @@ def _histories(ck: _Checker, table: dict, n_cells: int, replicates: int) -> Hist
     return spec
 
 
-__all__ = ["DISTRIBUTIONS", "Study", "StudyError", "load", "loads", "targets"]
+__all__ = ["DISTRIBUTIONS", "HistorySpec", "Study", "load", "loads"]

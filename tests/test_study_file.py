@@ -12,8 +12,8 @@ from test_study_common import ROOT, TINY, error_lines, write_study
 
 from gearsweep.errors import InputError
 from gearsweep.study import cli, keys
+from gearsweep.study.design import build_design
 from gearsweep.study.runner import Progress, Shard, make_plan, parse_shard
-from gearsweep.study.sampling import build_design
 from gearsweep.study.studyfile import load, loads
 
 BASE = TINY.format(name="tiny", seed=7, warmup=3, record=3, part_size=3)
