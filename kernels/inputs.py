@@ -16,7 +16,7 @@ import numpy as np
 from scipy import signal
 
 from gearsweep.errors import InputError
-from gearsweep.kernels import geometry, integrator, rng, wm
+from gearsweep.kernels import geometry, integrator, outputs, rng, wm
 
 #: Automatic time step: at least this many steps per mesh period, per period of the highest
 #: natural frequency and per wavelength of the highest W-M term.
@@ -317,10 +317,7 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
     _set_highpass(p, f["hf_cutoff_orders"] / t_mesh, dt)
 
     s = np.zeros(n, dtype=State.numpy_dtype())
-    for name in ("d_min", "f_min", "w1_min", "w2_min"):
-        s[name] = np.inf
-    for name in ("d_max", "f_max", "w1_max", "w2_max"):
-        s[name] = -np.inf
+    s["acc"] = outputs.initial_accumulators(n)
     s["q"] = (
         initial_positions(
             load_mesh=load_mesh,

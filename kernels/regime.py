@@ -110,18 +110,18 @@ def regime_label(diverged, period, lle_per_period, cls) -> np.ndarray:
 def indicators(
     stats: dict[str, np.ndarray],
     strobe: np.ndarray,
-    state: np.ndarray,
+    strobe_count: np.ndarray,
+    per_period: np.ndarray,
     *,
     mesh_frequency: np.ndarray,
     tol: np.ndarray,
-    lyapunov: np.ndarray,
 ) -> dict[str, np.ndarray]:
-    """All regime columns for one ensemble (strobe ring buffer and final ``State`` array)."""
-    points = ordered_strobes(strobe, state["strobes"])
+    """All regime columns for one ensemble from the statistics, the strobe ring buffer
+    [N, K, 2] with the number of points taken, and the largest Lyapunov exponent per mesh
+    period (NaN where it was not computed)."""
+    points = ordered_strobes(strobe, strobe_count)
     scale = stats["dte_max"] - stats["dte_min"]
     w_mesh = 2.0 * np.pi * mesh_frequency
-    with np.errstate(invalid="ignore", divide="ignore"):
-        per_period = np.where(lyapunov, state["lle_sum"] / state["lle_periods"], np.nan)
     cls = impact_class(stats["frac_drive"], stats["frac_back"], stats["frac_gap"])
     period = poincare_period(points, scale=scale, w_mesh=w_mesh, tol=tol)
     diverged = stats["diverged"]

@@ -10,8 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from gearsweep.errors import InputError
-from gearsweep.kernels.integrator import HISTORY_CHANNELS
-from gearsweep.kernels.statistics import STATISTICS
+from gearsweep.kernels.outputs import HISTORY_CHANNELS, STATISTICS
 
 
 def _parse_sets(pairs: Sequence[str]) -> dict[str, str]:

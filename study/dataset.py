@@ -34,8 +34,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from gearsweep.errors import DatasetError
-from gearsweep.kernels.integrator import HISTORY_CHANNELS
-from gearsweep.kernels.statistics import STATISTICS
+from gearsweep.kernels.outputs import HISTORY_CHANNELS, STATISTICS
 
 FORMAT = "gearsweep-dataset/1"
 STUDY_FILE = "_study.json"

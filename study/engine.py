@@ -19,7 +19,7 @@ import numpy as np
 import warp as wp
 
 from gearsweep.errors import InputError
-from gearsweep.kernels import integrator, regime, statistics
+from gearsweep.kernels import integrator, outputs, regime
 from gearsweep.kernels.inputs import ModelInputs, build
 
 wp.config.log_level = wp.LOG_WARNING
@@ -192,8 +192,9 @@ def run_ensemble(
                 break
     wall = time.perf_counter() - start
     state = np.concatenate([a["state"].numpy() for a in arrays])
-    stats = statistics.finalize(
-        state,
+    stats = outputs.finalize(
+        state["acc"],
+        state["diverged"],
         steps_per_period=p["spp"].astype(float),
         omega_pinion=inputs.derived["omega_pinion"],
         omega_gear=inputs.derived["omega_gear"],
@@ -203,10 +204,10 @@ def run_ensemble(
         regime.indicators(
             stats,
             strobe,
-            state,
+            state["strobes"],
+            outputs.lle_per_period(state["acc"], cols["lyapunov"] == "on"),
             mesh_frequency=inputs.derived["mesh_frequency"],
             tol=cols["poincare_tol"],
-            lyapunov=cols["lyapunov"] == "on",
         )
     )
     histories: dict[int, dict[str, np.ndarray]] = {}

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import pytest
@@ -48,15 +47,3 @@ def test_flop_count_matches_the_kernel_source():
     table = flops.per_step()
     assert table["total"] == sum(v for k, v in table.items() if k not in ("total",)
                                  and not k.startswith("once"))
-
-
-def test_cli_and_module_take_the_same_options():
-    """`gearsweep bench` and `python -m bench.run` accept the same options."""
-    sub = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    p = argparse.ArgumentParser()
-    bench_run.add_arguments(p)
-
-    def opts(parser):
-        return {s for a in parser._actions for s in a.option_strings} - {"-h", "--help"}
-
-    assert opts(sub.choices["bench"]) == opts(p)

@@ -10,8 +10,7 @@ import sys
 import pandas as pd
 import pytest
 
-from gearsweep.kernels.integrator import HISTORY_CHANNELS
-from gearsweep.kernels.statistics import STATISTICS
+from gearsweep.kernels.outputs import HISTORY_CHANNELS, STATISTICS
 
 
 def gearsweep(*args: str) -> subprocess.CompletedProcess:

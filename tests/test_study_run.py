@@ -28,8 +28,7 @@ from test_study_common import (
     write_study,
 )
 
-from gearsweep.kernels.integrator import HISTORY_CHANNELS
-from gearsweep.kernels.statistics import STATISTICS
+from gearsweep.kernels.outputs import HISTORY_CHANNELS, STATISTICS
 from gearsweep.study import cli
 
 #: A study slow enough on one thread to be killed in the middle: 48 instances in 16 parts.

@@ -1,0 +1,131 @@
+"""Time stepping: one classic RK4 step (with the tangent vector carried along), the same
+step redone in substeps where a flank opens or closes inside it, and the runaway test
+(docs/model.md section 7).
+"""
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from gearsweep.kernels import contact, excitation, structs, tangent
+
+
+@functools.cache
+def build(precision: str) -> SimpleNamespace:
+    """Device functions of this part for ``precision`` (cached)."""
+    t = structs.build(precision)
+    real, f64, vec6, Params, Exc = t.real, t.f64, t.vec6, t.Params, t.Exc
+    accel = contact.build(precision).accel
+    dte = contact.build(precision).dte
+    tangent_accel = tangent.build(precision).tangent_accel
+    evaluate = excitation.build(precision).excitation
+
+    @wp.func
+    def rk4_step(
+        q: vec6,
+        v: vec6,
+        a1: vec6,
+        flags: int,
+        dq: vec6,
+        dv: vec6,
+        ex0: Exc,
+        exh: Exc,
+        ex1: Exc,
+        h: real,
+        p: Params,
+    ):
+        """One classic RK4 step from stage-1 acceleration ``a1``, with the tangent vector
+        (dq, dv) carried along when ``p.lle`` is set; also says whether any stage saw a contact
+        state other than ``flags`` (a flank opened or closed inside the step)."""
+        half = real(0.5) * h
+        sixth = h / real(6.0)
+        q2 = q + half * v
+        v2 = v + half * a1
+        a2, f2, t2, d2, e2, g2 = accel(q2, v2, exh, p)
+        q3 = q + half * v2
+        v3 = v + half * a2
+        a3, f3, t3, d3, e3, g3 = accel(q3, v3, exh, p)
+        q4 = q + h * v3
+        v4 = v + h * a3
+        a4, f4, t4, d4, e4, g4 = accel(q4, v4, ex1, p)
+        qn = q + sixth * (v + real(2.0) * (v2 + v3) + v4)
+        vn = v + sixth * (a1 + real(2.0) * (a2 + a3) + a4)
+        crossed = g2 != flags or g3 != flags or g4 != flags
+        dqn = dq
+        dvn = dv
+        if p.lle != 0:
+            b1 = tangent_accel(q, v, dq, dv, ex0, p)
+            dq2 = dq + half * dv
+            dv2 = dv + half * b1
+            b2 = tangent_accel(q2, v2, dq2, dv2, exh, p)
+            dq3 = dq + half * dv2
+            dv3 = dv + half * b2
+            b3 = tangent_accel(q3, v3, dq3, dv3, exh, p)
+            dq4 = dq + h * dv3
+            dv4 = dv + h * b3
+            b4 = tangent_accel(q4, v4, dq4, dv4, ex1, p)
+            dqn = dq + sixth * (dv + real(2.0) * (dv2 + dv3) + dv4)
+            dvn = dv + sixth * (b1 + real(2.0) * (b2 + b3) + b4)
+        return qn, vn, dqn, dvn, crossed
+
+    @wp.func
+    def impact_step(
+        q: vec6,
+        v: vec6,
+        a1: vec6,
+        flags: int,
+        dq: vec6,
+        dv: vec6,
+        ex0: Exc,
+        exh: Exc,
+        ex1: Exc,
+        t: f64,
+        p: Params,
+        i: int,
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+        mzc: real,
+        mzs: real,
+    ):
+        """One step of ``p.dt`` from time ``t``: RK4, redone in ``p.substeps`` substeps (with
+        directly evaluated excitations) where a flank opened or closed inside it, so the kink of
+        the contact force costs less accuracy (energy error per impact ~ 1/substeps^2)."""
+        h = p.dt
+        qn, vn, dqn, dvn, crossed = rk4_step(q, v, a1, flags, dq, dv, ex0, exh, ex1, real(h), p)
+        if crossed and p.substeps > 1:
+            hs = h / f64(p.substeps)
+            qn = q
+            vn = v
+            dqn = dq
+            dvn = dv
+            exs = ex0
+            for j in range(p.substeps):
+                ts = t + f64(j) * hs
+                exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 0, mzc, mzs)
+                exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 0, mzc, mzs)
+                a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
+                qn, vn, dqn, dvn, c_s = rk4_step(
+                    qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p
+                )
+                exs = exe
+        return qn, vn, dqn, dvn
+
+    @wp.func
+    def runaway(q: vec6, v: vec6, ex: Exc, p: Params) -> bool:
+        """True where the state is non-finite or |delta| or a bearing displacement exceeds
+        ``p.div_limit`` [m]."""
+        lim = p.div_limit
+        dn, ddn = dte(q, v, ex, p)
+        size = wp.max(wp.max(wp.abs(q[0]), wp.abs(q[1])), wp.max(wp.abs(q[3]), wp.abs(q[4])))
+        # finite <=> |x| < inf (false for inf and NaN): inline, where wp.isfinite calls into
+        # the Warp runtime once per component on the CPU
+        big = real(wp.inf)
+        fin = True
+        for c in range(6):
+            if not (wp.abs(q[c]) < big and wp.abs(v[c]) < big):
+                fin = False
+        return not fin or wp.abs(dn) > lim or size > lim
+
+    return SimpleNamespace(rk4_step=rk4_step, impact_step=impact_step, runaway=runaway)
