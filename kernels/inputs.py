@@ -26,6 +26,8 @@ STEPS_PER_WM = 8
 #: A user-given dt is refused below these resolutions (RK4 stability is omega dt < 2.83).
 MIN_STEPS_PER_WM = 4
 MAX_OMEGA_DT = 2.0
+#: Default number of time-history samples per mesh period.
+HISTORY_SAMPLES_PER_PERIOD = 64
 
 
 @dataclass
@@ -40,6 +42,15 @@ class ModelInputs:
     wm_s: np.ndarray  # [N, T] combined sine amplitudes [m]
     wm_rot: np.ndarray  # [N, T, 4] phasor rotation per half step and per step (cos, sin)
     derived: dict[str, np.ndarray]  # reported derived quantities (dt, steps per period, ...)
+
+    @property
+    def wm_table(self) -> np.ndarray:
+        """[N, T, 8] per-term table of the phasor path: w_n, the half-step and full-step
+        rotations (cos, sin each), padding."""
+        table = np.zeros(self.wm_w.shape + (8,))
+        table[..., 0] = self.wm_w
+        table[..., 1:5] = self.wm_rot
+        return table
 
 
 def _first_bad(mask: np.ndarray, values: np.ndarray) -> object:
@@ -92,8 +103,18 @@ def _static_delta(force, b, k, contact_hertz, K, e) -> np.ndarray:
     return np.where((force == 0.0) & (b >= 0.0), 0.0, delta)
 
 
-def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) -> ModelInputs:
-    """Derive the kernel inputs for N instances (ids ``instance``) from validated settings."""
+def build(
+    cols: dict[str, np.ndarray],
+    instance: np.ndarray,
+    *,
+    precision: str,
+    history_samples_per_period: int = HISTORY_SAMPLES_PER_PERIOD,
+    initial_state: tuple[np.ndarray, np.ndarray] | None = None,
+) -> ModelInputs:
+    """Derive the kernel inputs for N instances (ids ``instance``) from validated settings.
+
+    ``history_samples_per_period`` sets the decimation of time histories (for the instances
+    a run keeps); ``initial_state`` = ``(q, v)`` [N, 6] replaces the static equilibrium."""
     c = {k: np.asarray(v) for k, v in cols.items()}
     n = len(instance)
     f = {k: v.astype(float) for k, v in c.items() if v.dtype.kind in "fiu"}
@@ -304,8 +325,9 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
     p["warmup"] = spp * c["warmup_periods"].astype(np.int64)
     p["total"] = p["warmup"] + spp * c["record_periods"].astype(np.int64)
     p["div_limit"] = f["divergence_limit"]
-    p["hist_slot"] = -1
-    p["hist_stride"] = 1
+    if history_samples_per_period < 1:
+        raise InputError(f"history_samples_per_period = {history_samples_per_period}: allowed >= 1")
+    p["hist_stride"] = np.maximum(1, np.round(spp / history_samples_per_period))
     p["substeps"] = c["impact_substeps"]
     p["lle"] = c["lyapunov"] == "on"
     p["tan_wv"] = t_mesh / (2.0 * np.pi)
@@ -334,6 +356,15 @@ def build(cols: dict[str, np.ndarray], instance: np.ndarray, *, precision: str) 
         )
         * (f["ramp_time"] <= 0.0)[:, None]
     )
+    if initial_state is not None:
+        for name, value in zip(("q", "v"), initial_state, strict=True):
+            value = np.asarray(value, dtype=float)
+            if value.shape != (n, 6) or not np.isfinite(value).all():
+                raise InputError(
+                    f"initial_state {name} has shape {value.shape} or non-finite values: "
+                    f"allowed finite [{n}, 6]"
+                )
+            s[name] = value
     # tangent vector: a fixed unit direction without rigid-body rotation (theta_1 = theta_2 = 0)
     s["dq"] = np.array([1.0, 1.0, 0.0, -1.0, -1.0, 0.0]) / 2.0
 

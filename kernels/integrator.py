@@ -49,6 +49,7 @@ def build(precision: str):
         wm_z: wp.array3d(dtype=real),
         wm_t: wp.array2d(dtype=vec8),
         history: wp.array3d(dtype=real),
+        hist_row: wp.array(dtype=int),
         strobe: wp.array3d(dtype=f64),
         n_periods: int,
     ):
@@ -65,6 +66,7 @@ def build(precision: str):
         dv = st.dv
         k = st.step
         n_strobe = strobe.shape[1]
+        row = hist_row[i]  # time-history row, -1 for none
         ex0 = evaluate(f64(k) * h, p, i, wm_w, wm_c, wm_s, 1, 0, real(1.0), real(0.0))
         # k mod spp, kept as a counter (no integer division per step); warm-up is a whole
         # number of periods, so it is also (k - warmup) mod spp
@@ -105,8 +107,8 @@ def build(precision: str):
             if k >= p.warmup:
                 sig = step_signals(q, v, a1, force, torque2, d, flags, st.flags, ex0, hf)
                 st.acc = accumulate_step(st.acc, sig)
-                if p.hist_slot >= 0:
-                    write_history(history, k - p.warmup, tk, ex0, v, a1, force, torque2, d, p)
+                if row >= 0:
+                    write_history(history, row, k - p.warmup, tk, ex0, v, a1, force, torque2, d, p)
             st.flags = flags
             q, v, dq, dv = impact_step(
                 q, v, a1, flags, dq, dv, ex0, exh, ex1, tk, p, i, wm_w, wm_c, wm_s, mzc, mzs

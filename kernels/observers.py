@@ -132,6 +132,7 @@ def build(precision: str) -> SimpleNamespace:
     @wp.func
     def write_history(
         history: wp.array3d(dtype=real),
+        row: int,
         r: int,
         tk: f64,
         ex: Exc,
@@ -142,12 +143,12 @@ def build(precision: str) -> SimpleNamespace:
         d: real,
         p: Params,
     ):
-        """Store the channels of ``outputs.HISTORY`` at recorded step ``r`` (every
-        ``p.hist_stride``-th step, while the row has room)."""
+        """Store the channels of ``outputs.HISTORY`` in history ``row`` at recorded step ``r``
+        (every ``p.hist_stride``-th step, while the row has room)."""
         if r % p.hist_stride == 0:
             j = r // p.hist_stride
             if j < history.shape[1]:
-                s = p.hist_slot
+                s = row
                 history[s, j, 0] = real(tk)
                 history[s, j, 1] = real(ex.dphi1) + v[2]
                 history[s, j, 2] = real(ex.dphi1 * p.z_ratio) + v[5]

@@ -106,7 +106,6 @@ def build(precision: str) -> SimpleNamespace:
         warmup: int  # steps discarded
         total: int  # warm-up + recorded steps
         div_limit: real  # runaway limit on |delta| and bearing displacements [m]
-        hist_slot: int  # history row, -1 for none
         hist_stride: int  # steps between history samples
         substeps: int  # RK4 substeps for a step in which a flank opens or closes
         lle: int  # 1: integrate the tangent vector for the largest Lyapunov exponent

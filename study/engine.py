@@ -20,12 +20,9 @@ import warp as wp
 
 from gearsweep.errors import InputError
 from gearsweep.kernels import integrator, outputs, regime
-from gearsweep.kernels.inputs import ModelInputs, build
+from gearsweep.kernels.inputs import HISTORY_SAMPLES_PER_PERIOD, ModelInputs, build
 
 wp.config.log_level = wp.LOG_WARNING
-
-#: Default number of time-history samples per mesh period.
-HISTORY_SAMPLES_PER_PERIOD = 64
 
 
 @dataclass
@@ -71,7 +68,7 @@ def run_ensemble(
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> EnsembleResult:
-    """Integrate every instance (columns from :func:`study.keys.resolve`) and return results.
+    """Integrate every instance (columns from :func:`gearsweep.study.keys.resolve`).
 
     Args:
         cols: validated per-instance settings (arrays of length N).
@@ -87,98 +84,85 @@ def run_ensemble(
         should_stop: polled between segments; True stops the run (``completed`` False).
     """
     instance = np.asarray(instance, dtype=np.int64)
-    precision = str(cols["precision"][0])
-    inputs: ModelInputs = build(cols, instance, precision=precision)
+    inputs = build(
+        cols,
+        instance,
+        precision=str(cols["precision"][0]),
+        history_samples_per_period=history_samples_per_period,
+        initial_state=initial_state,
+    )
     device = check_device(device)
-    n = len(instance)
-    if initial_state is not None:
-        inputs.state["q"] = initial_state[0]
-        inputs.state["v"] = initial_state[1]
-    p = inputs.params
-    # time histories: one slot per requested instance
     position = {int(i): k for k, i in enumerate(instance)}
     missing = [i for i in history_ids if int(i) not in position]
     if missing:
         raise InputError(f"history instance ids {missing} are not in this run")
-    stride = np.maximum(1, np.round(p["spp"] / history_samples_per_period)).astype(np.int64)
-    p["hist_stride"] = stride
-    rows = [position[int(i)] for i in history_ids]
-    for slot, row in enumerate(rows):
-        p["hist_slot"][row] = slot
-    rec = p["total"] - p["warmup"]
-    width = int(max((math.ceil(rec[r] / stride[r]) for r in rows), default=1))
-
-    Params, State, kernel = integrator.build(precision)
-    real = wp.float32 if precision == "float32" else wp.float64
+    kept = [position[int(i)] for i in history_ids]
     cpu = wp.get_device(device).is_cpu
-    if not cpu:
-        threads = 1
-    threads = threads or os.cpu_count() or 1
-    parts = _chunks(n, chunks or (threads if cpu else 1))
-    wp.load_module(kernel.module, device=device)
+    threads = (threads or os.cpu_count() or 1) if cpu else 1
+    parts = _chunks(len(instance), chunks or (threads if cpu else 1))
     n_strobe = int(cols["poincare_points"][0])
+    arrays = [_device_chunk(inputs, part, kept, n_strobe, device) for part in parts]
+    start = time.perf_counter()
+    completed = _advance(inputs, arrays, device, segment_periods, progress, should_stop)
+    wall = time.perf_counter() - start
+    return _collect(cols, instance, inputs, arrays, wall, completed)
+
+
+def _history_length(p: np.ndarray, rows: Sequence[int]) -> np.ndarray:
+    """History samples of each of ``rows`` (recorded steps / stride, rounded up)."""
+    rec = (p["total"] - p["warmup"])[list(rows)]
+    return -(-rec // p["hist_stride"][list(rows)])
+
+
+def _device_chunk(
+    inputs: ModelInputs, part: slice, kept: Sequence[int], n_strobe: int, device: str
+) -> dict:
+    """Device arrays of the instances ``part``; ``kept`` are the rows that keep histories."""
+    Params, State, _ = integrator.build(inputs.precision)
+    real = wp.float32 if inputs.precision == "float32" else wp.float64
     vec8 = wp.types.vector(length=8, dtype=real)
-    # per-term table of the phasor path: w_n, half-step and full-step rotations (cos, sin)
-    table = np.zeros(inputs.wm_w.shape + (8,))
-    table[..., 0] = inputs.wm_w
-    table[..., 1:5] = inputs.wm_rot
-    arrays = []
-    for part in parts:
-        slots = p["hist_slot"][part]
-        local = np.where(slots >= 0, np.cumsum(slots >= 0) - 1, -1)
-        pp = p[part].copy()
-        pp["hist_slot"] = local
-        arrays.append(
-            {
-                "params": wp.array(pp, dtype=Params, device=device),
-                "state": wp.array(inputs.state[part], dtype=State, device=device),
-                "w": wp.array(inputs.wm_w[part], dtype=real, device=device),
-                "c": wp.array(inputs.wm_c[part], dtype=real, device=device),
-                "s": wp.array(inputs.wm_s[part], dtype=real, device=device),
-                "z": wp.zeros(
-                    (part.stop - part.start,) + inputs.wm_w.shape[1:] + (2,),
-                    dtype=real,
-                    device=device,
-                ),
-                "table": wp.array(table[part], dtype=vec8, device=device),
-                "hist": wp.zeros(
-                    (max(int((local >= 0).sum()), 1), width, len(integrator.HISTORY_CHANNELS)),
-                    dtype=real,
-                    device=device,
-                ),
-                "strobe": wp.zeros(
-                    (part.stop - part.start, n_strobe, 2), dtype=wp.float64, device=device
-                ),
-                "rows": np.flatnonzero(slots >= 0) + part.start,
-            }
-        )
+    n = part.stop - part.start
+    rows = np.array([r for r in kept if part.start <= r < part.stop], dtype=np.int64)
+    hist_row = np.full(n, -1, dtype=np.int32)
+    hist_row[rows - part.start] = np.arange(len(rows))
+    width = int(_history_length(inputs.params, rows).max()) if len(rows) else 1
+    channels = len(integrator.HISTORY_CHANNELS)
+
+    def put(values, dtype):
+        return wp.array(values, dtype=dtype, device=device)
+
+    return {
+        "inputs": [
+            put(inputs.params[part], Params),
+            put(inputs.state[part], State),
+            put(inputs.wm_w[part], real),
+            put(inputs.wm_c[part], real),
+            put(inputs.wm_s[part], real),
+            wp.zeros((n,) + inputs.wm_w.shape[1:] + (2,), dtype=real, device=device),
+            put(inputs.wm_table[part], vec8),
+            wp.zeros((max(len(rows), 1), width, channels), dtype=real, device=device),
+            put(hist_row, wp.int32),
+            wp.zeros((n, n_strobe, 2), dtype=wp.float64, device=device),
+        ],
+        "rows": rows,
+    }
+
+
+def _advance(inputs, arrays, device, segment_periods, progress, should_stop) -> bool:
+    """Launch every chunk segment by segment until done; False if ``should_stop`` said so."""
+    _, _, kernel = integrator.build(inputs.precision)
+    wp.load_module(kernel.module, device=device)
+    p = inputs.params
     periods = int((p["total"] // p["spp"]).max())
     seg = segment_periods or max(1, math.ceil(periods / 20))
     total_steps = int(p["total"].sum())
 
     def launch(a: dict, n_periods: int) -> None:
-        wp.launch(
-            kernel,
-            dim=a["params"].shape[0],
-            inputs=[
-                a["params"],
-                a["state"],
-                a["w"],
-                a["c"],
-                a["s"],
-                a["z"],
-                a["table"],
-                a["hist"],
-                a["strobe"],
-                n_periods,
-            ],
-            device=device,
-        )
+        dim = a["inputs"][0].shape[0]
+        wp.launch(kernel, dim=dim, inputs=[*a["inputs"], n_periods], device=device)
         wp.synchronize_device(device)
 
-    start = time.perf_counter()
     done_periods = 0
-    completed = True
     with ThreadPoolExecutor(max_workers=len(arrays)) as pool:
         while done_periods < periods:
             step = min(seg, periods - done_periods)
@@ -188,33 +172,38 @@ def run_ensemble(
                 done = int(np.minimum(p["spp"] * done_periods, p["total"]).sum())
                 progress(done, total_steps)
             if should_stop is not None and done_periods < periods and should_stop():
-                completed = False
-                break
-    wall = time.perf_counter() - start
-    state = np.concatenate([a["state"].numpy() for a in arrays])
+                return False
+    return True
+
+
+def _collect(cols, instance, inputs, arrays, wall: float, completed: bool) -> EnsembleResult:
+    """Statistics, regime columns and histories from the chunks' device arrays."""
+    state = np.concatenate([a["inputs"][1].numpy() for a in arrays])
+    strobe = np.concatenate([a["inputs"][9].numpy() for a in arrays])
+    d = inputs.derived
     stats = outputs.finalize(
         state["acc"],
         state["diverged"],
-        steps_per_period=p["spp"].astype(float),
-        omega_pinion=inputs.derived["omega_pinion"],
-        omega_gear=inputs.derived["omega_gear"],
+        steps_per_period=inputs.params["spp"].astype(float),
+        omega_pinion=d["omega_pinion"],
+        omega_gear=d["omega_gear"],
     )
-    strobe = np.concatenate([a["strobe"].numpy() for a in arrays])
     stats.update(
         regime.indicators(
             stats,
             strobe,
             state["strobes"],
             outputs.lle_per_period(state["acc"], cols["lyapunov"] == "on"),
-            mesh_frequency=inputs.derived["mesh_frequency"],
+            mesh_frequency=d["mesh_frequency"],
             tol=cols["poincare_tol"],
         )
     )
     histories: dict[int, dict[str, np.ndarray]] = {}
     for a in arrays:
-        h = a["hist"].numpy()
-        for slot, row in enumerate(a["rows"]):
-            m = int(math.ceil(rec[row] / stride[row]))
+        h = a["inputs"][7].numpy()
+        for slot, (row, m) in enumerate(
+            zip(a["rows"], _history_length(inputs.params, a["rows"]), strict=True)
+        ):
             histories[int(instance[row])] = {
                 name: h[slot, :m, k].astype(np.float64)
                 for k, name in enumerate(integrator.HISTORY_CHANNELS)
@@ -222,7 +211,7 @@ def run_ensemble(
     return EnsembleResult(
         instance=instance,
         stats=stats,
-        derived=inputs.derived,
+        derived=d,
         state=state,
         histories=histories,
         strobes=regime.ordered_strobes(strobe, state["strobes"]),
