@@ -23,8 +23,11 @@ CASES: tuple[tuple[str, dict, int], ...] = (
     ("hertz", {"contact": "hertz", "load": 3000.0, "wm_phases": "random"}, 2),
     ("friction_drive", {"mu": 0.05, "load": 2000.0, **DRIVE, "wm_phases": "random"}, 2),
     ("ramp_drive", {"ramp_time": 0.02, "load": 150.0, **DRIVE, **RATTLE}, 1),
-    ("direct_contact_damping", {**RATTLE, "wm_evaluation": "direct",
-                                "mesh_damping_mode": "contact", "D": 1.8}, 2),
+    (
+        "direct_contact_damping",
+        {**RATTLE, "wm_evaluation": "direct", "mesh_damping_mode": "contact", "D": 1.8},
+        2,
+    ),
 )
 
 
