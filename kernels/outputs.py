@@ -296,7 +296,7 @@ STATISTICS: dict[str, str] = {s.name: f"[{s.unit}] {s.doc}" for s in STATISTIC_T
 
 #: Time-history channels (name, unit, meaning), in the order of the history array's last axis.
 HISTORY: tuple[Signal, ...] = (
-    Signal("t", "s", "time"),
+    Signal("t", "s", "time since the start of the run"),
     Signal("omega_pinion", "rad/s", "total angular velocity of the pinion"),
     Signal("omega_gear", "rad/s", "total angular velocity of the gear"),
     Signal("alpha_pinion", "rad/s^2", "total angular acceleration of the pinion"),

@@ -34,7 +34,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from gearsweep.errors import DatasetError
-from gearsweep.kernels.outputs import HISTORY_CHANNELS, STATISTICS
+from gearsweep.kernels.outputs import HISTORY, HISTORY_CHANNELS, STATISTICS
 
 FORMAT = "gearsweep-dataset/1"
 STUDY_FILE = "_study.json"
@@ -81,15 +81,7 @@ POINCARE_COLUMN = (
 #: Units and meaning of the history channels.
 HISTORY_COLUMNS = {
     "sample": ("-", "sample index within the recorded window"),
-    "t": ("s", "time since the start of the run"),
-    "omega_pinion": ("rad/s", "total angular velocity of the pinion"),
-    "omega_gear": ("rad/s", "total angular velocity of the gear"),
-    "alpha_pinion": ("rad/s^2", "total angular acceleration of the pinion"),
-    "alpha_gear": ("rad/s^2", "total angular acceleration of the gear"),
-    "mesh_force": ("N", "mesh force F_m"),
-    "torque_gear": ("N m", "mesh torque on the driven gear"),
-    "dte": ("m", "dynamic transmission error delta"),
-    "backlash": ("m", "fractal backlash b_m"),
+    **{c.name: (c.unit, c.doc) for c in HISTORY},
 }
 
 
