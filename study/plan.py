@@ -1,0 +1,226 @@
+"""The plan of a study run: the validated design, its partition into parts, the resolved
+``_study.json`` content with the study hash, and the shards of the parts.
+
+A study of N instances is split into parts of ``part_size`` consecutive instance ids (fixed by
+the study, recorded in ``_study.json``), and each part is written as one Parquet file. A part is
+a pure function of the study and its id range, so chunking, thread or worker counts, shards and
+interruptions cannot change a result. See ``docs/study.md``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gearsweep.errors import InputError, StudyError
+from gearsweep.kernels import inputs
+from gearsweep.study import dataset, keys
+from gearsweep.study.design import Design, build_design
+from gearsweep.study.studyfile import Study
+
+#: Automatic part size: about this many instance-steps per part (~5 s on 2 cores).
+TARGET_PART_STEPS = 2**22
+#: Validation builds the kernel inputs in blocks of this many instances.
+VALIDATE_BLOCK = 65536
+
+
+# --- shards ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Shard:
+    """The ``index``-th (1-based) of ``count`` disjoint shares of the parts (round robin)."""
+
+    index: int = 1
+    count: int = 1
+
+    @property
+    def name(self) -> str:
+        return "all" if self.count == 1 else f"shard-{self.index}-of-{self.count}"
+
+    def parts(self, n_parts: int) -> list[int]:
+        return list(range(self.index - 1, n_parts, self.count))
+
+    @staticmethod
+    def from_name(name: str) -> Shard:
+        if name == "all":
+            return Shard()
+        _, i, _, n = name.split("-")
+        return Shard(int(i), int(n))
+
+
+def _slurm_shard(env) -> Shard:
+    if "SLURM_ARRAY_TASK_ID" not in env or "SLURM_ARRAY_TASK_COUNT" not in env:
+        return Shard()
+    try:
+        task = int(env["SLURM_ARRAY_TASK_ID"])
+        count = int(env["SLURM_ARRAY_TASK_COUNT"])
+        low = int(env.get("SLURM_ARRAY_TASK_MIN", "0"))
+        step = int(env.get("SLURM_ARRAY_TASK_STEP", "1"))
+    except ValueError:
+        raise InputError(
+            "SLURM_ARRAY_TASK_* variables are not integers: pass --shard I/N"
+        ) from None
+    index = (task - low) // step + 1
+    if (task - low) % step or not 1 <= index <= count:
+        raise InputError(
+            f"cannot infer the shard from SLURM_ARRAY_TASK_ID={task} (min {low}, step "
+            f"{step}, count {count}): use a plain range --array=0-{count - 1} or pass "
+            "--shard I/N"
+        )
+    return Shard(index, count)
+
+
+def parse_shard(text: str | None, env: dict | None = None) -> Shard:
+    """``I/N`` (1 <= I <= N), or the SLURM array variables, or the whole study."""
+    env = os.environ if env is None else env
+    if text is None:
+        return _slurm_shard(env)
+    i, sep, n = text.partition("/")
+    try:
+        index, count = int(i), int(n)
+    except ValueError:
+        index = count = 0
+    if not sep or not 1 <= index <= count:
+        raise InputError(f"--shard {text!r} is not I/N with 1 <= I <= N (e.g. --shard 2/8)")
+    return Shard(index, count)
+
+
+# --- plan ------------------------------------------------------------------------------------
+
+
+def _jsonable(value: object) -> object:
+    if isinstance(value, (np.floating, float)):
+        return "auto" if math.isnan(float(value)) else float(value)
+    if isinstance(value, (np.integer, int)) and not isinstance(value, bool):
+        return int(value)
+    return str(value) if not isinstance(value, bool) else value
+
+
+@dataclass
+class Plan:
+    """A validated study with its design, partition and resolved description."""
+
+    study: Study
+    design: Design
+    part_size: int
+    steps: np.ndarray  # instance-steps per instance
+    content: dict  # contents of _study.json
+    param_units: dict[str, tuple[str, str]] = field(default_factory=dict)
+
+    @property
+    def hash(self) -> str:
+        return self.content["hash"]
+
+    @property
+    def n(self) -> int:
+        return self.study.n_instances
+
+    @property
+    def n_parts(self) -> int:
+        return max(1, math.ceil(self.n / self.part_size))
+
+    def part_range(self, k: int) -> tuple[int, int]:
+        return k * self.part_size, min(self.n, (k + 1) * self.part_size)
+
+    def part_rows(self, k: int) -> int:
+        """Instances in part ``k``."""
+        a, b = self.part_range(k)
+        return b - a
+
+    def part_steps(self, k: int) -> int:
+        """Instance-steps of part ``k``."""
+        return int(self.steps[slice(*self.part_range(k))].sum())
+
+
+def _validate_block(design: Design, start: int, stop: int, precision: str) -> np.ndarray:
+    cols = design.columns(start, stop)
+    inst = np.arange(start, stop, dtype=np.int64)
+    try:
+        built = inputs.build(cols, inst, precision=precision)
+    except InputError as err:
+        if stop - start == 1:
+            r = design.study.replicates
+            raise StudyError(
+                f"{design.study.source}: instance {start} (cell {start // r}, "
+                f"replicate {start % r}): {err}"
+            ) from None
+        mid = (start + stop) // 2
+        _validate_block(design, start, mid, precision)
+        _validate_block(design, mid, stop, precision)
+        raise StudyError(f"{design.study.source}: {err}") from None  # pragma: no cover
+    return built.params["total"].astype(np.int64)
+
+
+def _part_size(study: Study, steps: np.ndarray) -> int:
+    if study.part_size:
+        return min(study.part_size, study.n_instances)
+    n_parts = max(1, math.ceil(int(steps.sum()) / TARGET_PART_STEPS))
+    return math.ceil(study.n_instances / n_parts)
+
+
+def _resolved(study: Study, design: Design, part_size: int) -> dict:
+    """The study as ``_study.json`` records it: resolved fixed settings, canonical grid."""
+    resolved = study.to_dict()
+    resolved["integration"]["part_size"] = part_size
+    varied = {}
+    for name in study.grid:
+        for col in keys.lookup(name)[1]:
+            varied[col] = f"grid {name}"
+    for name in study.random:
+        for col in keys.lookup(name)[1]:
+            varied[col] = f"random {name}"
+    resolved["resolved_model"] = {
+        col: _jsonable(values[0]) for col, values in design.cell_cols.items() if col not in varied
+    }
+    resolved["varied"] = varied
+    # canonical values (150 and 150.0 are the same load): grid values as the keys resolve them
+    resolved["grid"] = {
+        name: [_jsonable(keys.resolve({name: v}, 1)[keys.lookup(name)[1][0]][0]) for v in values]
+        for name, values in study.grid.items()
+    }
+    return resolved
+
+
+def _study_hash(resolved: dict, part_size: int) -> str:
+    # the hash covers what determines the results: [model] and [integration] enter through
+    # their resolved values, the description not at all
+    hashed = {k: v for k, v in resolved.items() if k not in ("description", "model", "integration")}
+    hashed["part_size"] = part_size
+    return hashlib.sha256(json.dumps(hashed, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def make_plan(study: Study) -> Plan:
+    """Build the design and check every instance's kernel inputs; nothing is written."""
+    design = build_design(study)
+    precision = str(design.cell_cols["precision"][0])
+    steps = np.concatenate(
+        [
+            _validate_block(design, a, min(a + VALIDATE_BLOCK, study.n_instances), precision)
+            for a in range(0, study.n_instances, VALIDATE_BLOCK)
+        ]
+    )
+    part_size = _part_size(study, steps)
+    resolved = _resolved(study, design, part_size)
+    content = {
+        "format": dataset.FORMAT,
+        "hash": _study_hash(resolved, part_size),
+        "study": resolved,
+        "n_instances": study.n_instances,
+        "n_cells": study.n_cells,
+        "replicates": study.replicates,
+        "part_size": part_size,
+        "n_parts": max(1, math.ceil(study.n_instances / part_size)),
+        "history_instances": [int(i) for i in design.history_ids],
+        "instance_steps": int(steps.sum()),
+    }
+    units = {}
+    for name in study.varied:
+        key, _ = keys.lookup(name)
+        units[name] = (key.unit, key.doc)
+    return Plan(study, design, part_size, steps, content, units)
