@@ -1,0 +1,241 @@
+"""``report()``: one dataset's report, section by section, into ``reports/<name>/``; and the
+``gearsweep report`` subcommand (``main``)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+from markupsafe import Markup
+
+from gearsweep.errors import InputError
+from gearsweep.study import maps
+from gearsweep.study.report.bifurcation import bifurcation_section
+from gearsweep.study.report.claims import case_frames
+from gearsweep.study.report.data import Data, find_paper, load
+from gearsweep.study.report.histories import history_sections
+from gearsweep.study.report.paper_section import claims_on_dataset, paper_section
+from gearsweep.study.report.render import Report, render
+from gearsweep.study.report.stability import map_section
+
+#: Default statistic of the median maps.
+DEFAULT_STATS = ("dte_rms",)
+#: Columns that are never statistics (for --stat).
+_NOT_STATS = {"instance", "cell", "replicate", "poincare_dte"}
+#: The fixed settings the page header lists (where the study resolves them).
+HEADER_KEYS = (
+    "load",
+    "speed_rph",
+    "ramp_time",
+    "te_amplitude",
+    "roughness_rms_pinion",
+    "backlash",
+    "wm_amplitude",
+    "wm_phases",
+    "G_pinion",
+    "gamma",
+    "n_min",
+    "n_max",
+    "contact",
+    "mesh_damping",
+    "drive_stiffness",
+    "drive_damping",
+    "warmup_periods",
+    "record_periods",
+    "lyapunov",
+    "poincare_points",
+    "precision",
+)
+
+
+def _choose_axes(data: Data, axes: list[str] | None) -> list[str]:
+    swept = data.grid_axes + data.drawn_axes
+    if axes:
+        for a in axes:
+            if a not in swept:
+                allowed = ", ".join(swept) if swept else "none (this study has one cell)"
+                raise InputError(
+                    f"--axes: '{a}' is not a swept axis of study '{data.name}': allowed {allowed}"
+                )
+        if len(axes) > 2 or len(set(axes)) != len(axes):
+            raise InputError(f"--axes {','.join(axes)}: give one or two different axes")
+        return list(axes)
+    varying = [g for g in data.grid_axes if data.frame[g].nunique() > 1]
+    varying += [r for r in data.drawn_axes if data.frame[r].nunique() > 1]
+    # the first two, the one with more levels on x (a wide map rather than a tall one)
+    return sorted(
+        varying[:2],
+        key=lambda a: (
+            -min(data.frame[a].nunique(), maps.MAX_BINS + 1)
+            if a in data.grid_axes
+            else -maps.MAX_BINS
+        ),
+    )
+
+
+def _check_stats(data: Data, stats: list[str]) -> None:
+    numeric = [
+        c
+        for c in data.frame.columns
+        if c not in _NOT_STATS
+        and pd.api.types.is_numeric_dtype(data.frame[c])
+        and not pd.api.types.is_bool_dtype(data.frame[c])
+    ]
+    for s in stats:
+        if s not in numeric:
+            from gearsweep.kernels.outputs import STATISTICS
+
+            known = [k for k in STATISTICS if k in numeric]
+            raise InputError(
+                f"--stat: '{s}' is not a numeric statistic of the dataset: "
+                f"allowed {', '.join(known)} (or another numeric column)"
+            )
+
+
+def _header(data: Data) -> Markup:
+    study = data.study
+    n_div = int(data.frame["diverged"].sum()) if "diverged" in data.frame else 0
+    complete = data.n == data.content.get("n_instances")
+    versions = ", ".join(f"{k} {v}" for k, v in data.versions.items())
+    draws = "; ".join(
+        f"{k}: {', '.join(f'{a}={b}' for a, b in v.items())}"
+        for k, v in study.get("random", {}).items()
+    )
+    rows = [
+        ("study", f"{data.name} — {study.get('description', '')}"),
+        ("dataset", str(data.root)),
+        ("study hash", data.content.get("hash", "")),
+        (
+            "instances",
+            f"{data.n} of {data.content.get('n_instances')} "
+            f"({'complete' if complete else 'INCOMPLETE'}), {n_div} diverged",
+        ),
+        ("cells × replicates", f"{data.content.get('n_cells')} × {data.content.get('replicates')}"),
+        ("grid", "; ".join(f"{k} = {v}" for k, v in study.get("grid", {}).items()) or "none"),
+        ("random draws", draws or "none"),
+        ("sampling", json.dumps(study.get("sampling", {}))),
+        ("versions (first part)", versions or "unknown"),
+        ("device", data.device or "unknown"),
+        ("report", f"gearsweep report, {time.strftime('%Y-%m-%d %H:%M:%S')}"),
+    ]
+    fixed = [(k, data.model[k]) for k in HEADER_KEYS if k in data.model]
+    return render("header.html", rows=rows, fixed=fixed)
+
+
+def _check(data: Data, bifurcation: str | None, n_boot: int) -> None:
+    swept = data.grid_axes + data.drawn_axes
+    if bifurcation is not None and bifurcation not in swept:
+        raise InputError(
+            f"--bifurcation: '{bifurcation}' is not a swept axis of study "
+            f"'{data.name}': allowed {', '.join(swept) or 'none'}"
+        )
+    if n_boot < 100:
+        raise InputError(f"--bootstrap {n_boot}: allowed >= 100")
+
+
+def _claims_here(rep: Report, data: Data, n_boot: int, seed: int, summary: dict) -> None:
+    """Without the paper datasets: the paper's claims on this dataset's cells, if it has any."""
+    if not case_frames(data):
+        return
+    sec = rep.section("The paper's claims on this dataset")
+    g = claims_on_dataset(
+        rep, sec, data, n_boot=n_boot, seed=seed, stem="claims", what="This dataset"
+    )
+    summary["verdicts"] = g.to_dict("records")
+    rep.add(sec, "claims_note.html")
+
+
+def _paper(rep: Report, cases: dict, n_boot: int, seed: int, conventions, summary: dict) -> None:
+    res = paper_section(rep, cases, n_boot=n_boot, seed=seed, conventions_arg=conventions)
+    summary["verdicts"] = res["groups"].to_dict("records")
+    summary["balance"] = {k: res["balance"].get(k) for k in ("verdict", "reason")}
+    if "conventions_groups" in res:
+        summary["conventions"] = res["conventions_groups"].to_dict("records")
+    if "steady_groups" in res:
+        summary["steady"] = res["steady_groups"].to_dict("records")
+
+
+def report(
+    dataset_path: str,
+    *,
+    out: str | None = None,
+    axes: list[str] | None = None,
+    stats: list[str] | None = None,
+    paper_arg: str | None = None,
+    conventions: str | None = None,
+    bifurcation: str | None = None,
+    n_boot: int = maps.N_BOOT,
+    seed: int = 0,
+) -> dict:
+    """Build the report of a dataset; returns a summary (paths, verdicts)."""
+    started = time.perf_counter()
+    data = load(dataset_path)
+    axes = _choose_axes(data, axes)
+    stats = list(stats or DEFAULT_STATS)
+    _check_stats(data, stats)
+    _check(data, bifurcation, n_boot)
+    cases = find_paper(data, paper_arg)
+    rep = Report(Path(out) if out else Path("reports") / data.name)
+    header = _header(data)
+    map_stem = map_section(rep, data, axes, stats, seed, n_boot)
+    bifurcation_section(rep, data, bifurcation)
+    history_stems = history_sections(rep, data)
+    summary = {"out": str(rep.out), "map": map_stem, "histories": history_stems}
+    if cases:
+        _paper(rep, cases, n_boot, seed, conventions, summary)
+    else:
+        _claims_here(rep, data, n_boot, seed, summary)
+    page = rep.page(f"gearsweep report: {data.name} ({data.n} instances)", header)
+    index = rep.out / "index.html"
+    index.write_text(page, encoding="utf-8")
+    summary["html"] = str(index)
+    summary["files"] = len(rep.files) + 1
+    summary["wall_time"] = time.perf_counter() - started
+    return summary
+
+
+def _print_summary(summary: dict) -> None:
+    print(
+        f"report {summary['html']}: {summary['files']} files in {summary['out']}, "
+        f"{summary['wall_time']:.1f} s"
+    )
+    if summary.get("map"):
+        print(f"  stability map: {Path(summary['out']) / (summary['map'] + '.png')}")
+    for stem in summary["histories"]:
+        print(f"  time histories: {Path(summary['out']) / (stem + '.png')}")
+    for v in summary.get("verdicts", []):
+        print(f"  claim {v['group']}: {v['verdict']} ({v['parts']})")
+    if "balance" in summary:
+        print(
+            f"  D = 1.5 balance: {summary['balance']['verdict']} ({summary['balance']['reason']})"
+        )
+    for v in summary.get("conventions", []):
+        print(f"  claim {v['group']} under {v['convention']}: {v['verdict']} ({v['parts']})")
+    for v in summary.get("steady", []):
+        print(
+            f"  claim {v['group']} on data/default (steady window): {v['verdict']} ({v['parts']})"
+        )
+    sys.stdout.flush()
+
+
+def main(args) -> int:
+    """The ``gearsweep report`` subcommand."""
+
+    def split(text):
+        return [a.strip() for a in text.split(",") if a.strip()] if text else None
+
+    summary = report(
+        args.dataset,
+        out=args.out,
+        axes=split(args.axes),
+        stats=split(args.stat),
+        paper_arg=args.paper,
+        conventions=args.conventions,
+        bifurcation=args.bifurcation,
+        n_boot=args.bootstrap,
+    )
+    _print_summary(summary)
+    return 0

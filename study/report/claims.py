@@ -1,0 +1,231 @@
+"""Section 4, the statistics: the paper's claims evaluated on datasets (Spearman ρ against D
+with bootstrap intervals and verdicts, :mod:`study.paper`), the D = 1.5 balance, the
+amplitude conventions, the seed's backlash table and the start-up peaks, as tables."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+
+from gearsweep.study import maps, paper
+from gearsweep.study.report.data import Data
+
+
+def case_warnings(cases: dict[int, Data]) -> list[str]:
+    """Where a paper-case dataset differs from the paper's case (load, speed, D levels)."""
+    out = []
+    for c, d in cases.items():
+        want = paper.CASES[c]
+        for key in ("load", "speed_rph"):
+            got = d.setting(key)
+            try:
+                ok = got is not None and math.isclose(float(got), want[key])
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                out.append(
+                    f"case {c} ({d.root}): {key} = {got}, the paper's case has {want[key]:g}"
+                )
+        if "D" not in d.frame:
+            out.append(f"case {c} ({d.root}): no D column")
+        elif sorted(d.frame["D"].unique()) != list(paper.PAPER_D):
+            out.append(
+                f"case {c} ({d.root}): D = {sorted(d.frame['D'].unique())}, the paper "
+                f"has {list(paper.PAPER_D)}"
+            )
+    return out
+
+
+def _fmt_medians(med: dict) -> str:
+    return ", ".join(f"{d:g}: {v:.3g}" for d, v in med.items())
+
+
+def claims_table(tab: pd.DataFrame, units: dict[str, str]) -> pd.DataFrame:
+    """The claim statistics as the page shows them (display units)."""
+    rows = []
+    for r in tab.itertuples(index=False):
+        scale, shown = maps.display_scale(units.get(r.stat, ""))
+        rows.append(
+            {
+                "claim": r.claim,
+                "case": r.case,
+                "paper's claim": r.text,
+                "statistic": f"{r.stat} [{shown}]",
+                "claimed trend": r.expected,
+                "n": r.n,
+                "Spearman rho": r.rho,
+                "95 % CI (bootstrap)": f"[{r.rho_lo:+.3f}, {r.rho_hi:+.3f}]",
+                "95 % CI (Fisher z)": f"[{r.fisher_lo:+.3f}, {r.fisher_hi:+.3f}]",
+                "medians by D": _fmt_medians({d: v * scale for d, v in r.medians.items()}),
+                "median ratio D=1.9/1.1": r.ratio_hi_lo_D,
+                "verdict": r.verdict,
+                "why": r.reason,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def with_json_medians(tab: pd.DataFrame) -> pd.DataFrame:
+    """A claims table with its ``medians`` column as JSON (for the CSV)."""
+    return tab.assign(medians=tab["medians"].map(json.dumps))
+
+
+def case_frames(d: Data) -> dict[int, pd.DataFrame]:
+    """The rows of a dataset at each paper case's operating point (load and speed, swept or
+    fixed), where it has a D column with at least three levels."""
+    if "D" not in d.frame or d.frame["D"].nunique() < 3:
+        return {}
+    frames = {}
+    for c, want in paper.CASES.items():
+        rows = np.ones(len(d.frame), dtype=bool)
+        for key in ("load", "speed_rph"):
+            if key in d.frame:
+                rows &= np.isclose(d.frame[key].to_numpy(dtype=float), want[key])
+            else:
+                try:
+                    ok = math.isclose(float(d.setting(key) or 0.0), want[key])
+                except (TypeError, ValueError):
+                    ok = False
+                rows &= ok
+        if rows.any():
+            frames[c] = d.frame[rows]
+    return frames
+
+
+def primary_claims() -> tuple:
+    return tuple(c for c in paper.CLAIMS if c.primary)
+
+
+def convention_claims(conv: Data, n_boot: int, seed: int) -> pd.DataFrame | None:
+    """The primary claims on the convention dataset, per ``wm_amplitude`` it holds."""
+    frames = case_frames(conv)
+    out = []
+    if "wm_amplitude" in conv.frame:
+        groups = list(conv.frame.groupby("wm_amplitude"))
+    else:
+        groups = [(conv.setting("wm_amplitude"), conv.frame)]
+    for name, _ in groups:
+        fr = {
+            c: f[f["wm_amplitude"] == name] if "wm_amplitude" in f else f for c, f in frames.items()
+        }
+        tab = paper.evaluate_claims(fr, primary_claims(), n_boot=n_boot, seed=seed)
+        tab.insert(0, "convention", name)
+        out.append(tab)
+    return pd.concat(out, ignore_index=True) if out else None
+
+
+def convention_rows(conv_tab: pd.DataFrame, primary: pd.DataFrame, conv: str) -> pd.DataFrame:
+    """The convention comparison beside the main datasets' ρ and verdict per claim."""
+    main = primary.set_index("claim")
+    rows = []
+    for r in conv_tab.itertuples(index=False):
+        base = main.loc[r.claim] if r.claim in main.index else None
+        rows.append(
+            {
+                "claim": r.claim,
+                "statistic": r.stat,
+                "convention": r.convention,
+                "n": r.n,
+                "rho": r.rho,
+                "95 % CI": f"[{r.rho_lo:+.3f}, {r.rho_hi:+.3f}]",
+                "verdict": r.verdict,
+                f"rho ({conv}, main datasets)": base["rho"] if base is not None else math.nan,
+                f"verdict ({conv})": base["verdict"] if base is not None else "",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def convention_groups(conv_tab: pd.DataFrame) -> pd.DataFrame:
+    """The claim verdicts per convention."""
+    gv = []
+    for name, sub in conv_tab.groupby("convention", sort=False):
+        g = paper.group_verdicts(sub)
+        g.insert(0, "convention", name)
+        gv.append(g)
+    return pd.concat(gv, ignore_index=True)
+
+
+def balance_table(bal: dict) -> pd.DataFrame:
+    return pd.DataFrame(
+        {
+            "D": bal["D"],
+            "score": bal["score"],
+            "score 95 % lo": bal["score_lo"],
+            "score 95 % hi": bal["score_hi"],
+            "minimax score": bal["minimax_score"],
+        }
+    )
+
+
+def amplitude_table(first: Data) -> pd.DataFrame | None:
+    """RMS roughness per D under the three conventions (G matched at D = 1.5)."""
+    m = first.model
+    try:
+        return paper.amplitude_conventions(
+            roughness_rms=float(m.get("roughness_rms_pinion", 2e-6)),
+            backlash=float(m.get("backlash", first.setting("backlash") or 5e-6)),
+            gamma=float(m.get("gamma", 1.5)),
+            n_min=int(m.get("n_min", 0)),
+            n_max=int(m.get("n_max", 10)),
+            sample_length=float(first.frame["sample_length_used"].iloc[0]),
+        )
+    except (TypeError, ValueError, KeyError):
+        return None
+
+
+def amplitude_shown(amp: pd.DataFrame) -> pd.DataFrame:
+    return pd.DataFrame(
+        {
+            "D": amp["D"],
+            "rms: R_q [µm]": amp["Rq_rms_m"] * 1e6,
+            "mb: R_q [µm]": amp["Rq_mb_m"] * 1e6,
+            "seed: R_q [µm]": amp["Rq_seed_m"] * 1e6,
+            "rms: R_q/b_0": amp["Rq_rms_over_b0"],
+            "mb: R_q/b_0": amp["Rq_mb_over_b0"],
+            "seed: R_q/b_0": amp["Rq_seed_over_b0"],
+        }
+    )
+
+
+def seed_tables() -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(the seed table comparison as computed, as the page shows it)."""
+    from gearsweep.kernels.geometry import seed_table_comparison
+
+    rows = pd.DataFrame(seed_table_comparison())
+    shown = pd.DataFrame(
+        {
+            "D": rows["D"],
+            "printed b": rows["seed_backlash_mm"],
+            "printed a_w [mm]": rows["seed_centre_distance_mm"],
+            "standard, b in µm [mm]": rows["standard_um_reading_mm"],
+            "diff [µm]": rows["standard_um_reading_diff_mm"] * 1e3,
+            "standard, b in mm [mm]": rows["standard_mm_reading_mm"],
+            "diff [mm]": rows["standard_mm_reading_diff_mm"],
+            "seed formula, b in µm [mm]": rows["seed_formula_um_reading_mm"],
+            "diff [mm] ": rows["seed_formula_um_reading_diff_mm"],
+            "seed formula, b in mm [mm]": rows["seed_formula_mm_reading_mm"],
+            "diff [mm]  ": rows["seed_formula_mm_reading_diff_mm"],
+        }
+    )
+    return rows, shown
+
+
+#: Columns of the start-up peaks shown on the page.
+PEAK_COLUMNS = [
+    "D",
+    "instance",
+    "alpha_peak_startup",
+    "alpha_peak_after",
+    "force_peak_startup",
+    "force_peak_after",
+]
+
+
+def startup_peaks(d: Data) -> pd.DataFrame:
+    """Peaks of each kept history during the ramp and after it, with its D."""
+    peaks = paper.startup_peaks(d.hist, d.ramp())
+    return peaks.merge(d.frame[["instance", "D"]], on="instance")
