@@ -11,6 +11,7 @@ for the requested W-M terms, friction without drive coupling, contact ratio out 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 from scipy import signal
@@ -114,10 +115,25 @@ def build(
     """Derive the kernel inputs for N instances (ids ``instance``) from validated settings.
 
     ``history_samples_per_period`` sets the decimation of time histories (for the instances
-    a run keeps); ``initial_state`` = ``(q, v)`` [N, 6] replaces the static equilibrium."""
+    a run keeps); ``initial_state`` = ``(q, v)`` [N, 6] replaces the static equilibrium. Every
+    consistency check runs here, before anything is packed."""
     c = {k: np.asarray(v) for k, v in cols.items()}
     n = len(instance)
     f = {k: v.astype(float) for k, v in c.items() if v.dtype.kind in "fiu"}
+    m = _mesh(f)
+    w = _wm_terms(c, f, instance, m)
+    t = _time_step(c, f, m, w, n)
+    _check_drive(f)
+    if history_samples_per_period < 1:
+        raise InputError(f"history_samples_per_period = {history_samples_per_period}: allowed >= 1")
+    p, wm_rot = _params(precision, c, f, m, w, t, history_samples_per_period)
+    s = _state(precision, f, m, w, t, initial_state, n)
+    return ModelInputs(precision, p, s, w.wm_w, w.wm_c, w.wm_s, wm_rot, _derived(f, m, w, t))
+
+
+def _mesh(f: dict[str, np.ndarray]) -> SimpleNamespace:
+    """Geometry, line-of-action and helix angles, speed, mesh period, stiffness and its
+    harmonic, Hertz constant and W-M sample length (``auto`` resolved)."""
     gear_keys = {
         "teeth_pinion": f["teeth_pinion"],
         "teeth_gear": f["teeth_gear"],
@@ -161,7 +177,25 @@ def build(
         ),
     )
     L = _auto(f["sample_length"], geo.p_bt)
+    return SimpleNamespace(
+        geo=geo,
+        gear_keys=gear_keys,
+        psi=psi,
+        beta=beta,
+        omega=omega,
+        z1=z1,
+        t_mesh=t_mesh,
+        k_mean=k_mean,
+        kappa=kappa,
+        phase_k=phase_k,
+        hertz_K=hertz_K,
+        L=L,
+    )
 
+
+def _wm_terms(c, f, instance: np.ndarray, m: SimpleNamespace) -> SimpleNamespace:
+    """W-M amplitudes per gear, the combined coefficients, active terms, mean backlash [m] and
+    the highest W-M frequency [Hz]."""
     # W-M terms
     nn, valid = wm.term_indices(c["n_min"], c["n_max"])
     gamma = f["gamma"]
@@ -174,7 +208,7 @@ def build(
                 G=f[f"G_{gear}"],
                 roughness_rms=f[f"roughness_rms_{gear}"],
                 gamma=gamma,
-                sample_length=L,
+                sample_length=m.L,
                 n=nn,
                 valid=valid,
             )
@@ -197,51 +231,66 @@ def build(
     active = (amps[0] != 0.0) | (amps[1] != 0.0)
     n_terms = np.where(active, valid.sum(axis=1), 0)
     b_mean = f["backlash"] - wm.mean_roughness(wm_w, wm_c, wm_s)
-    v_roll = geo.rb1 * omega
-    f_wm = np.where(active, v_roll * gamma ** f["n_max"] / L, 0.0)
+    v_roll = m.geo.rb1 * m.omega
+    f_wm = np.where(active, v_roll * gamma ** f["n_max"] / m.L, 0.0)
+    return SimpleNamespace(
+        amps=amps,
+        wm_w=wm_w,
+        wm_c=wm_c,
+        wm_s=wm_s,
+        n_terms=n_terms,
+        b_mean=b_mean,
+        v_roll=v_roll,
+        f_wm=f_wm,
+        gamma=gamma,
+    )
 
+
+def _time_step(c, f, m: SimpleNamespace, w: SimpleNamespace, n: int) -> SimpleNamespace:
+    """Steps per mesh period and dt (automatic or the user's, rounded), with the refusals of a
+    too coarse dt, too many steps and a high-pass cutoff above the sampling limit."""
     # contact stiffness for the time-step estimate
     hertz = c["contact"] == "hertz"
-    load_mesh = f["load"] / np.cos(beta)
+    load_mesh = f["load"] / np.cos(m.beta)
     e_h = f["hertz_exponent"]
     p_ref = np.maximum(
-        (load_mesh / hertz_K) ** (1.0 / e_h),
-        np.maximum(f["te_amplitude"] + np.abs(wm_c).sum(1) + np.abs(wm_s).sum(1), 1e-6),
+        (load_mesh / m.hertz_K) ** (1.0 / e_h),
+        np.maximum(f["te_amplitude"] + np.abs(w.wm_c).sum(1) + np.abs(w.wm_s).sum(1), 1e-6),
     )
-    k_contact = np.where(hertz, e_h * hertz_K * p_ref ** (e_h - 1.0), k_mean * (1.0 + kappa))
+    k_contact = np.where(hertz, e_h * m.hertz_K * p_ref ** (e_h - 1.0), m.k_mean * (1.0 + m.kappa))
     omega_max = natural_frequency_max(
         mass=(f["mass_pinion"], f["mass_gear"]),
         inertia=(f["inertia_pinion"], f["inertia_gear"]),
         bearing_k=(f["bearing_stiffness_pinion"], f["bearing_stiffness_gear"]),
         drive_k=f["drive_stiffness"],
         mesh_k=k_contact,
-        R1=geo.rb1,
-        R2=geo.rb2,
-        psi=psi,
-        beta=beta,
+        R1=m.geo.rb1,
+        R2=m.geo.rb2,
+        psi=m.psi,
+        beta=m.beta,
     )
     need = np.maximum.reduce(
         [
             np.full(n, float(STEPS_PER_MESH)),
-            STEPS_PER_NATURAL * omega_max * t_mesh / (2.0 * np.pi),
-            STEPS_PER_WM * f_wm * t_mesh,
+            STEPS_PER_NATURAL * omega_max * m.t_mesh / (2.0 * np.pi),
+            STEPS_PER_WM * w.f_wm * m.t_mesh,
         ]
     )
     dt_user = f["dt"]
     spp = np.where(
         np.isnan(dt_user),
         np.ceil(need - 1e-9),
-        np.maximum(np.round(t_mesh / np.where(np.isnan(dt_user), 1.0, dt_user)), 1.0),
+        np.maximum(np.round(m.t_mesh / np.where(np.isnan(dt_user), 1.0, dt_user)), 1.0),
     ).astype(np.int64)
-    dt = t_mesh / spp
+    dt = m.t_mesh / spp
     user = ~np.isnan(dt_user)
-    coarse = user & (f_wm * dt > 1.0 / MIN_STEPS_PER_WM)
+    coarse = user & (w.f_wm * dt > 1.0 / MIN_STEPS_PER_WM)
     if coarse.any():
         i = np.flatnonzero(coarse)[0]
         raise InputError(
             f"dt = {dt_user[i]:.6g} s is too coarse for the W-M term n_max = {c['n_max'][i]} "
-            f"(wavelength L/gamma^n_max = {L[i] / gamma[i] ** f['n_max'][i]:.4g} m rolled at "
-            f"{v_roll[i]:.4g} m/s): allowed dt <= {1.0 / (MIN_STEPS_PER_WM * f_wm[i]):.4g} s, "
+            f"(wavelength L/gamma^n_max = {m.L[i] / w.gamma[i] ** f['n_max'][i]:.4g} m rolled at "
+            f"{w.v_roll[i]:.4g} m/s): allowed dt <= {1.0 / (MIN_STEPS_PER_WM * w.f_wm[i]):.4g} s, "
             f"or lower n_max, or dt = auto"
         )
     unstable = user & (omega_max * dt > MAX_OMEGA_DT)
@@ -256,7 +305,7 @@ def build(
         raise InputError(
             "warmup_periods + record_periods give more than 2**31 steps: lower them or dt"
         )
-    nyquist = f["hf_cutoff_orders"] * dt / t_mesh >= 0.45
+    nyquist = f["hf_cutoff_orders"] * dt / m.t_mesh >= 0.45
     if nyquist.any():
         i = np.flatnonzero(nyquist)[0]
         raise InputError(
@@ -264,6 +313,13 @@ def build(
             f"of dt = {dt[i]:.4g} s ({spp[i]} steps per mesh period): allowed hf_cutoff_orders "
             f"< {0.45 * spp[i]:.4g}, or a smaller dt"
         )
+    return SimpleNamespace(
+        hertz=hertz, load_mesh=load_mesh, e_h=e_h, omega_max=omega_max, spp=spp, dt=dt
+    )
+
+
+def _check_drive(f: dict[str, np.ndarray]) -> None:
+    """Friction and a start-up ramp need drive coupling."""
     mu = f["mu"]
     nodrive = (mu > 0.0) & (f["drive_stiffness"] <= 0.0)
     if nodrive.any():
@@ -280,77 +336,86 @@ def build(
             f"drive_stiffness = 0: ramp_time = 0)"
         )
 
-    Params, State, _ = integrator.build(precision)
-    p = np.zeros(n, dtype=Params.numpy_dtype())
-    p["omega"] = omega
+
+def _params(precision, c, f, m, w, t, history_samples_per_period: int):
+    """The kernel's ``Params`` rows and the W-M phasor rotations [N, T, 4]."""
+    Params, _, _ = integrator.build(precision)
+    p = np.zeros(len(f["speed_rph"]), dtype=Params.numpy_dtype())
+    p["omega"] = m.omega
     p["ramp_time"] = f["ramp_time"]
-    p["z_ratio"] = z1 / f["teeth_gear"]
-    p["mesh_turns"] = z1 / (2.0 * np.pi)
-    p["flank_turns"] = geo.rb1 / L
-    p["dt"] = dt
-    p["R1"], p["R2"] = geo.rb1, geo.rb2
-    p["spsi"], p["cpsi"] = np.sin(psi), np.cos(psi)
-    p["cb"], p["sb"] = np.cos(beta), np.sin(beta)
+    p["z_ratio"] = m.z1 / f["teeth_gear"]
+    p["mesh_turns"] = m.z1 / (2.0 * np.pi)
+    p["flank_turns"] = m.geo.rb1 / m.L
+    p["dt"] = t.dt
+    p["R1"], p["R2"] = m.geo.rb1, m.geo.rb2
+    p["spsi"], p["cpsi"] = np.sin(m.psi), np.cos(m.psi)
+    p["cb"], p["sb"] = np.cos(m.beta), np.sin(m.beta)
     p["inv_m1"], p["inv_m2"] = 1.0 / f["mass_pinion"], 1.0 / f["mass_gear"]
     p["inv_I1"], p["inv_I2"] = 1.0 / f["inertia_pinion"], 1.0 / f["inertia_gear"]
     p["kx1"] = p["ky1"] = f["bearing_stiffness_pinion"]
     p["kx2"] = p["ky2"] = f["bearing_stiffness_gear"]
     p["cx1"] = p["cy1"] = f["bearing_damping_pinion"]
     p["cx2"] = p["cy2"] = f["bearing_damping_gear"]
-    p["k_mean"], p["kappa"], p["phase_k"] = k_mean, kappa, phase_k
+    p["k_mean"], p["kappa"], p["phase_k"] = m.k_mean, m.kappa, m.phase_k
     p["e1"], p["phase_e"] = f["te_amplitude"], f["te_phase"]
-    p["cpk"], p["spk"] = np.cos(phase_k), np.sin(phase_k)
+    p["cpk"], p["spk"] = np.cos(m.phase_k), np.sin(m.phase_k)
     p["cpe"], p["spe"] = np.cos(f["te_phase"]), np.sin(f["te_phase"])
     steady = f["ramp_time"] <= 0.0
-    p["phasor"] = steady & (np.abs(L / geo.p_bt - 1.0) < 1e-12) & (c["wm_evaluation"] == "phasor")
-    p["mrh_c"], p["mrh_s"] = np.cos(np.pi / spp), np.sin(np.pi / spp)
-    p["mrf_c"], p["mrf_s"] = np.cos(2.0 * np.pi / spp), np.sin(2.0 * np.pi / spp)
-    # W-M phasor rotation: the flank fraction advances by 1/spp per step (L = p_bt)
-    half = wm_w / (2.0 * spp[:, None])
+    p["phasor"] = (
+        steady & (np.abs(m.L / m.geo.p_bt - 1.0) < 1e-12) & (c["wm_evaluation"] == "phasor")
+    )
+    p["mrh_c"], p["mrh_s"] = np.cos(np.pi / t.spp), np.sin(np.pi / t.spp)
+    p["mrf_c"], p["mrf_s"] = np.cos(2.0 * np.pi / t.spp), np.sin(2.0 * np.pi / t.spp)
+    # W-M phasor rotation: the flank fraction advances by 1/t.spp per step (L = p_bt)
+    half = w.wm_w / (2.0 * t.spp[:, None])
     wm_rot = np.stack([np.cos(half), np.sin(half), np.cos(2 * half), np.sin(2 * half)], axis=-1)
     p["c_m"] = f["mesh_damping"]
     p["damp_contact_only"] = c["mesh_damping_mode"] == "contact"
     p["b0"] = f["backlash"]
-    p["n_terms"] = n_terms
-    p["flank_rate"] = geo.rb1 / L
-    p["contact"] = np.where(hertz, integrator.CONTACT_HERTZ, integrator.CONTACT_LINEAR)
-    p["hertz_K"], p["hertz_exp"] = hertz_K, e_h
+    p["n_terms"] = w.n_terms
+    p["flank_rate"] = m.geo.rb1 / m.L
+    p["contact"] = np.where(t.hertz, integrator.CONTACT_HERTZ, integrator.CONTACT_LINEAR)
+    p["hertz_K"], p["hertz_exp"] = m.hertz_K, t.e_h
     p["hertz_cmax"], p["inv_dmax"] = f["hertz_cmax"], 1.0 / f["hertz_dmax"]
-    p["mu"] = mu
-    p["rho_start"], p["rho_end"], p["rho_pitch"] = geo.rho_start, geo.rho_end, geo.rho_pitch
-    p["p_bt"], p["los"] = geo.p_bt, geo.line_of_action
-    p["T1"], p["T2"] = f["load"] * geo.rb1, f["load"] * geo.rb2
+    p["mu"] = f["mu"]
+    p["rho_start"], p["rho_end"], p["rho_pitch"] = m.geo.rho_start, m.geo.rho_end, m.geo.rho_pitch
+    p["p_bt"], p["los"] = m.geo.p_bt, m.geo.line_of_action
+    p["T1"], p["T2"] = f["load"] * m.geo.rb1, f["load"] * m.geo.rb2
     p["k_in"], p["c_in"] = f["drive_stiffness"], f["drive_damping"]
-    p["spp"] = spp
-    p["warmup"] = spp * c["warmup_periods"].astype(np.int64)
-    p["total"] = p["warmup"] + spp * c["record_periods"].astype(np.int64)
+    p["spp"] = t.spp
+    p["warmup"] = t.spp * c["warmup_periods"].astype(np.int64)
+    p["total"] = p["warmup"] + t.spp * c["record_periods"].astype(np.int64)
     p["div_limit"] = f["divergence_limit"]
-    if history_samples_per_period < 1:
-        raise InputError(f"history_samples_per_period = {history_samples_per_period}: allowed >= 1")
-    p["hist_stride"] = np.maximum(1, np.round(spp / history_samples_per_period))
+    p["hist_stride"] = np.maximum(1, np.round(t.spp / history_samples_per_period))
     p["substeps"] = c["impact_substeps"]
     p["lle"] = c["lyapunov"] == "on"
-    p["tan_wv"] = t_mesh / (2.0 * np.pi)
+    p["tan_wv"] = m.t_mesh / (2.0 * np.pi)
     I1, I2 = f["inertia_pinion"], f["inertia_gear"]
     free = f["drive_stiffness"] <= 0.0
-    denom = I1 / geo.rb1**2 + I2 / geo.rb2**2
-    p["rig_a"] = np.where(free, I1 / geo.rb1 / denom, 0.0)
-    p["rig_b"] = np.where(free, I2 / geo.rb2 / denom, 0.0)
-    _set_highpass(p, f["hf_cutoff_orders"] / t_mesh, dt)
+    denom = I1 / m.geo.rb1**2 + I2 / m.geo.rb2**2
+    p["rig_a"] = np.where(free, I1 / m.geo.rb1 / denom, 0.0)
+    p["rig_b"] = np.where(free, I2 / m.geo.rb2 / denom, 0.0)
+    _set_highpass(p, f["hf_cutoff_orders"] / m.t_mesh, t.dt)
+    return p, wm_rot
 
+
+def _state(precision, f, m, w, t, initial_state, n: int) -> np.ndarray:
+    """The kernel's initial ``State`` rows: static equilibrium (or ``initial_state``), fresh
+    accumulators, the tangent vector's start direction."""
+    _, State, _ = integrator.build(precision)
     s = np.zeros(n, dtype=State.numpy_dtype())
     s["acc"] = outputs.initial_accumulators(n)
     s["q"] = (
         initial_positions(
-            load_mesh=load_mesh,
-            b_mean=b_mean,
-            k_mean=k_mean,
-            hertz=hertz,
-            hertz_K=hertz_K,
-            hertz_exp=e_h,
-            psi=psi,
-            beta=beta,
-            R2=geo.rb2,
+            load_mesh=t.load_mesh,
+            b_mean=w.b_mean,
+            k_mean=m.k_mean,
+            hertz=t.hertz,
+            hertz_K=m.hertz_K,
+            hertz_exp=t.e_h,
+            psi=m.psi,
+            beta=m.beta,
+            R2=m.geo.rb2,
             bearing_k=(f["bearing_stiffness_pinion"], f["bearing_stiffness_gear"]),
             e0=f["te_amplitude"] * np.sin(f["te_phase"]),
         )
@@ -367,29 +432,32 @@ def build(
             s[name] = value
     # tangent vector: a fixed unit direction without rigid-body rotation (theta_1 = theta_2 = 0)
     s["dq"] = np.array([1.0, 1.0, 0.0, -1.0, -1.0, 0.0]) / 2.0
+    return s
 
-    derived = {
-        "dt": dt,
-        "steps_per_period": spp,
-        "mesh_frequency": 1.0 / t_mesh,
-        "mesh_stiffness_used": k_mean,
-        "stiffness_variation_used": kappa,
-        "stiffness_phase_used": phase_k,
-        "hertz_stiffness_used": hertz_K,
-        "sample_length_used": L,
-        "wm_amplitude_pinion": amps[0],
-        "wm_amplitude_gear": amps[1],
-        "wm_top_frequency": f_wm,
-        "backlash_mean": b_mean,
-        "natural_frequency_max": omega_max / (2.0 * np.pi),
-        "eps_alpha": geo.eps_alpha,
-        "eps_beta": geo.eps_beta,
-        "base_radius_pinion": geo.rb1,
-        "base_radius_gear": geo.rb2,
-        "omega_pinion": omega,
-        "omega_gear": omega * z1 / f["teeth_gear"],
+
+def _derived(f, m, w, t) -> dict[str, np.ndarray]:
+    """Derived quantities reported with the results."""
+    return {
+        "dt": t.dt,
+        "steps_per_period": t.spp,
+        "mesh_frequency": 1.0 / m.t_mesh,
+        "mesh_stiffness_used": m.k_mean,
+        "stiffness_variation_used": m.kappa,
+        "stiffness_phase_used": m.phase_k,
+        "hertz_stiffness_used": m.hertz_K,
+        "sample_length_used": m.L,
+        "wm_amplitude_pinion": w.amps[0],
+        "wm_amplitude_gear": w.amps[1],
+        "wm_top_frequency": w.f_wm,
+        "backlash_mean": w.b_mean,
+        "natural_frequency_max": t.omega_max / (2.0 * np.pi),
+        "eps_alpha": m.geo.eps_alpha,
+        "eps_beta": m.geo.eps_beta,
+        "base_radius_pinion": m.geo.rb1,
+        "base_radius_gear": m.geo.rb2,
+        "omega_pinion": m.omega,
+        "omega_gear": m.omega * m.z1 / f["teeth_gear"],
     }
-    return ModelInputs(precision, p, s, wm_w, wm_c, wm_s, wm_rot, derived)
 
 
 def initial_positions(
