@@ -91,7 +91,7 @@ def test_every_module_imports_through_the_package():
     """No module imports the folders by their bare names (kernels, study, bench)."""
     bare = {
         str(p.relative_to(ROOT)): sorted(
-            i for i in _imports(p) if i.split(".")[0] in FOLDERS.values()
+            i for i in _imports(p) if i.split(".")[0] in {"kernels", "study", "bench"}
         )
         for p in [*_modules().values(), *(ROOT / "tests").glob("*.py")]
     }
