@@ -77,8 +77,11 @@ def _count(node: ast.AST) -> int:
     for sub in ast.walk(node):
         binary = isinstance(sub, ast.BinOp) and isinstance(sub.op, arith)
         augmented = isinstance(sub, ast.AugAssign) and isinstance(sub.op, (ast.Add, ast.Sub))
-        negation = (isinstance(sub, ast.UnaryOp) and isinstance(sub.op, ast.USub)
-                    and not isinstance(sub.operand, ast.Constant))
+        negation = (
+            isinstance(sub, ast.UnaryOp)
+            and isinstance(sub.op, ast.USub)
+            and not isinstance(sub.operand, ast.Constant)
+        )
         n += binary or augmented or negation
     return n
 

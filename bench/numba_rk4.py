@@ -86,7 +86,10 @@ CONTACT_LINEAR = 0
 MAX_PAIRS = 4
 WRAP_TOL = 1e-9
 assert (FLAG_DRIVE, FLAG_BACK, CONTACT_LINEAR, MAX_PAIRS) == (
-    integrator.FLAG_DRIVE, integrator.FLAG_BACK, integrator.CONTACT_LINEAR, integrator.MAX_PAIRS
+    integrator.FLAG_DRIVE,
+    integrator.FLAG_BACK,
+    integrator.CONTACT_LINEAR,
+    integrator.MAX_PAIRS,
 ), "kernels.integrator constants changed: update bench/numba_rk4.py"
 assert numpy_rk4.WRAP_TOL == WRAP_TOL and numpy_rk4.TWO_PI == 6.283185307179586
 
@@ -252,15 +255,32 @@ def backlash_pair(n_terms, pr, ww, wz, rot, dphi_h, dphi_1):
         wz[n, 1] = s1
         z1 += c1
         zd1 -= w * s1
-    return (pr[R_B0] - zh, -zdh * pr[R_FLANK_RATE] * cast(dphi_h, z),
-            pr[R_B0] - z1, -zd1 * pr[R_FLANK_RATE] * cast(dphi_1, z))
+    return (
+        pr[R_B0] - zh,
+        -zdh * pr[R_FLANK_RATE] * cast(dphi_h, z),
+        pr[R_B0] - z1,
+        -zd1 * pr[R_FLANK_RATE] * cast(dphi_1, z),
+    )
 
 
 @njit(**_JIT)
 def _with_backlash(ex, bm, bmdot):
     """``ex`` (an excitation tuple) with b_m and its rate replaced."""
-    return (ex[0], ex[1], ex[2], bm, bmdot, ex[5], ex[6], ex[7], ex[8], ex[9], ex[10], ex[11],
-            ex[12])
+    return (
+        ex[0],
+        ex[1],
+        ex[2],
+        bm,
+        bmdot,
+        ex[5],
+        ex[6],
+        ex[7],
+        ex[8],
+        ex[9],
+        ex[10],
+        ex[11],
+        ex[12],
+    )
 
 
 @njit(**_JIT)
@@ -334,21 +354,30 @@ def _flank_force(pen, rate, pr):
     if pen <= zero:
         return zero
     u = min(pen * pr[R_INV_DMAX], one)
-    f = pr[R_HERTZ_K] * pen ** pr[R_HERTZ_EXP] + pr[R_HERTZ_CMAX] * u * u * (
-        cast(3.0, pen) - cast(2.0, pen) * u
-    ) * rate
+    f = (
+        pr[R_HERTZ_K] * pen ** pr[R_HERTZ_EXP]
+        + pr[R_HERTZ_CMAX] * u * u * (cast(3.0, pen) - cast(2.0, pen) * u) * rate
+    )
     return max(f, zero)
 
 
 @njit(**_JIT)
 def dte(q, v, e, edot, pr):
     """Dynamic transmission error delta [m] and its rate [m/s]."""
-    d = pr[R_R1] * q[2] - pr[R_R2] * q[5] + (q[0] - q[3]) * pr[R_SPSI] + (q[1] - q[4]) * pr[
-        R_CPSI
-    ] - e
-    dd = pr[R_R1] * v[2] - pr[R_R2] * v[5] + (v[0] - v[3]) * pr[R_SPSI] + (v[1] - v[4]) * pr[
-        R_CPSI
-    ] - edot
+    d = (
+        pr[R_R1] * q[2]
+        - pr[R_R2] * q[5]
+        + (q[0] - q[3]) * pr[R_SPSI]
+        + (q[1] - q[4]) * pr[R_CPSI]
+        - e
+    )
+    dd = (
+        pr[R_R1] * v[2]
+        - pr[R_R2] * v[5]
+        + (v[0] - v[3]) * pr[R_SPSI]
+        + (v[1] - v[4]) * pr[R_CPSI]
+        - edot
+    )
     return d, dd
 
 
@@ -382,8 +411,7 @@ def accel(q, v, ex, pr, pi, a):
     a[0] = (-force * gx - pr[R_CX1] * v[0] - pr[R_KX1] * q[0]) * pr[R_INV_M1]
     a[1] = (-force * gy - pr[R_CY1] * v[1] - pr[R_KY1] * q[1]) * pr[R_INV_M1]
     a[2] = (
-        pr[R_T1] - pr[R_R1] * force * (cb - mu * (sb + fr1)) - pr[R_K_IN] * q[2]
-        - pr[R_C_IN] * v[2]
+        pr[R_T1] - pr[R_R1] * force * (cb - mu * (sb + fr1)) - pr[R_K_IN] * q[2] - pr[R_C_IN] * v[2]
     ) * pr[R_INV_I1] - ddphi1
     a[3] = (force * gx - pr[R_CX2] * v[3] - pr[R_KX2] * q[3]) * pr[R_INV_M2]
     a[4] = (force * gy - pr[R_CY2] * v[4] - pr[R_KY2] * q[4]) * pr[R_INV_M2]
@@ -406,8 +434,7 @@ def _axpy(x, s, y, out):
 
 
 @njit(**_JIT)
-def rk4_direct(q, v, a1, flags, t, h, t_end, end_side, pf, pr, pi, w2, a2w, ph2, aw2, wk, qn,
-               vn):
+def rk4_direct(q, v, a1, flags, t, h, t_end, end_side, pf, pr, pi, w2, a2w, ph2, aw2, wk, qn, vn):
     """Classic RK4 step from ``t`` (float64) of length ``h`` (float64), the excitation
     evaluated afresh at every stage (stage 4 at ``t_end`` with wrap side ``end_side``); result
     in ``qn``, ``vn``; returns ``crossed``. ``t_end`` is ``(k + 1) h`` for a whole step, as in
@@ -533,8 +560,9 @@ def _diverged(q, v, d, pr):
 
 
 @njit(**_JIT)
-def _instance_direct(i, pf_all, pr_all, pi_all, w2_all, a2_all, ph2_all, aw2_all, q_all, v_all,
-                     acc, filt_all, ist):
+def _instance_direct(
+    i, pf_all, pr_all, pi_all, w2_all, a2_all, ph2_all, aw2_all, q_all, v_all, acc, filt_all, ist
+):
     """Direct algorithm for instance ``i``: excitation afresh at every RK4 stage."""
     if ist[i, S_DIVERGED] != 0:
         return
@@ -578,8 +606,26 @@ def _instance_direct(i, pf_all, pr_all, pi_all, w2_all, a2_all, ph2_all, aw2_all
         if k >= pi[I_WARMUP]:
             _record(ac, d, fx, flags, prev, ex0[3], q, v, a1, torque2, y2)
         prev = flags
-        crossed = rk4_direct(q, v, a1, flags, t, h, np.float64(k + 1) * h, -1, pf, pr, pi, w2,
-                             a2w, ph2, aw2, wk, qn, vn)
+        crossed = rk4_direct(
+            q,
+            v,
+            a1,
+            flags,
+            t,
+            h,
+            np.float64(k + 1) * h,
+            -1,
+            pf,
+            pr,
+            pi,
+            w2,
+            a2w,
+            ph2,
+            aw2,
+            wk,
+            qn,
+            vn,
+        )
         if crossed and n_sub > 1:
             hs = h / np.float64(n_sub)
             qn[:] = q
@@ -588,8 +634,9 @@ def _instance_direct(i, pf_all, pr_all, pi_all, w2_all, a2_all, ph2_all, aw2_all
                 ts = t + np.float64(j) * hs
                 exs = excitation_direct(ts, 1 if j == 0 else 0, pf, pr, w2, a2w, ph2, aw2)
                 _, _, _, gs = accel(qn, vn, exs, pr, pi, a1)
-                rk4_direct(qn, vn, a1, gs, ts, hs, ts + hs, -1, pf, pr, pi, w2, a2w, ph2, aw2,
-                           wk, qs, vs)
+                rk4_direct(
+                    qn, vn, a1, gs, ts, hs, ts + hs, -1, pf, pr, pi, w2, a2w, ph2, aw2, wk, qs, vs
+                )
                 qn[:] = qs
                 vn[:] = vs
         q[:] = qn
@@ -605,8 +652,9 @@ def _instance_direct(i, pf_all, pr_all, pi_all, w2_all, a2_all, ph2_all, aw2_all
 
 
 @njit(**_JIT)
-def _instance_merged(i, pf_all, pr_all, pi_all, ww_all, wc_all, ws_all, rot_all, q_all, v_all,
-                     acc, filt_all, ist):
+def _instance_merged(
+    i, pf_all, pr_all, pi_all, ww_all, wc_all, ws_all, rot_all, q_all, v_all, acc, filt_all, ist
+):
     """The Warp kernel's advance() for instance ``i`` (one launch over the whole run)."""
     if ist[i, S_DIVERGED] != 0:
         return
@@ -653,10 +701,10 @@ def _instance_merged(i, pf_all, pr_all, pi_all, ww_all, wc_all, ws_all, rot_all,
             anchor_phasors(t, pf, pr, nt, ww, wc, ws, wz)
         # the phasor path: the mesh phasor rotated in excitation_merged (modes 1, 2), both
         # W-M sums in one pass over the terms (the kernel's backlash_pair)
-        exh = excitation_merged(t + 0.5 * h, 0, phasor, mzc, mzs, pf, pr, nt, ww, wc, ws, wz,
-                                rot)
-        ex1 = excitation_merged(np.float64(k + 1) * h, -1, 2 * phasor, mzc, mzs, pf, pr, nt,
-                                ww, wc, ws, wz, rot)
+        exh = excitation_merged(t + 0.5 * h, 0, phasor, mzc, mzs, pf, pr, nt, ww, wc, ws, wz, rot)
+        ex1 = excitation_merged(
+            np.float64(k + 1) * h, -1, 2 * phasor, mzc, mzs, pf, pr, nt, ww, wc, ws, wz, rot
+        )
         if phasor != 0:
             bh, bhd, b1, b1d = backlash_pair(nt, pr, ww, wz, rot, exh[5], ex1[5])
             exh = _with_backlash(exh, bh, bhd)
@@ -679,10 +727,10 @@ def _instance_merged(i, pf_all, pr_all, pi_all, ww_all, wc_all, ws_all, rot_all,
             exs = ex0
             for j in range(n_sub):
                 ts = t + np.float64(j) * hs
-                exm = excitation_merged(ts + 0.5 * hs, 0, 0, mzc, mzs, pf, pr, nt, ww, wc, ws,
-                                        wz, rot)
-                exe = excitation_merged(ts + hs, -1, 0, mzc, mzs, pf, pr, nt, ww, wc, ws, wz,
-                                        rot)
+                exm = excitation_merged(
+                    ts + 0.5 * hs, 0, 0, mzc, mzs, pf, pr, nt, ww, wc, ws, wz, rot
+                )
+                exe = excitation_merged(ts + hs, -1, 0, mzc, mzs, pf, pr, nt, ww, wc, ws, wz, rot)
                 _, _, _, gs = accel(qn, vn, exs, pr, pi, a1)
                 rk4_merged(qn, vn, a1, gs, exm, exe, cast(hs, hr), pr, pi, wk, qs, vs)
                 qn[:] = qs
@@ -694,8 +742,9 @@ def _instance_merged(i, pf_all, pr_all, pi_all, ww_all, wc_all, ws_all, rot_all,
         ex0 = ex1
         if ex1[10] != 0 or _at_mesh(np.float64(k) * h, pf):
             # b_m or the pairs in contact jump here: restart from the exact right limit
-            ex0 = excitation_merged(np.float64(k) * h, 1, 0, one, zero, pf, pr, nt, ww, wc, ws,
-                                    wz, rot)
+            ex0 = excitation_merged(
+                np.float64(k) * h, 1, 0, one, zero, pf, pr, nt, ww, wc, ws, wz, rot
+            )
         dn, _ = dte(q, v, ex0[1], ex0[2], pr)
         if _diverged(q, v, dn, pr):
             div = 1
@@ -758,8 +807,9 @@ def plain_arrays(prep, substeps: int | None = None) -> dict:
         "pi": pi,
         "q": np.ascontiguousarray(st["q"], dtype=real),
         "v": np.ascontiguousarray(st["v"], dtype=real),
-        "acc": np.ascontiguousarray(np.stack([st[k] for k in ACCUMULATORS], axis=1),
-                                    dtype=np.float64),
+        "acc": np.ascontiguousarray(
+            np.stack([st[k] for k in ACCUMULATORS], axis=1), dtype=np.float64
+        ),
         "filt": np.ascontiguousarray(
             np.stack([st[k] for k in ("z1a", "z2a", "z1b", "z2b")], axis=1), dtype=np.float64
         ),
@@ -782,8 +832,9 @@ def _state_out(prep, a: dict) -> np.ndarray:
     return st
 
 
-def run_numba(cols: dict, instance, *, dtype=np.float64, parallel: bool = True,
-              substeps: int | None = None) -> dict:
+def run_numba(
+    cols: dict, instance, *, dtype=np.float64, parallel: bool = True, substeps: int | None = None
+) -> dict:
     """Direct algorithm (per-gear W-M terms, excitation at every RK4 stage) in Numba.
 
     ``parallel=True`` runs ``prange`` over instances on ``numba.get_num_threads()`` threads;
@@ -796,21 +847,46 @@ def run_numba(cols: dict, instance, *, dtype=np.float64, parallel: bool = True,
     aw2 = np.ascontiguousarray(prep.wm_a2 * prep.wm_w2)
     kern = kernel_direct if parallel else kernel_direct_serial
     start = time.perf_counter()
-    kern(a["pf"], a["pr"], a["pi"], prep.wm_w2, prep.wm_a2, prep.wm_ph2, aw2, a["q"], a["v"],
-         a["acc"], a["filt"], a["ist"])
+    kern(
+        a["pf"],
+        a["pr"],
+        a["pi"],
+        prep.wm_w2,
+        prep.wm_a2,
+        prep.wm_ph2,
+        aw2,
+        a["q"],
+        a["v"],
+        a["acc"],
+        a["filt"],
+        a["ist"],
+    )
     wall = time.perf_counter() - start
     return finish(prep, _state_out(prep, a), wall)
 
 
-def run_numba_merged(cols: dict, instance, *, dtype=np.float64, parallel: bool = True,
-                     substeps: int | None = None) -> dict:
+def run_numba_merged(
+    cols: dict, instance, *, dtype=np.float64, parallel: bool = True, substeps: int | None = None
+) -> dict:
     """Numba port of the project's own algorithm (merged C / S, shared t + h/2 excitation)."""
     prep = prepare(cols, instance, dtype)
     a = plain_arrays(prep, substeps)
     kern = kernel_merged if parallel else kernel_merged_serial
     start = time.perf_counter()
     rot = np.ascontiguousarray(prep.inputs.wm_rot, dtype=prep.real)
-    kern(a["pf"], a["pr"], a["pi"], prep.wm_w, prep.wm_c, prep.wm_s, rot, a["q"], a["v"],
-         a["acc"], a["filt"], a["ist"])
+    kern(
+        a["pf"],
+        a["pr"],
+        a["pi"],
+        prep.wm_w,
+        prep.wm_c,
+        prep.wm_s,
+        rot,
+        a["q"],
+        a["v"],
+        a["acc"],
+        a["filt"],
+        a["ist"],
+    )
     wall = time.perf_counter() - start
     return finish(prep, _state_out(prep, a), wall)

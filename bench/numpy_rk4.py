@@ -123,16 +123,19 @@ def prepare(cols: dict, instance, dtype=np.float64) -> Prepared:
     inp = build(cols, instance, precision=precision)
     names = inp.params.dtype.names
     if "lle" in names and np.any(inp.params["lle"] != 0):
-        raise ValueError("the baselines do not integrate the Lyapunov tangent equations: "
-                         "set lyapunov = off")
+        raise ValueError(
+            "the baselines do not integrate the Lyapunov tangent equations: set lyapunov = off"
+        )
     w, a, ph = per_gear_wm_terms(cols, instance, inp.derived["sample_length_used"])
     # the direct terms must be the ones the kernel merged into C / S
     c_chk = np.sum(a * np.cos(ph), axis=0)
     s_chk = np.sum(a * np.sin(ph), axis=0)
     scale = np.abs(inp.wm_c).max(initial=0.0) + np.abs(inp.wm_s).max(initial=0.0) + 1e-300
-    if not (np.allclose(w, inp.wm_w, rtol=1e-14, atol=0.0)
-            and np.abs(c_chk - inp.wm_c).max(initial=0.0) <= 1e-12 * scale
-            and np.abs(s_chk - inp.wm_s).max(initial=0.0) <= 1e-12 * scale):
+    if not (
+        np.allclose(w, inp.wm_w, rtol=1e-14, atol=0.0)
+        and np.abs(c_chk - inp.wm_c).max(initial=0.0) <= 1e-12 * scale
+        and np.abs(s_chk - inp.wm_s).max(initial=0.0) <= 1e-12 * scale
+    ):
         raise RuntimeError("per-gear W-M terms do not reproduce kernels.inputs.build's C / S")
     inactive = inp.params["n_terms"] == 0  # the kernel skips the W-M sum there
     a[:, inactive, :] = 0.0
@@ -185,8 +188,11 @@ class _P:
         self.__dict__.update(d)
 
     def take(self, idx: np.ndarray) -> _P:
-        per_row = {k for k, v in self.__dict__.items()
-                   if isinstance(v, np.ndarray) and v.ndim and k != "j4"}
+        per_row = {
+            k
+            for k, v in self.__dict__.items()
+            if isinstance(v, np.ndarray) and v.ndim and k != "j4"
+        }
         return _P({k: (v[idx] if k in per_row else v) for k, v in self.__dict__.items()})
 
 
@@ -285,12 +291,18 @@ def accel(P: _P, q: np.ndarray, v: np.ndarray, ex):
     """Kernel ``accel()``: ``(a [N, 6], force, torque2, delta, flags)``."""
     km, e, edot, bm, bmdot, _dphi, ddphi1, lam, fr1, fr2 = ex
     d = (
-        P.R1 * q[:, 2] - P.R2 * q[:, 5] + (q[:, 0] - q[:, 3]) * P.spsi
-        + (q[:, 1] - q[:, 4]) * P.cpsi - e
+        P.R1 * q[:, 2]
+        - P.R2 * q[:, 5]
+        + (q[:, 0] - q[:, 3]) * P.spsi
+        + (q[:, 1] - q[:, 4]) * P.cpsi
+        - e
     )
     dd = (
-        P.R1 * v[:, 2] - P.R2 * v[:, 5] + (v[:, 0] - v[:, 3]) * P.spsi
-        + (v[:, 1] - v[:, 4]) * P.cpsi - edot
+        P.R1 * v[:, 2]
+        - P.R2 * v[:, 5]
+        + (v[:, 0] - v[:, 3]) * P.spsi
+        + (v[:, 1] - v[:, 4]) * P.cpsi
+        - edot
     )
     flags = (d > bm).astype(np.int64) * integrator.FLAG_DRIVE | (-d > bm).astype(
         np.int64
@@ -359,8 +371,14 @@ def _substeps(P: _P, q, v, t, h, n_sub: int):
     return q, v
 
 
-def run_numpy(cols: dict, instance, *, dtype=np.float64, substeps: int | None = None,
-              max_steps: int | None = None) -> dict:
+def run_numpy(
+    cols: dict,
+    instance,
+    *,
+    dtype=np.float64,
+    substeps: int | None = None,
+    max_steps: int | None = None,
+) -> dict:
     """Integrate the instances with the NumPy baseline; same outputs as the Warp engine.
 
     Args:

@@ -66,8 +66,17 @@ PRECISIONS = ("float32", "float64")
 DTYPES = {"float32": np.float32, "float64": np.float64}
 #: Statistics compared between implementations, and the relative tolerance per precision
 #: (max over instances of |a - b| / max over instances of |b|, per statistic).
-AGREE_STATS = ("dte_mean", "dte_rms", "force_mean", "force_std", "omega_pinion_std",
-               "accel_pinion_rms", "torque_gear_std", "bearing_pinion_rms", "force_hf_rms")
+AGREE_STATS = (
+    "dte_mean",
+    "dte_rms",
+    "force_mean",
+    "force_std",
+    "omega_pinion_std",
+    "accel_pinion_rms",
+    "torque_gear_std",
+    "bearing_pinion_rms",
+    "force_hf_rms",
+)
 AGREE_SETTINGS = {"load": 5000.0, "wm_phases": "random"}
 TOLERANCE = {"float64": 1e-9, "float32": 2e-4}
 #: The issue's goals: Warp / baseline at every core, both precisions.
@@ -116,8 +125,11 @@ def machine() -> dict:
     info["l2"] = lscpu.get("L2 cache", "")
     info["l3"] = lscpu.get("L3 cache", "")
     try:
-        kb = next(int(ln.split()[1]) for ln in Path("/proc/meminfo").read_text().splitlines()
-                  if ln.startswith("MemTotal"))
+        kb = next(
+            int(ln.split()[1])
+            for ln in Path("/proc/meminfo").read_text().splitlines()
+            if ln.startswith("MemTotal")
+        )
         info["memory_gib"] = kb / 2**20
     except (OSError, StopIteration):
         info["memory_gib"] = float("nan")
@@ -179,8 +191,9 @@ class Config:
             k = min(self.max_amount, 20 * k)  # time a few more steps for the estimate
             steps, wall = self.fn(k)
         rate = steps / max(wall, 1e-9)
-        self.amount = int(np.clip(round(target * rate / (self.n * self.unit_steps)), 1,
-                                  self.max_amount))
+        self.amount = int(
+            np.clip(round(target * rate / (self.n * self.unit_steps)), 1, self.max_amount)
+        )
         self.warmup_s = time.perf_counter() - t0
 
     def run(self) -> float:
@@ -190,8 +203,7 @@ class Config:
 
 
 def _cols(n: int, periods: int, precision: str, extra: dict | None = None) -> dict:
-    settings = {"warmup_periods": 0, "record_periods": max(1, int(periods)),
-                "precision": precision}
+    settings = {"warmup_periods": 0, "record_periods": max(1, int(periods)), "precision": precision}
     settings.update(extra or {})
     return keys.resolve(settings, n)
 
@@ -200,8 +212,12 @@ def warp_config(precision, threads, n, spp, device, variant="", extra=None) -> C
     ids = np.arange(n)
 
     def fn(periods):
-        r = engine.run_ensemble(_cols(n, periods, precision, extra), ids, device=device,
-                                threads=None if threads == "gpu" else threads)
+        r = engine.run_ensemble(
+            _cols(n, periods, precision, extra),
+            ids,
+            device=device,
+            threads=None if threads == "gpu" else threads,
+        )
         return r.instance_steps, r.wall_time
 
     return Config(WARP, precision, threads, n, fn, spp, variant)
@@ -278,8 +294,9 @@ def numba_config(impl, precision, threads, n, spp) -> Config:
     def fn(steps):
         if state.get("periods", 0) * spp < steps:
             state["periods"] = math.ceil(steps / spp)
-            state["prep"] = numpy_rk4.prepare(_cols(n, state["periods"], precision), ids,
-                                              DTYPES[precision])
+            state["prep"] = numpy_rk4.prepare(
+                _cols(n, state["periods"], precision), ids, DTYPES[precision]
+            )
         prep = state["prep"]
         a = numba_rk4.plain_arrays(prep)
         a["pi"][:, numba_rk4.I_TOTAL] = steps
@@ -344,8 +361,9 @@ def memory_child(spec: dict) -> None:  # pragma: no cover - runs in a subprocess
     if impl == WARP:
         engine.run_ensemble(_cols(2, 1, precision), np.arange(2), device=device)
     elif impl == NUMPY:
-        numpy_rk4.run_numpy(_cols(2, 1, precision), np.arange(2), dtype=DTYPES[precision],
-                            max_steps=2)
+        numpy_rk4.run_numpy(
+            _cols(2, 1, precision), np.arange(2), dtype=DTYPES[precision], max_steps=2
+        )
     else:
         numba_config(impl, precision, 1, 2, spp).fn(2)
     cols = _cols(n, 1, precision)
@@ -375,11 +393,17 @@ def compile_child(spec: dict) -> None:  # pragma: no cover - runs in a subproces
 
 
 def _child(func: str, spec: dict, env: dict | None = None, timeout: float = 900) -> dict:
-    code = (f"import sys, json; "
-            f"from gearsweep.bench.run import {func}; {func}(json.loads(sys.argv[1]))")
+    code = (
+        f"import sys, json; from gearsweep.bench.run import {func}; {func}(json.loads(sys.argv[1]))"
+    )
     full_env = dict(os.environ, **(env or {}))
-    out = subprocess.run([sys.executable, "-c", code, json.dumps(spec)], capture_output=True,
-                         text=True, env=full_env, timeout=timeout)
+    out = subprocess.run(
+        [sys.executable, "-c", code, json.dumps(spec)],
+        capture_output=True,
+        text=True,
+        env=full_env,
+        timeout=timeout,
+    )
     for line in reversed(out.stdout.splitlines()):
         if line.startswith("{"):
             return json.loads(line)
@@ -414,17 +438,28 @@ def agreement(n: int, warmup: int, periods: int, device: str, with_numba: bool) 
         others = {
             "Warp, direct W-M (a cosine per term)": engine.run_ensemble(
                 _cols(n, periods, precision, dict(settings, wm_evaluation="direct")),
-                ids, device=device).stats,
+                ids,
+                device=device,
+            ).stats,
             NUMPY: numpy_rk4.run_numpy(cols, ids, dtype=DTYPES[precision])["stats"],
         }
         if with_numba:
             others[NB_DIRECT] = numba_rk4.run_numba(cols, ids, dtype=DTYPES[precision])["stats"]
-            others[NB_MERGED] = numba_rk4.run_numba_merged(cols, ids,
-                                                           dtype=DTYPES[precision])["stats"]
+            others[NB_MERGED] = numba_rk4.run_numba_merged(cols, ids, dtype=DTYPES[precision])[
+                "stats"
+            ]
         for name, st in others.items():
             d, worst = _reldiff(st, ref.stats)
-            rows.append({"impl": name, "precision": precision, "reldiff": d, "worst": worst,
-                         "tol": TOLERANCE[precision], "ok": d <= TOLERANCE[precision]})
+            rows.append(
+                {
+                    "impl": name,
+                    "precision": precision,
+                    "reldiff": d,
+                    "worst": worst,
+                    "tol": TOLERANCE[precision],
+                    "ok": d <= TOLERANCE[precision],
+                }
+            )
     return rows
 
 
@@ -461,8 +496,21 @@ def make_plan(args: argparse.Namespace) -> Plan:
         sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else [64]
         main_n = sizes[-1]
         memory = [{"impl": WARP, "precision": "float32", "n": main_n, "steps": 10}]
-        return Plan(True, args.device, sizes, main_n, threads, args.repeat or 1,
-                    args.target or 0.1, with_numba, 4, 1, 1, memory, ("float32",))
+        return Plan(
+            True,
+            args.device,
+            sizes,
+            main_n,
+            threads,
+            args.repeat or 1,
+            args.target or 0.1,
+            with_numba,
+            4,
+            1,
+            1,
+            memory,
+            ("float32",),
+        )
     sizes = [int(s) for s in (args.sizes or "100,1000,10000,100000").split(",")]
     main_n = 10000 if 10000 in sizes else sizes[len(sizes) // 2]
     big = max(sizes)
@@ -475,8 +523,21 @@ def make_plan(args: argparse.Namespace) -> Plan:
         if impl == NUMPY or with_numba:
             for n in sorted({main_n, big}):
                 memory.append({"impl": impl, "precision": "float64", "n": n, "steps": steps})
-    return Plan(False, args.device, sizes, main_n, threads, args.repeat or 3, args.target or 1.5,
-                with_numba, 64, 3, 5, memory, PRECISIONS)
+    return Plan(
+        False,
+        args.device,
+        sizes,
+        main_n,
+        threads,
+        args.repeat or 3,
+        args.target or 1.5,
+        with_numba,
+        64,
+        3,
+        5,
+        memory,
+        PRECISIONS,
+    )
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -485,16 +546,30 @@ def run(args: argparse.Namespace) -> dict:
     plan = make_plan(args)
     cuda = not device.startswith("cpu")
     info = machine()
-    spp = int(build_inputs(_cols(1, 1, "float64"), np.arange(1), precision="float64")
-              .derived["steps_per_period"][0])
-    res: dict = {"machine": info, "plan": plan.__dict__, "spp": spp,
-                 "load_start": os.getloadavg()[0], "started": time.strftime("%Y-%m-%d %H:%M")}
-    print(f"gearsweep bench: {info['model']}, {info['cores']} cores; Warp {info['warp']}, "
-          f"NumPy {info['numpy']}, Numba {info['numba']}; device {device}; "
-          f"{spp} steps per mesh period; load average {res['load_start']:.2f}", flush=True)
+    spp = int(
+        build_inputs(_cols(1, 1, "float64"), np.arange(1), precision="float64").derived[
+            "steps_per_period"
+        ][0]
+    )
+    res: dict = {
+        "machine": info,
+        "plan": plan.__dict__,
+        "spp": spp,
+        "load_start": os.getloadavg()[0],
+        "started": time.strftime("%Y-%m-%d %H:%M"),
+    }
+    print(
+        f"gearsweep bench: {info['model']}, {info['cores']} cores; Warp {info['warp']}, "
+        f"NumPy {info['numpy']}, Numba {info['numba']}; device {device}; "
+        f"{spp} steps per mesh period; load average {res['load_start']:.2f}",
+        flush=True,
+    )
     if not plan.with_numba:
-        print("  Numba rows skipped (" + ("--no-numba" if numba is not None else
-                                           "numba is not installed") + ")")
+        print(
+            "  Numba rows skipped ("
+            + ("--no-numba" if numba is not None else "numba is not installed")
+            + ")"
+        )
 
     top = max(plan.threads)
     pools = {k: NumpyProcesses(k) for k in plan.threads if k > 1}
@@ -518,21 +593,30 @@ def run(args: argparse.Namespace) -> dict:
             add_all(n, [top])
     wt = "gpu" if cuda else top
     for precision in PRECISIONS:
-        for variant, extra in (("lyapunov on", {"lyapunov": "on"}),
-                               ("direct W-M", {"wm_evaluation": "direct"}),
-                               ("150 N rattling", {"load": 150.0, "wm_phases": "random"})):
+        for variant, extra in (
+            ("lyapunov on", {"lyapunov": "on"}),
+            ("direct W-M", {"wm_evaluation": "direct"}),
+            ("150 N rattling", {"load": 150.0, "wm_phases": "random"}),
+        ):
             configs.append(warp_config(precision, wt, plan.main_n, spp, device, variant, extra))
 
     try:
-        print(f"\nwarm-up and sizing ({len(configs)} configurations, target {plan.target:g} s "
-              "per measurement)", flush=True)
+        print(
+            f"\nwarm-up and sizing ({len(configs)} configurations, target {plan.target:g} s "
+            "per measurement)",
+            flush=True,
+        )
         for c in configs:
             c.prepare(plan.target)
-            print(f"  {c.label:<58s} {c.warmup_s:6.1f} s -> {c.amount} "
-                  f"{'periods' if c.unit_steps > 1 else 'steps'}", flush=True)
+            print(
+                f"  {c.label:<58s} {c.warmup_s:6.1f} s -> {c.amount} "
+                f"{'periods' if c.unit_steps > 1 else 'steps'}",
+                flush=True,
+            )
         for r in range(plan.repeat):
-            print(f"\nround {r + 1}/{plan.repeat} (load average {os.getloadavg()[0]:.2f})",
-                  flush=True)
+            print(
+                f"\nround {r + 1}/{plan.repeat} (load average {os.getloadavg()[0]:.2f})", flush=True
+            )
             for c in configs:
                 rate = c.run()
                 print(f"  {c.label:<58s} {rate:11.4g} instance-steps/s", flush=True)
@@ -542,27 +626,45 @@ def run(args: argparse.Namespace) -> dict:
         if numba is not None:
             numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     res["load_end"] = os.getloadavg()[0]
-    res["configs"] = [{"impl": c.impl, "variant": c.variant, "precision": c.precision,
-                       "threads": c.threads, "n": c.n, "best": c.best, "median": c.median,
-                       "rates": c.rates, "amount": c.amount, "unit_steps": c.unit_steps,
-                       "warmup_s": c.warmup_s} for c in configs]
+    res["configs"] = [
+        {
+            "impl": c.impl,
+            "variant": c.variant,
+            "precision": c.precision,
+            "threads": c.threads,
+            "n": c.n,
+            "best": c.best,
+            "median": c.median,
+            "rates": c.rates,
+            "amount": c.amount,
+            "unit_steps": c.unit_steps,
+            "warmup_s": c.warmup_s,
+        }
+        for c in configs
+    ]
 
     print("\nstatistics agreement (load = 5000 N)", flush=True)
-    res["agreement"] = agreement(plan.agree_n, plan.agree_warmup, plan.agree_periods, device,
-                                 plan.with_numba)
+    res["agreement"] = agreement(
+        plan.agree_n, plan.agree_warmup, plan.agree_periods, device, plan.with_numba
+    )
     for row in res["agreement"]:
-        print(f"  {row['impl']:<40s} {row['precision']}  max rel. diff {row['reldiff']:.2e} "
-              f"({row['worst']}), tolerance {row['tol']:g}: {'ok' if row['ok'] else 'FAIL'}")
+        print(
+            f"  {row['impl']:<40s} {row['precision']}  max rel. diff {row['reldiff']:.2e} "
+            f"({row['worst']}), tolerance {row['tol']:g}: {'ok' if row['ok'] else 'FAIL'}"
+        )
 
     print("\npeak memory (one subprocess each)", flush=True)
     res["memory"] = []
     for spec in plan.memory:
         m = _child("memory_child", dict(spec, device=device if spec["impl"] == WARP else "cpu"))
         res["memory"].append(dict(spec, **m))
-        print(f"  {spec['impl']:<13s} {spec['precision']} N={spec['n']:<7d}"
-              f"{' histories=' + str(spec['history']) if spec.get('history') else ''}"
-              f" peak {m['peak'] / 2**20:7.1f} MiB, +{(m['peak'] - m['before']) / 2**20:6.1f} "
-              "MiB over the process before the run", flush=True)
+        print(
+            f"  {spec['impl']:<13s} {spec['precision']} N={spec['n']:<7d}"
+            f"{' histories=' + str(spec['history']) if spec.get('history') else ''}"
+            f" peak {m['peak'] / 2**20:7.1f} MiB, +{(m['peak'] - m['before']) / 2**20:6.1f} "
+            "MiB over the process before the run",
+            flush=True,
+        )
 
     print("\nWarp kernel compile time (subprocess, empty then reused WARP_CACHE_PATH)", flush=True)
     res["compile"] = []
@@ -571,8 +673,9 @@ def run(args: argparse.Namespace) -> dict:
             env = {"WARP_CACHE_PATH": tmp}
             cold = _child("compile_child", {"precision": precision, "device": device}, env)
             warm = _child("compile_child", {"precision": precision, "device": device}, env)
-        res["compile"].append({"precision": precision, "cold": cold["seconds"],
-                               "warm": warm["seconds"]})
+        res["compile"].append(
+            {"precision": precision, "cold": cold["seconds"], "warm": warm["seconds"]}
+        )
         print(f"  {precision}: cold {cold['seconds']:.2f} s, warm {warm['seconds']:.3f} s")
 
     res["flops"] = flops.per_step(11, spp)
@@ -594,7 +697,11 @@ def _g(x: float) -> str:
 def _find(res, impl, precision, threads, n, variant=""):
     for c in res["configs"]:
         if (c["impl"], c["precision"], c["threads"], c["n"], c["variant"]) == (
-            impl, precision, threads, n, variant
+            impl,
+            precision,
+            threads,
+            n,
+            variant,
         ):
             return c
     return None
@@ -609,63 +716,88 @@ def report(res: dict) -> str:
     out: list[str] = []
     w = out.append
     w("# gearsweep benchmarks\n")
-    w(f"Generated by `gearsweep bench{' --quick' if plan['quick'] else ''}` on "
-      f"{res['started']} (load average {res['load_start']:.2f} at the start, "
-      f"{res['load_end']:.2f} at the end; the machine is shared, so every rate is the best of "
-      f"{plan['repeat']} interleaved rounds, the median beside it).\n")
+    w(
+        f"Generated by `gearsweep bench{' --quick' if plan['quick'] else ''}` on "
+        f"{res['started']} (load average {res['load_start']:.2f} at the start, "
+        f"{res['load_end']:.2f} at the end; the machine is shared, so every rate is the best of "
+        f"{plan['repeat']} interleaved rounds, the median beside it).\n"
+    )
     w("## Machine\n")
-    w(f"- CPU: {m['model']} ({m['vendor']} family {m['family']} model {m['model_id']}), "
-      f"{m['cores']} cores, {m['threads_per_core']} thread(s) per core, "
-      f"{m['mhz']:.0f} MHz reported{', under ' + m['hypervisor'] if m['hypervisor'] else ''}; "
-      f"L2 {m['l2']}, L3 {m['l3']}; SIMD {', '.join(m['simd'])}")
+    w(
+        f"- CPU: {m['model']} ({m['vendor']} family {m['family']} model {m['model_id']}), "
+        f"{m['cores']} cores, {m['threads_per_core']} thread(s) per core, "
+        f"{m['mhz']:.0f} MHz reported{', under ' + m['hypervisor'] if m['hypervisor'] else ''}; "
+        f"L2 {m['l2']}, L3 {m['l3']}; SIMD {', '.join(m['simd'])}"
+    )
     w(f"- Memory: {m['memory_gib']:.1f} GiB")
-    w(f"- Python {m['python']}, Warp {m['warp']}, NumPy {m['numpy']}, Numba {m['numba']}; "
-      f"{m['platform']}")
-    gpu_line = (f"- Device of the Warp rows: `{plan['device']}`." if cuda else
-                "- GPU: none on this task (the device machine was not lent), so every number is "
-                "CPU; `gearsweep bench --device cuda:0 --sizes 100000,1000000` runs the Warp "
-                "rows on a GPU (the baselines stay on the CPU), and without a CUDA device it "
-                "stops with a one-line error (exit code 2).")
+    w(
+        f"- Python {m['python']}, Warp {m['warp']}, NumPy {m['numpy']}, Numba {m['numba']}; "
+        f"{m['platform']}"
+    )
+    gpu_line = (
+        f"- Device of the Warp rows: `{plan['device']}`."
+        if cuda
+        else "- GPU: none on this task (the device machine was not lent), so every number is "
+        "CPU; `gearsweep bench --device cuda:0 --sizes 100000,1000000` runs the Warp "
+        "rows on a GPU (the baselines stay on the CPU), and without a CUDA device it "
+        "stops with a one-line error (exit code 2)."
+    )
     w(gpu_line + "\n")
     w("## Method\n")
-    w(f"Default model (`keys.resolve`: linear contact, no load, zero W-M phases, n_max = 10, "
-      f"{res['spp']} steps per mesh period at 12,000 r/h), `warmup_periods = 0` so every step is "
-      "recorded (streaming statistics and high-pass filter on), the same resolved columns and "
-      "instance ids 0..N-1 for every implementation. Instance-steps/s = steps taken / wall time "
-      "of the time loop (input building, compilation and statistics outside it); each "
-      f"configuration warmed up first, then sized to about {plan['target']:g} s per measurement "
-      "(Warp in whole mesh periods, the baselines in steps).\n")
-    w("- **Warp**: `engine.run_ensemble(..., threads=k)` (k chunks of instances, one per worker "
-      "thread; one thread per instance inside a chunk).")
-    w("- **NumPy**: `bench/numpy_rk4.py`, vectorised over instances, a Python loop over steps, "
-      "the excitation afresh at every RK4 stage and the W-M cosines per gear and term. It is "
-      "single-threaded, so *k cores* = k spawned processes with N/k instances each, started "
-      "together (rate = all steps / the slowest process's loop time).")
-    w("- **Numba direct**: `bench/numba_rk4.py` `kernel_direct`, `@njit(parallel=True)`, "
-      "`prange` over instances on `numba.set_num_threads(k)` threads, the same direct "
-      "algorithm as NumPy (a cosine per W-M term, gear and RK4 stage).")
-    w("- **Numba merged**: `kernel_merged`, a Numba port of the kernel's own algorithm (merged "
-      "C/S terms, excitation shared between stages, phasor rotation, both W-M sums of a step in "
-      "one pass), bit-identical to the CPU kernel.")
+    w(
+        f"Default model (`keys.resolve`: linear contact, no load, zero W-M phases, n_max = 10, "
+        f"{res['spp']} steps per mesh period at 12,000 r/h), `warmup_periods = 0` so every step is "
+        "recorded (streaming statistics and high-pass filter on), the same resolved columns and "
+        "instance ids 0..N-1 for every implementation. Instance-steps/s = steps taken / wall time "
+        "of the time loop (input building, compilation and statistics outside it); each "
+        f"configuration warmed up first, then sized to about {plan['target']:g} s per measurement "
+        "(Warp in whole mesh periods, the baselines in steps).\n"
+    )
+    w(
+        "- **Warp**: `engine.run_ensemble(..., threads=k)` (k chunks of instances, one per worker "
+        "thread; one thread per instance inside a chunk)."
+    )
+    w(
+        "- **NumPy**: `bench/numpy_rk4.py`, vectorised over instances, a Python loop over steps, "
+        "the excitation afresh at every RK4 stage and the W-M cosines per gear and term. It is "
+        "single-threaded, so *k cores* = k spawned processes with N/k instances each, started "
+        "together (rate = all steps / the slowest process's loop time)."
+    )
+    w(
+        "- **Numba direct**: `bench/numba_rk4.py` `kernel_direct`, `@njit(parallel=True)`, "
+        "`prange` over instances on `numba.set_num_threads(k)` threads, the same direct "
+        "algorithm as NumPy (a cosine per W-M term, gear and RK4 stage)."
+    )
+    w(
+        "- **Numba merged**: `kernel_merged`, a Numba port of the kernel's own algorithm (merged "
+        "C/S terms, excitation shared between stages, phasor rotation, both W-M sums of a step in "
+        "one pass), bit-identical to the CPU kernel."
+    )
     w("- *Warp / this*: best Warp rate / best rate of the row, same precision, N and cores.\n")
 
     def table(rows, title):
         w(title + "\n")
-        w("| implementation | precision | cores | N | instance-steps/s (best) | median | "
-          "Warp / this |")
+        w(
+            "| implementation | precision | cores | N | instance-steps/s (best) | median | "
+            "Warp / this |"
+        )
         w("|---|---|---:|---:|---:|---:|---:|")
         for c in rows:
             ref = _find(res, WARP, c["precision"], wt if cuda else c["threads"], c["n"])
             ratio = ref["best"] / c["best"] if ref else float("nan")
             name = c["impl"] + (f" ({c['variant']})" if c["variant"] else "")
-            w(f"| {name} | {c['precision']} | {c['threads']} | {c['n']} | {c['best']:.3e} | "
-              f"{c['median']:.3e} | {ratio:.2f} |")
+            w(
+                f"| {name} | {c['precision']} | {c['threads']} | {c['n']} | {c['best']:.3e} | "
+                f"{c['median']:.3e} | {ratio:.2f} |"
+            )
         w("")
 
     main = [c for c in res["configs"] if c["n"] == plan["main_n"] and not c["variant"]]
     table(main, f"## Throughput at N = {plan['main_n']}, 1 core and every core")
-    scal = sorted((c for c in res["configs"] if c["threads"] in (top, "gpu") and not c["variant"]),
-                  key=lambda c: (c["precision"], c["impl"], c["n"]))
+    scal = sorted(
+        (c for c in res["configs"] if c["threads"] in (top, "gpu") and not c["variant"]),
+        key=lambda c: (c["precision"], c["impl"], c["n"]),
+    )
     w(f"## Scaling in N ({top if not cuda else 'GPU'} cores for Warp)\n")
     impls = [WARP, NUMPY] + ([NB_DIRECT, NB_MERGED] if plan["with_numba"] else [])
     sizes = sorted({c["n"] for c in scal})
@@ -679,21 +811,29 @@ def report(res: dict) -> str:
                 cells.append(f"{c['best']:.3e}" if c else "")
             w(f"| {impl} | {precision} | " + " | ".join(cells) + " |")
     w("")
-    w("Every implementation runs at every N (NumPy and Numba stop after a few steps at large "
-      "N, Warp runs whole mesh periods). Rates are instance-steps/s; small N is dominated by "
-      "per-step overhead (NumPy: the Python loop; Warp: one launch per segment per chunk).\n")
+    w(
+        "Every implementation runs at every N (NumPy and Numba stop after a few steps at large "
+        "N, Warp runs whole mesh periods). Rates are instance-steps/s; small N is dominated by "
+        "per-step overhead (NumPy: the Python loop; Warp: one launch per segment per chunk).\n"
+    )
     if not cuda and len(plan["threads"]) > 1:
         w(f"## Scaling in cores (N = {plan['main_n']})\n")
-        w("| implementation | precision | " + " | ".join(f"{k} core(s)" for k in plan["threads"])
-          + f" | speed-up {plan['threads'][0]} -> {top} |")
+        w(
+            "| implementation | precision | "
+            + " | ".join(f"{k} core(s)" for k in plan["threads"])
+            + f" | speed-up {plan['threads'][0]} -> {top} |"
+        )
         w("|---|---|" + "---:|" * (len(plan["threads"]) + 1))
         for precision in PRECISIONS:
             for impl in impls:
                 cs = [_find(res, impl, precision, k, plan["main_n"]) for k in plan["threads"]]
                 if None in cs:
                     continue
-                w(f"| {impl} | {precision} | " + " | ".join(f"{c['best']:.3e}" for c in cs)
-                  + f" | {cs[-1]['best'] / cs[0]['best']:.2f} |")
+                w(
+                    f"| {impl} | {precision} | "
+                    + " | ".join(f"{c['best']:.3e}" for c in cs)
+                    + f" | {cs[-1]['best'] / cs[0]['best']:.2f} |"
+                )
         w("")
     w(f"## Kernel variants (Warp, N = {plan['main_n']}, {wt} cores)\n")
     w("| variant | precision | instance-steps/s | relative to the default |")
@@ -706,67 +846,95 @@ def report(res: dict) -> str:
                 w(f"| {variant} | {precision} | {c['best']:.3e} | {c['best'] / base['best']:.2f} |")
     fl, fll = res["flops"]["total"], res["flops_lle"]["total"]
     w("")
-    w(f"`lyapunov = on` integrates the tangent equations beside the state (counted work "
-      f"{fll:.0f} against {fl:.0f} flop per step, ratio {fl / fll:.2f}). `direct W-M` "
-      "(`wm_evaluation = direct`) evaluates a sine and a cosine per W-M term and mesh harmonic "
-      "at t + h/2 and t + h instead of rotating phasors. `150 N rattling` is the seed's "
-      "load with random phases: impacts trigger the 8 RK4 substeps of `impact_substeps`, so "
-      "its rate depends on the regime.\n")
+    w(
+        f"`lyapunov = on` integrates the tangent equations beside the state (counted work "
+        f"{fll:.0f} against {fl:.0f} flop per step, ratio {fl / fll:.2f}). `direct W-M` "
+        "(`wm_evaluation = direct`) evaluates a sine and a cosine per W-M term and mesh harmonic "
+        "at t + h/2 and t + h instead of rotating phasors. `150 N rattling` is the seed's "
+        "load with random phases: impacts trigger the 8 RK4 substeps of `impact_substeps`, so "
+        "its rate depends on the regime.\n"
+    )
 
     w("## Statistics agreement\n")
-    w(f"Load = 5000 N (the drive flank stays closed: not chaotic), random W-M phases, "
-      f"{plan['agree_n']} instances, {plan['agree_warmup']} + {plan['agree_periods']} mesh "
-      "periods (warm-up + recorded). Largest relative "
-      f"difference against Warp (phasor path) of the statistics {', '.join(AGREE_STATS)} "
-      "(max over instances of |a - b| / max |b|, per statistic). Tolerance: 1e-9 in float64, "
-      "2e-4 in float32 (the kernel's own phasor-vs-direct tolerance, tests/test_phasor.py).\n")
-    w("| implementation | precision | max relative difference | worst statistic | within "
-      "tolerance |")
+    w(
+        f"Load = 5000 N (the drive flank stays closed: not chaotic), random W-M phases, "
+        f"{plan['agree_n']} instances, {plan['agree_warmup']} + {plan['agree_periods']} mesh "
+        "periods (warm-up + recorded). Largest relative "
+        f"difference against Warp (phasor path) of the statistics {', '.join(AGREE_STATS)} "
+        "(max over instances of |a - b| / max |b|, per statistic). Tolerance: 1e-9 in float64, "
+        "2e-4 in float32 (the kernel's own phasor-vs-direct tolerance, tests/test_phasor.py).\n"
+    )
+    w(
+        "| implementation | precision | max relative difference | worst statistic | within "
+        "tolerance |"
+    )
     w("|---|---|---:|---|---|")
     for row in res["agreement"]:
-        w(f"| {row['impl']} | {row['precision']} | {row['reldiff']:.1e} | {row['worst']} | "
-          f"{'yes' if row['ok'] else '**no**'} (≤ {row['tol']:g}) |")
+        w(
+            f"| {row['impl']} | {row['precision']} | {row['reldiff']:.1e} | {row['worst']} | "
+            f"{'yes' if row['ok'] else '**no**'} (≤ {row['tol']:g}) |"
+        )
     w("")
 
     w("## Peak memory\n")
     method = res["memory"][0].get("method", "ru_maxrss") if res["memory"] else ""
-    w("One fresh subprocess per row: a warm-up on 2 instances (module load, JIT or cache "
-      "load), then the peak is reset (`/proc/self/clear_refs`) and the run made; *peak* is the "
-      f"process's resident-set high-water mark during the run ({method}), *run* the peak "
-      "minus the resident set just before it (what the N instances add: inputs, state, "
-      "temporaries). Warp: 1 mesh period; NumPy / Numba: 20 steps.\n")
-    w("| implementation | precision | N | histories | peak RSS [MiB] | run [MiB] | "
-      "run per instance [KiB] |")
+    w(
+        "One fresh subprocess per row: a warm-up on 2 instances (module load, JIT or cache "
+        "load), then the peak is reset (`/proc/self/clear_refs`) and the run made; *peak* is the "
+        f"process's resident-set high-water mark during the run ({method}), *run* the peak "
+        "minus the resident set just before it (what the N instances add: inputs, state, "
+        "temporaries). Warp: 1 mesh period; NumPy / Numba: 20 steps.\n"
+    )
+    w(
+        "| implementation | precision | N | histories | peak RSS [MiB] | run [MiB] | "
+        "run per instance [KiB] |"
+    )
     w("|---|---|---:|---:|---:|---:|---:|")
     for r in res["memory"]:
         add = max(r["peak"] - r["before"], 0)
-        w(f"| {r['impl']} | {r['precision']} | {r['n']} | {r.get('history', 0)} | "
-          f"{r['peak'] / 2**20:.1f} | {add / 2**20:.1f} | {add / 1024 / r['n']:.2f} |")
+        w(
+            f"| {r['impl']} | {r['precision']} | {r['n']} | {r.get('history', 0)} | "
+            f"{r['peak'] / 2**20:.1f} | {add / 2**20:.1f} | {add / 1024 / r['n']:.2f} |"
+        )
     w("")
-    w("Statistics are streamed (O(N) state: no per-step storage); time histories are kept only "
-      "for the instances asked for (`history_ids`, about 64 samples per mesh period each).\n")
+    w(
+        "Statistics are streamed (O(N) state: no per-step storage); time histories are kept only "
+        "for the instances asked for (`history_ids`, about 64 samples per mesh period each).\n"
+    )
 
     w("## Compile time (Warp kernel module)\n")
-    w("`integrator.build(precision)` + `wp.load_module` in a fresh subprocess; *cold* with an "
-      "empty `WARP_CACHE_PATH` (C++ generation and clang), *warm* a second process on the same "
-      "cache (load only). Within one process a loaded module costs nothing more.\n")
+    w(
+        "`integrator.build(precision)` + `wp.load_module` in a fresh subprocess; *cold* with an "
+        "empty `WARP_CACHE_PATH` (C++ generation and clang), *warm* a second process on the same "
+        "cache (load only). Within one process a loaded module costs nothing more.\n"
+    )
     w("| precision | cold [s] | warm [s] |")
     w("|---|---:|---:|")
     for r in res["compile"]:
         w(f"| {r['precision']} | {r['cold']:.2f} | {r['warm']:.3f} |")
-    nb = [c for c in res["configs"] if c["impl"] in (NB_DIRECT, NB_MERGED)
-          and c["n"] == plan["main_n"] and c["threads"] == plan["threads"][0]]
+    nb = [
+        c
+        for c in res["configs"]
+        if c["impl"] in (NB_DIRECT, NB_MERGED)
+        and c["n"] == plan["main_n"]
+        and c["threads"] == plan["threads"][0]
+    ]
     if nb:
         w("")
-        w("Numba's first call of each configuration (JIT, or load from its on-disk cache "
-          "`bench/__pycache__`, plus the sizing run): " + ", ".join(
-              f"{c['impl']} {c['precision']} {c['warmup_s']:.1f} s" for c in nb) + ".")
+        w(
+            "Numba's first call of each configuration (JIT, or load from its on-disk cache "
+            "`bench/__pycache__`, plus the sizing run): "
+            + ", ".join(f"{c['impl']} {c['precision']} {c['warmup_s']:.1f} s" for c in nb)
+            + "."
+        )
     w("")
 
     w("## Floating-point work and fraction of peak\n")
-    w("Counted from the kernel source (`bench/flops.py`; `+ - * /` and negations, vector ops "
-      "x6; not comparisons, min/max/abs, floor/round, casts, loads; the default path: linear "
-      "contact, no friction, phasor W-M, no substeps, statistics on):\n")
+    w(
+        "Counted from the kernel source (`bench/flops.py`; `+ - * /` and negations, vector ops "
+        "x6; not comparisons, min/max/abs, floor/round, casts, loads; the default path: linear "
+        "contact, no friction, phasor W-M, no substeps, statistics on):\n"
+    )
     w("| piece | flop per step |")
     w("|---|---:|")
     for k, v in res["flops"].items():
@@ -774,15 +942,17 @@ def report(res: dict) -> str:
     ghz = m["mhz"] / 1000.0
     pk = flops.peaks(ghz, m["dp_flops_per_cycle"], m["scalar_flops_per_cycle"])
     w("")
-    w(f"Peaks per core at the reported {m['mhz']:.0f} MHz (the VM exposes no frequency or cycle "
-      "counters; if the core boosts, the fractions below are lower): vector "
-      f"{pk['vector_f64']:.1f} GFLOP/s float64 / {pk['vector_f32']:.1f} float32 "
-      f"({m['dp_flops_per_cycle']} DP flop/cycle: two 256-bit FMA pipes, AVX2/FMA; Zen 4 runs "
-      f"AVX-512 as 2 x 256 bit, so no more), scalar {pk['scalar']:.1f} GFLOP/s "
-      f"({m['scalar_flops_per_cycle']} flop/cycle: two FMA pipes, one lane). One thread per "
-      "instance on the CPU runs scalar code (no SIMD across instances, and Warp's generated "
-      "C++ makes one call per operation, so clang does not contract to FMA either): the "
-      "scalar peak is the relevant one.\n")
+    w(
+        f"Peaks per core at the reported {m['mhz']:.0f} MHz (the VM exposes no frequency or cycle "
+        "counters; if the core boosts, the fractions below are lower): vector "
+        f"{pk['vector_f64']:.1f} GFLOP/s float64 / {pk['vector_f32']:.1f} float32 "
+        f"({m['dp_flops_per_cycle']} DP flop/cycle: two 256-bit FMA pipes, AVX2/FMA; Zen 4 runs "
+        f"AVX-512 as 2 x 256 bit, so no more), scalar {pk['scalar']:.1f} GFLOP/s "
+        f"({m['scalar_flops_per_cycle']} flop/cycle: two FMA pipes, one lane). One thread per "
+        "instance on the CPU runs scalar code (no SIMD across instances, and Warp's generated "
+        "C++ makes one call per operation, so clang does not contract to FMA either): the "
+        "scalar peak is the relevant one.\n"
+    )
     w("| precision | cores | instance-steps/s | GFLOP/s | % of vector peak | % of scalar peak |")
     w("|---|---:|---:|---:|---:|---:|")
     for precision in PRECISIONS:
@@ -792,14 +962,18 @@ def report(res: dict) -> str:
                 continue
             gf = c["best"] * fl / 1e9
             vec = pk["vector_f32" if precision == "float32" else "vector_f64"] * k
-            w(f"| {precision} | {k} | {c['best']:.3e} | {gf:.2f} | {100 * gf / vec:.1f} | "
-              f"{100 * gf / (pk['scalar'] * k):.0f} |")
+            w(
+                f"| {precision} | {k} | {c['best']:.3e} | {gf:.2f} | {100 * gf / vec:.1f} | "
+                f"{100 * gf / (pk['scalar'] * k):.0f} |"
+            )
     w("")
 
     w("## Goal check\n")
-    w("The issue's goals, both precisions, every core of this machine, the same run: Warp at "
-      "least 5x the NumPy RK4, at least 3x the Numba `prange` direct RK4, and no slower "
-      "than the Numba port of its own algorithm, with the statistics agreeing (table above).\n")
+    w(
+        "The issue's goals, both precisions, every core of this machine, the same run: Warp at "
+        "least 5x the NumPy RK4, at least 3x the Numba `prange` direct RK4, and no slower "
+        "than the Numba port of its own algorithm, with the statistics agreeing (table above).\n"
+    )
     w("| goal | precision | N | Warp | baseline | Warp / baseline | medians' ratio | verdict |")
     w("|---|---|---:|---:|---:|---:|---:|---|")
     verdicts = []
@@ -816,25 +990,33 @@ def report(res: dict) -> str:
                 ok = ratio >= need
                 if n == plan["main_n"]:
                     verdicts.append((impl, precision, ok, ratio))
-                w(f"| ≥ {need:g}x {impl} | {precision} | {n} | {ref['best']:.3e} | "
-                  f"{c['best']:.3e} | {ratio:.2f} | {ref['median'] / c['median']:.2f} | "
-                  f"{'met' if ok else '**not met**'} |")
+                w(
+                    f"| ≥ {need:g}x {impl} | {precision} | {n} | {ref['best']:.3e} | "
+                    f"{c['best']:.3e} | {ratio:.2f} | {ref['median'] / c['median']:.2f} | "
+                    f"{'met' if ok else '**not met**'} |"
+                )
     agree_ok = all(r["ok"] for r in res["agreement"])
     w("")
-    w(f"At N = {plan['main_n']} (the reference size): " + "; ".join(
-        f"{impl} {p}: {r:.2f}x {'met' if ok else 'NOT met'}" for impl, p, ok, r in verdicts)
-      + f". Statistics agreement: {'all within tolerance' if agree_ok else 'NOT all within'}. "
-      "Verdicts use the best of the interleaved rounds of each row; the medians' ratio shows "
-      "how much a shared machine moves them.\n")
+    w(
+        f"At N = {plan['main_n']} (the reference size): "
+        + "; ".join(
+            f"{impl} {p}: {r:.2f}x {'met' if ok else 'NOT met'}" for impl, p, ok, r in verdicts
+        )
+        + f". Statistics agreement: {'all within tolerance' if agree_ok else 'NOT all within'}. "
+        "Verdicts use the best of the interleaved rounds of each row; the medians' ratio shows "
+        "how much a shared machine moves them.\n"
+    )
     w(OPTIMISATIONS)
     w("## Rerun\n")
-    w("    pip install -e \".[bench]\"          # numba for the Numba rows")
+    w('    pip install -e ".[bench]"          # numba for the Numba rows')
     w("    gearsweep bench                     # this file (about 6 minutes on 2 cores)")
     w("    gearsweep bench --quick             # seconds; prints only (the CI test)")
     w("    gearsweep bench --device cuda:0 --sizes 100000,1000000 --out reports/benchmarks_cuda.md")
     w("")
-    w("Options: `--sizes`, `--threads 1,2`, `--repeat`, `--target SECONDS`, `--no-numba`, "
-      "`--json FILE` (raw numbers).")
+    w(
+        "Options: `--sizes`, `--threads 1,2`, `--repeat`, `--target SECONDS`, `--no-numba`, "
+        "`--json FILE` (raw numbers)."
+    )
     return "\n".join(out) + "\n"
 
 
