@@ -1,5 +1,5 @@
-"""Floating-point work per RK4 step of the Warp kernel (``kernels/integrator.py``), counted from
-the source, and the fraction of a CPU's peak it reaches.
+"""Floating-point work per RK4 step of the Warp kernel (``kernels/integrator.py`` and its parts),
+counted from the source, and the fraction of a CPU's peak it reaches.
 
 Counted: every ``+ - * /`` and negation of a floating-point value in the code a time step runs
 (state precision and float64 alike; a vector operation on a ``vec6`` counts 6). Not counted:
@@ -12,8 +12,11 @@ the exact right-limit excitation at the mesh-period boundary, the Poincare strob
 over the ``spp`` steps of the period.
 
 :func:`per_step` gives the table; :func:`source_counts` counts the operators of the
-branch-free pieces (``dte``, one term of ``backlash_pair``) directly in the kernel's source, and
-the test suite checks that they still equal the numbers used here.
+branch-free pieces (``dte`` in ``kernels/contact.py``, one term of ``backlash_pair`` in
+``kernels/excitation.py``) directly in the kernel's source, and the test suite checks that they
+still equal the numbers used here. The statistics' work follows from the outputs table
+(:data:`STATISTICS`: one flop per ``sum`` accumulator, two per ``sq``, none for ``min`` /
+``max`` / ``peak``, plus the arithmetic of the step signals).
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ from __future__ import annotations
 import ast
 import inspect
 from pathlib import Path
+
+from gearsweep.kernels import outputs
 
 #: Per-piece counts [flop]; the comments give the expressions.
 DTE = 20  # delta and delta_dot: 10 each (4 mul, 6 add/sub)
@@ -33,7 +38,11 @@ TIMES = 4  # t = k h, t + h/2 (2), (k + 1) h
 WM_TERM = 18  # per W-M term: two complex rotations of Q_n (12), two sums (2), two rates (4)
 WM_TAIL = 8  # b0 - z (1) and -zd * rate * dPhi (3), for both evaluations
 HIGHPASS = 18  # two transposed direct-form-II biquads (float64)
-STATISTICS = 31  # streaming sums of the recorded window (float64)
+#: Flops of one accumulator update per op (``observers.apply_op``; comparisons not counted).
+OP_FLOPS = {"sum": 1, "sq": 2, "min": 0, "max": 0, "peak": 0}
+SIGNALS = 6  # step signals: squared radial displacements q0^2 + q1^2, q3^2 + q4^2 (3 each)
+#: The per-step accumulators of the outputs table over the recorded window (float64).
+STATISTICS = SIGNALS + sum(OP_FLOPS[a.op] for a in outputs.ACCUMULATORS if a.when == "step")
 DIVERGENCE = 10  # delta at the new step start (its rate is dead code)
 #: Extra work of ``lyapunov = on`` per step: four tangent accelerations (2 dte 40, dF 2,
 #: six components 37) and the tangent RK4 combination.
@@ -88,13 +97,20 @@ def _count(node: ast.AST) -> int:
 
 def source_counts(path: str | Path | None = None) -> dict[str, int]:
     """Operator counts of ``dte`` and of one loop iteration of ``backlash_pair`` in the kernel
-    source (``kernels/integrator.py`` by default)."""
+    source (``kernels/contact.py`` and ``kernels/excitation.py`` by default; ``path``: one file
+    holding both)."""
     if path is None:
-        from gearsweep.kernels import integrator
+        from gearsweep.kernels import contact, excitation
 
-        path = inspect.getsourcefile(integrator)
-    tree = ast.parse(Path(path).read_text())
-    funcs = {f.name: f for f in ast.walk(tree) if isinstance(f, ast.FunctionDef)}
+        paths = [inspect.getsourcefile(contact), inspect.getsourcefile(excitation)]
+    else:
+        paths = [path]
+    funcs = {
+        f.name: f
+        for p in paths
+        for f in ast.walk(ast.parse(Path(p).read_text()))
+        if isinstance(f, ast.FunctionDef)
+    }
     dte = funcs["dte"]
     body = [s for s in dte.body if not isinstance(s, (ast.Expr, ast.Return))]
     loop = next(s for s in ast.walk(funcs["backlash_pair"]) if isinstance(s, ast.For))

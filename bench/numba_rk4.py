@@ -17,8 +17,13 @@ from the kernel's initial state, with the kernel's impact substeps and streaming
 
 The per-instance inputs are plain arrays extracted from the structured ``Params`` array: ``pf``
 [N, 16] float64 (time / phase rates, high-pass coefficients), ``pr`` [N, 50] in the working
-precision, ``pi`` [N, 8] int64, plus the W-M arrays. ``dtype=np.float32`` keeps the state, the
-forces and the W-M sums in float32 with time and phases in float64, like the kernel.
+precision, ``pi`` [N, 8] int64, plus the W-M arrays. The streaming accumulators are ``acc``
+[N, A] float64 (``outputs.ACCUMULATORS``), updated by a loop over the rows of ``prog`` [M, 3]
+int64 (accumulator index, op code, signal index of every per-step accumulator, built from the
+table by :func:`accumulator_program`) from the signals of ``outputs.STEP_SIGNALS``
+(:func:`_step_signals`): an accumulator or statistic added to the table needs no edit here.
+``dtype=np.float32`` keeps the state, the forces and the W-M sums in float32 with time and
+phases in float64, like the kernel.
 """
 
 from __future__ import annotations
@@ -32,7 +37,6 @@ from numba.extending import overload
 
 from gearsweep.bench import numpy_rk4
 from gearsweep.bench.numpy_rk4 import (
-    ACCUMULATORS,
     F64_FIELDS,
     HP_FIELDS,
     INT_FIELDS,
@@ -41,7 +45,7 @@ from gearsweep.bench.numpy_rk4 import (
     finish,
     prepare,
 )
-from gearsweep.kernels import integrator
+from gearsweep.kernels import outputs, structs
 
 # --- column indices of the plain parameter arrays (compile-time constants for Numba) --------
 (
@@ -59,13 +63,6 @@ from gearsweep.kernels import integrator
 (
     I_DAMP_CONTACT_ONLY, I_N_TERMS, I_CONTACT, I_SPP, I_WARMUP, I_TOTAL, I_SUBSTEPS, I_PHASOR,
 ) = range(8)  # fmt: skip
-(
-    A_N_REC, A_D_SUM, A_D_SQ, A_D_MIN, A_D_MAX, A_F_SUM, A_F_SQ, A_F_MIN, A_F_MAX,
-    A_N_DRIVE, A_N_BACK, A_N_GAP, A_N_INTERF, A_IMP_DRIVE, A_IMP_BACK,
-    A_W1_SUM, A_W1_SQ, A_W1_MIN, A_W1_MAX, A_W2_SUM, A_W2_SQ, A_W2_MIN, A_W2_MAX,
-    A_A1_SQ, A_A1_PK, A_A2_SQ, A_A2_PK, A_T2_SUM, A_T2_SQ, A_X1_SQ, A_X2_SQ, A_HF_SQ,
-) = range(32)  # fmt: skip
-NACC = 32
 #: State integers per instance: step, flags (of the last step start), diverged.
 S_STEP, S_FLAGS, S_DIVERGED = range(3)
 
@@ -75,8 +72,6 @@ _PR_MERGED = ("cpk", "spk", "cpe", "spe", "mrh_c", "mrh_s", "mrf_c", "mrf_s")
 _PR_NAMES = tuple(REAL_FIELDS) + ("z_ratio",) + _PR_MERGED
 _PI_NAMES = tuple(INT_FIELDS) + ("phasor",)
 assert len(_PF_NAMES) == 16 and len(_PR_NAMES) == 50 and len(_PI_NAMES) == 8
-assert len(ACCUMULATORS) == NACC and ACCUMULATORS[A_HF_SQ] == "hf_sq"
-assert ACCUMULATORS[A_IMP_DRIVE] == "imp_drive" and ACCUMULATORS[A_A1_PK] == "a1_pk"
 
 # Constants frozen into the compiled code. Numba's cache is invalidated only when this file
 # changes, so they are literals here and checked against the project at import.
@@ -86,12 +81,24 @@ CONTACT_LINEAR = 0
 MAX_PAIRS = 4
 WRAP_TOL = 1e-9
 assert (FLAG_DRIVE, FLAG_BACK, CONTACT_LINEAR, MAX_PAIRS) == (
-    integrator.FLAG_DRIVE,
-    integrator.FLAG_BACK,
-    integrator.CONTACT_LINEAR,
-    integrator.MAX_PAIRS,
-), "kernels.integrator constants changed: update bench/numba_rk4.py"
+    structs.FLAG_DRIVE,
+    structs.FLAG_BACK,
+    structs.CONTACT_LINEAR,
+    structs.MAX_PAIRS,
+), "kernels.structs constants changed: update bench/numba_rk4.py"
 assert numpy_rk4.WRAP_TOL == WRAP_TOL and numpy_rk4.TWO_PI == 6.283185307179586
+#: Op codes of :func:`_accumulate` per ``outputs.Accumulator`` op.
+OP_CODES = {"sum": 0, "sq": 1, "min": 2, "max": 3, "peak": 4}
+#: The signals :func:`_step_signals` writes, in its order: must be ``outputs.STEP_SIGNALS``.
+_SIGNALS = (
+    "one", "dte", "force", "in_drive", "in_back", "in_gap", "interference", "enter_drive",
+    "enter_back", "omega_pinion", "omega_gear", "alpha_pinion", "alpha_gear", "torque_gear",
+    "radial2_pinion", "radial2_gear", "force_hf",
+)  # fmt: skip
+N_SIGNALS = 17
+assert len(_SIGNALS) == N_SIGNALS and tuple(s.name for s in outputs.STEP_SIGNALS) == _SIGNALS, (
+    "outputs.STEP_SIGNALS changed: update bench/numba_rk4.py _step_signals"
+)
 
 _JIT = {"cache": True, "fastmath": False}
 
@@ -493,52 +500,48 @@ def _highpass(fx, pf, filt):
 
 
 @njit(**_JIT)
-def _record(ac, d, fx, flags, prev_flags, bm, q, v, a1, torque2, y2):
-    """Streaming accumulators of the recorded window (stage-1 values at the step start)."""
-    dl = np.float64(d)
-    w1 = np.float64(v[2])
-    w2 = np.float64(v[5])
-    al1 = np.float64(a1[2])
-    al2 = np.float64(a1[5])
-    tq = np.float64(torque2)
-    ac[A_N_REC] += 1.0
-    ac[A_D_SUM] += dl
-    ac[A_D_SQ] += dl * dl
-    ac[A_D_MIN] = min(ac[A_D_MIN], dl)
-    ac[A_D_MAX] = max(ac[A_D_MAX], dl)
-    ac[A_F_SUM] += fx
-    ac[A_F_SQ] += fx * fx
-    ac[A_F_MIN] = min(ac[A_F_MIN], fx)
-    ac[A_F_MAX] = max(ac[A_F_MAX], fx)
-    if (flags & FLAG_DRIVE) != 0:
-        ac[A_N_DRIVE] += 1.0
-        if (prev_flags & FLAG_DRIVE) == 0:
-            ac[A_IMP_DRIVE] += 1.0
-    if (flags & FLAG_BACK) != 0:
-        ac[A_N_BACK] += 1.0
-        if (prev_flags & FLAG_BACK) == 0:
-            ac[A_IMP_BACK] += 1.0
-    if flags == 0:
-        ac[A_N_GAP] += 1.0
-    if bm < 0.0:
-        ac[A_N_INTERF] += 1.0
-    ac[A_W1_SUM] += w1
-    ac[A_W1_SQ] += w1 * w1
-    ac[A_W1_MIN] = min(ac[A_W1_MIN], w1)
-    ac[A_W1_MAX] = max(ac[A_W1_MAX], w1)
-    ac[A_W2_SUM] += w2
-    ac[A_W2_SQ] += w2 * w2
-    ac[A_W2_MIN] = min(ac[A_W2_MIN], w2)
-    ac[A_W2_MAX] = max(ac[A_W2_MAX], w2)
-    ac[A_A1_SQ] += al1 * al1
-    ac[A_A1_PK] = max(ac[A_A1_PK], abs(al1))
-    ac[A_A2_SQ] += al2 * al2
-    ac[A_A2_PK] = max(ac[A_A2_PK], abs(al2))
-    ac[A_T2_SUM] += tq
-    ac[A_T2_SQ] += tq * tq
-    ac[A_X1_SQ] += np.float64(q[0] * q[0] + q[1] * q[1])
-    ac[A_X2_SQ] += np.float64(q[3] * q[3] + q[4] * q[4])
-    ac[A_HF_SQ] += y2 * y2
+def _step_signals(sig, d, fx, flags, prev_flags, bm, q, v, a1, torque2, y2):
+    """The signals of ``outputs.STEP_SIGNALS`` at a step start (stage-1 values; ``fx`` and
+    ``y2`` float64) into ``sig`` [S] float64, in the table's order (``observers.step_signals``)."""
+    drive = (flags & FLAG_DRIVE) != 0
+    back = (flags & FLAG_BACK) != 0
+    sig[0] = 1.0
+    sig[1] = np.float64(d)
+    sig[2] = fx
+    sig[3] = 1.0 if drive else 0.0
+    sig[4] = 1.0 if back else 0.0
+    sig[5] = 1.0 if flags == 0 else 0.0
+    sig[6] = 1.0 if bm < 0.0 else 0.0
+    sig[7] = 1.0 if drive and (prev_flags & FLAG_DRIVE) == 0 else 0.0
+    sig[8] = 1.0 if back and (prev_flags & FLAG_BACK) == 0 else 0.0
+    sig[9] = np.float64(v[2])
+    sig[10] = np.float64(v[5])
+    sig[11] = np.float64(a1[2])
+    sig[12] = np.float64(a1[5])
+    sig[13] = np.float64(torque2)
+    sig[14] = np.float64(q[0] * q[0] + q[1] * q[1])
+    sig[15] = np.float64(q[3] * q[3] + q[4] * q[4])
+    sig[16] = y2
+
+
+@njit(**_JIT)
+def _accumulate(ac, sig, prog):
+    """Apply every accumulator of ``prog`` [M, 3] (accumulator index, op code of
+    :data:`OP_CODES`, signal index) to the signals ``sig`` -- ``observers.apply_op``."""
+    for j in range(prog.shape[0]):
+        k = prog[j, 0]
+        op = prog[j, 1]
+        x = sig[prog[j, 2]]
+        if op == 0:
+            ac[k] = ac[k] + x
+        elif op == 1:
+            ac[k] = ac[k] + x * x
+        elif op == 2:
+            ac[k] = min(ac[k], x)
+        elif op == 3:
+            ac[k] = max(ac[k], x)
+        else:
+            ac[k] = max(ac[k], abs(x))
 
 
 @njit(**_JIT)
@@ -561,7 +564,20 @@ def _diverged(q, v, d, pr):
 
 @njit(**_JIT)
 def _instance_direct(
-    i, pf_all, pr_all, pi_all, w2_all, a2_all, ph2_all, aw2_all, q_all, v_all, acc, filt_all, ist
+    i,
+    pf_all,
+    pr_all,
+    pi_all,
+    w2_all,
+    a2_all,
+    ph2_all,
+    aw2_all,
+    q_all,
+    v_all,
+    acc,
+    filt_all,
+    ist,
+    prog,
 ):
     """Direct algorithm for instance ``i``: excitation afresh at every RK4 stage."""
     if ist[i, S_DIVERGED] != 0:
@@ -582,6 +598,7 @@ def _instance_direct(
     a1 = np.empty(6, dtype=q.dtype)
     wk = np.empty((9, 6), dtype=q.dtype)
     ac = acc[i].copy()
+    sig = np.empty(N_SIGNALS, dtype=np.float64)
     filt = filt_all[i].copy()
     h = pf[F_DT]
     k = ist[i, S_STEP]
@@ -604,7 +621,8 @@ def _instance_direct(
         fx = np.float64(force)
         y2 = _highpass(fx, pf, filt)
         if k >= pi[I_WARMUP]:
-            _record(ac, d, fx, flags, prev, ex0[3], q, v, a1, torque2, y2)
+            _step_signals(sig, d, fx, flags, prev, ex0[3], q, v, a1, torque2, y2)
+            _accumulate(ac, sig, prog)
         prev = flags
         crossed = rk4_direct(
             q,
@@ -653,7 +671,20 @@ def _instance_direct(
 
 @njit(**_JIT)
 def _instance_merged(
-    i, pf_all, pr_all, pi_all, ww_all, wc_all, ws_all, rot_all, q_all, v_all, acc, filt_all, ist
+    i,
+    pf_all,
+    pr_all,
+    pi_all,
+    ww_all,
+    wc_all,
+    ws_all,
+    rot_all,
+    q_all,
+    v_all,
+    acc,
+    filt_all,
+    ist,
+    prog,
 ):
     """The Warp kernel's advance() for instance ``i`` (one launch over the whole run)."""
     if ist[i, S_DIVERGED] != 0:
@@ -678,6 +709,7 @@ def _instance_merged(
     wk = np.empty((9, 6), dtype=q.dtype)
     wz = np.zeros((ww.shape[0], 2), dtype=q.dtype)  # step-start W-M phasors
     ac = acc[i].copy()
+    sig = np.empty(N_SIGNALS, dtype=np.float64)
     filt = filt_all[i].copy()
     h = pf[F_DT]
     hr = cast(h, q[0])
@@ -717,7 +749,8 @@ def _instance_merged(
         fx = np.float64(force)
         y2 = _highpass(fx, pf, filt)
         if k >= pi[I_WARMUP]:
-            _record(ac, d, fx, flags, prev, ex0[3], q, v, a1, torque2, y2)
+            _step_signals(sig, d, fx, flags, prev, ex0[3], q, v, a1, torque2, y2)
+            _accumulate(ac, sig, prog)
         prev = flags
         crossed = rk4_merged(q, v, a1, flags, exh, ex1, hr, pr, pi, wk, qn, vn)
         if crossed and n_sub > 1:
@@ -759,36 +792,43 @@ def _instance_merged(
 
 
 @njit(parallel=True, **_JIT)
-def kernel_direct(pf, pr, pi, w2, a2, ph2, aw2, q, v, acc, filt, ist):
+def kernel_direct(pf, pr, pi, w2, a2, ph2, aw2, q, v, acc, filt, ist, prog):
     """Direct algorithm, ``prange`` over instances (state arrays updated in place)."""
     for i in prange(pf.shape[0]):
-        _instance_direct(i, pf, pr, pi, w2, a2, ph2, aw2, q, v, acc, filt, ist)
+        _instance_direct(i, pf, pr, pi, w2, a2, ph2, aw2, q, v, acc, filt, ist, prog)
 
 
 @njit(**_JIT)
-def kernel_direct_serial(pf, pr, pi, w2, a2, ph2, aw2, q, v, acc, filt, ist):
+def kernel_direct_serial(pf, pr, pi, w2, a2, ph2, aw2, q, v, acc, filt, ist, prog):
     """Direct algorithm, serial loop over instances."""
     for i in range(pf.shape[0]):
-        _instance_direct(i, pf, pr, pi, w2, a2, ph2, aw2, q, v, acc, filt, ist)
+        _instance_direct(i, pf, pr, pi, w2, a2, ph2, aw2, q, v, acc, filt, ist, prog)
 
 
 @njit(parallel=True, **_JIT)
-def kernel_merged(pf, pr, pi, ww, wc, ws, rot, q, v, acc, filt, ist):
+def kernel_merged(pf, pr, pi, ww, wc, ws, rot, q, v, acc, filt, ist, prog):
     """The project's merged algorithm, ``prange`` over instances."""
     for i in prange(pf.shape[0]):
-        _instance_merged(i, pf, pr, pi, ww, wc, ws, rot, q, v, acc, filt, ist)
+        _instance_merged(i, pf, pr, pi, ww, wc, ws, rot, q, v, acc, filt, ist, prog)
 
 
 @njit(**_JIT)
-def kernel_merged_serial(pf, pr, pi, ww, wc, ws, rot, q, v, acc, filt, ist):
+def kernel_merged_serial(pf, pr, pi, ww, wc, ws, rot, q, v, acc, filt, ist, prog):
     """The project's merged algorithm, serial loop over instances."""
     for i in range(pf.shape[0]):
-        _instance_merged(i, pf, pr, pi, ww, wc, ws, rot, q, v, acc, filt, ist)
+        _instance_merged(i, pf, pr, pi, ww, wc, ws, rot, q, v, acc, filt, ist, prog)
 
 
 # ---------------------------------------------------------------------------------------------
 # drivers
 # ---------------------------------------------------------------------------------------------
+
+
+def accumulator_program() -> np.ndarray:
+    """``prog`` [M, 3] int64 of the kernels: (accumulator index, op code, signal index) of
+    every per-step accumulator of ``outputs.ACCUMULATORS``."""
+    rows = [(k, OP_CODES[op], j) for k, op, j in numpy_rk4.accumulator_program("step")]
+    return np.array(rows, dtype=np.int64).reshape(-1, 3)
 
 
 def plain_arrays(prep, substeps: int | None = None) -> dict:
@@ -807,25 +847,43 @@ def plain_arrays(prep, substeps: int | None = None) -> dict:
         "pi": pi,
         "q": np.ascontiguousarray(st["q"], dtype=real),
         "v": np.ascontiguousarray(st["v"], dtype=real),
-        "acc": np.ascontiguousarray(
-            np.stack([st[k] for k in ACCUMULATORS], axis=1), dtype=np.float64
-        ),
-        "filt": np.ascontiguousarray(
-            np.stack([st[k] for k in ("z1a", "z2a", "z1b", "z2b")], axis=1), dtype=np.float64
-        ),
+        "acc": np.ascontiguousarray(st["acc"], dtype=np.float64),
+        "filt": np.ascontiguousarray(st["hp"], dtype=np.float64),
         "ist": np.ascontiguousarray(
             np.stack([st["step"], st["flags"], st["diverged"]], axis=1), dtype=np.int64
         ),
+        "prog": accumulator_program(),
     }
+
+
+def kernel_args(prep, a: dict, merged: bool) -> tuple:
+    """The arguments of :func:`kernel_direct` (``merged`` False) or :func:`kernel_merged`
+    from ``prep`` and its :func:`plain_arrays` ``a`` (the state arrays of ``a`` are updated
+    in place by the kernel)."""
+    if merged:
+        rot = np.ascontiguousarray(prep.inputs.wm_rot, dtype=prep.real)
+        wm = (prep.wm_w, prep.wm_c, prep.wm_s, rot)
+    else:
+        wm = (prep.wm_w2, prep.wm_a2, prep.wm_ph2, np.ascontiguousarray(prep.wm_a2 * prep.wm_w2))
+    return (
+        a["pf"],
+        a["pr"],
+        a["pi"],
+        *wm,
+        a["q"],
+        a["v"],
+        a["acc"],
+        a["filt"],
+        a["ist"],
+        a["prog"],
+    )
 
 
 def _state_out(prep, a: dict) -> np.ndarray:
     st = prep.inputs.state.copy()
     st["q"], st["v"] = a["q"], a["v"]
-    for j, name in enumerate(ACCUMULATORS):
-        st[name] = a["acc"][:, j]
-    for j, name in enumerate(("z1a", "z2a", "z1b", "z2b")):
-        st[name] = a["filt"][:, j]
+    st["acc"] = a["acc"]
+    st["hp"] = a["filt"]
     st["step"] = a["ist"][:, S_STEP]
     st["flags"] = a["ist"][:, S_FLAGS]
     st["diverged"] = a["ist"][:, S_DIVERGED]
@@ -844,23 +902,10 @@ def run_numba(
     """
     prep = prepare(cols, instance, dtype)
     a = plain_arrays(prep, substeps)
-    aw2 = np.ascontiguousarray(prep.wm_a2 * prep.wm_w2)
     kern = kernel_direct if parallel else kernel_direct_serial
+    args = kernel_args(prep, a, merged=False)
     start = time.perf_counter()
-    kern(
-        a["pf"],
-        a["pr"],
-        a["pi"],
-        prep.wm_w2,
-        prep.wm_a2,
-        prep.wm_ph2,
-        aw2,
-        a["q"],
-        a["v"],
-        a["acc"],
-        a["filt"],
-        a["ist"],
-    )
+    kern(*args)
     wall = time.perf_counter() - start
     return finish(prep, _state_out(prep, a), wall)
 
@@ -872,21 +917,8 @@ def run_numba_merged(
     prep = prepare(cols, instance, dtype)
     a = plain_arrays(prep, substeps)
     kern = kernel_merged if parallel else kernel_merged_serial
+    args = kernel_args(prep, a, merged=True)
     start = time.perf_counter()
-    rot = np.ascontiguousarray(prep.inputs.wm_rot, dtype=prep.real)
-    kern(
-        a["pf"],
-        a["pr"],
-        a["pi"],
-        prep.wm_w,
-        prep.wm_c,
-        prep.wm_s,
-        rot,
-        a["q"],
-        a["v"],
-        a["acc"],
-        a["filt"],
-        a["ist"],
-    )
+    kern(*args)
     wall = time.perf_counter() - start
     return finish(prep, _state_out(prep, a), wall)

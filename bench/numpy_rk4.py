@@ -1,9 +1,9 @@
 """NumPy baseline: N gear pairs integrated with classic fixed-step RK4 "the way a user would".
 
 Vectorised over instances (arrays ``[N]`` / ``[N, 6]``), a Python loop over time steps. The
-equations are those of the Warp kernel (``kernels/integrator.py``: ``excitation``, ``accel``,
-``rk4_step``, the impact substeps and the streaming accumulators), but the algorithm is the
-plain one:
+equations are those of the Warp kernel (``kernels/integrator.py`` and its parts: ``excitation``,
+``accel``, ``rk4_step``, the impact substeps and the streaming accumulators of the outputs
+table, :mod:`kernels.outputs`), but the algorithm is the plain one:
 
 * the excitation (mesh stiffness, static TE, fractal backlash, friction arms) is evaluated
   afresh at each of the four RK4 stages (t, t + h/2, t + h/2, t + h);
@@ -14,19 +14,26 @@ plain one:
 Precision: ``dtype=np.float32`` keeps the state, the forces and the W-M sums in float32 while
 time, the nominal rotation and the mesh / flank phases stay float64, as in the kernel.
 
+The accumulators and statistics come from :mod:`kernels.outputs`: :func:`step_signals` computes
+the signals of ``outputs.STEP_SIGNALS`` (as ``kernels/observers.py`` does), every per-step
+accumulator of ``outputs.ACCUMULATORS`` is applied by its op (:data:`OPS`) and
+``outputs.finalize`` gives the statistics; an accumulator or statistic added to the table needs
+no edit here. The baselines do not integrate the Lyapunov tangent equations (``lyapunov = off``),
+so the per-period accumulators keep their initial values.
+
 Entry points: :func:`prepare` (inputs shared with :mod:`bench.numba_rk4`) and :func:`run_numpy`.
 """
 
 from __future__ import annotations
 
-import inspect
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from gearsweep.kernels import integrator, rng, statistics, wm
+from gearsweep.kernels import outputs, rng, wm
 from gearsweep.kernels.inputs import ModelInputs, build
+from gearsweep.kernels.structs import CONTACT_HERTZ, FLAG_BACK, FLAG_DRIVE, MAX_PAIRS
 
 TWO_PI = 6.283185307179586
 #: |f - round(f)| below which the flank fraction counts as exactly at a wrap (as the kernel).
@@ -45,15 +52,43 @@ REAL_FIELDS = tuple(_REAL_NAMES.split())
 INT_FIELDS = ("damp_contact_only", "n_terms", "contact", "spp", "warmup", "total", "substeps")
 #: High-pass filter coefficients (float64).
 HP_FIELDS = ("h_b0", "h_b1", "h_b2", "h_a1", "h_a2", "h_c0", "h_c1", "h_c2", "h_d1", "h_d2")
-#: Streaming accumulators (float64) the baselines fill, in the kernel's order (the kernel may
-#: hold more, e.g. the optional Lyapunov sums; those keep their initial values here).
-_ACC_NAMES = (
-    "n_rec d_sum d_sq d_min d_max f_sum f_sq f_min f_max n_drive n_back n_gap n_interf "
-    "imp_drive imp_back w1_sum w1_sq w1_min w1_max w2_sum w2_sq w2_min w2_max a1_sq a1_pk "
-    "a2_sq a2_pk t2_sum t2_sq x1_sq x2_sq hf_sq"
-)
-ACCUMULATORS = tuple(_ACC_NAMES.split())
-assert set(ACCUMULATORS) <= set(integrator.accumulator_names())
+#: The accumulator ops of ``outputs.Accumulator``, ``(a, x) -> a'`` on float64 arrays (the
+#: kernel's ``observers.apply_op``: the same IEEE operations).
+OPS = {
+    "sum": lambda a, x: a + x,
+    "sq": lambda a, x: a + x * x,
+    "min": np.minimum,
+    "max": np.maximum,
+    "peak": lambda a, x: np.maximum(a, np.abs(x)),
+}
+
+
+def accumulator_program(when: str = "step") -> list[tuple[int, str, int]]:
+    """``(accumulator index, op, signal index)`` of every accumulator of
+    ``outputs.ACCUMULATORS`` updated ``when`` (``step``: signal index into
+    ``outputs.STEP_SIGNALS``; ``period``: into ``outputs.PERIOD_SIGNALS``)."""
+    signals = outputs.STEP_SIGNALS if when == "step" else outputs.PERIOD_SIGNALS
+    index = {s.name: j for j, s in enumerate(signals)}
+    return [
+        (k, a.op, index[a.signal]) for k, a in enumerate(outputs.ACCUMULATORS) if a.when == when
+    ]
+
+
+def _op_groups(program) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """The program grouped by op: ``(op, accumulator indices, signal indices)``."""
+    ops = dict.fromkeys(op for _, op, _ in program)
+    return [
+        (
+            op,
+            np.array([k for k, o, _ in program if o == op]),
+            np.array([j for _, o, j in program if o == op]),
+        )
+        for op in ops
+    ]
+
+
+_STEP_GROUPS = _op_groups(accumulator_program("step"))
+assert {op for op, _, _ in _STEP_GROUPS} <= set(OPS), "outputs: an accumulator op OPS lacks"
 
 
 @dataclass
@@ -156,15 +191,13 @@ def prepare(cols: dict, instance, dtype=np.float64) -> Prepared:
 def finish(prep: Prepared, state: np.ndarray, wall: float) -> dict:
     """Result dict from a filled ``State`` structured array."""
     inp = prep.inputs
-    # pass what this version of kernels.statistics.finalize asks for
-    available = {
-        "record_periods": np.asarray(prep.cols["record_periods"]).astype(float),
-        "steps_per_period": inp.params["spp"].astype(float),
-        "omega_pinion": inp.derived["omega_pinion"],
-        "omega_gear": inp.derived["omega_gear"],
-    }
-    wanted = inspect.signature(statistics.finalize).parameters
-    stats = statistics.finalize(state, **{k: v for k, v in available.items() if k in wanted})
+    stats = outputs.finalize(
+        state["acc"],
+        state["diverged"],
+        steps_per_period=inp.params["spp"].astype(float),
+        omega_pinion=inp.derived["omega_pinion"],
+        omega_gear=inp.derived["omega_gear"],
+    )
     return {
         "q": np.array(state["q"]),
         "v": np.array(state["v"]),
@@ -208,10 +241,10 @@ def _params(prep: Prepared) -> _P:
     d["real"] = real
     d["any_ramp"] = bool((d["ramp_time"] > 0).any())
     d["any_mu"] = bool((d["mu"] > 0).any())
-    d["any_hertz"] = bool((d["contact"] == integrator.CONTACT_HERTZ).any())
-    d["hertz"] = d["contact"] == integrator.CONTACT_HERTZ
+    d["any_hertz"] = bool((d["contact"] == CONTACT_HERTZ).any())
+    d["hertz"] = d["contact"] == CONTACT_HERTZ
     d["damp_always"] = d["damp_contact_only"] == 0
-    d["j4"] = np.arange(integrator.MAX_PAIRS, dtype=real)
+    d["j4"] = np.arange(MAX_PAIRS, dtype=real)
     return _P(d)
 
 
@@ -304,9 +337,7 @@ def accel(P: _P, q: np.ndarray, v: np.ndarray, ex):
         + (v[:, 1] - v[:, 4]) * P.cpsi
         - edot
     )
-    flags = (d > bm).astype(np.int64) * integrator.FLAG_DRIVE | (-d > bm).astype(
-        np.int64
-    ) * integrator.FLAG_BACK
+    flags = (d > bm).astype(np.int64) * FLAG_DRIVE | (-d > bm).astype(np.int64) * FLAG_BACK
     zero = P.real(0.0)
     fp = np.maximum(d - bm, zero) + np.minimum(d + bm, zero)
     force = km * fp
@@ -389,7 +420,7 @@ def run_numpy(
             ``impact_substeps`` from ``cols`` (what the kernel does), 1 is plain RK4.
         max_steps: stop after this many time steps (for timing; the run is then incomplete).
 
-    Returns a dict with ``q``, ``v`` [N, 6], ``stats`` (:func:`kernels.statistics.finalize`),
+    Returns a dict with ``q``, ``v`` [N, 6], ``stats`` (:func:`kernels.outputs.finalize`),
     ``state`` (a ``State``-like structured array), ``derived``, ``instance_steps`` and
     ``wall_time`` [s] of the time loop.
     """
@@ -404,8 +435,8 @@ def run_numpy(
     n = len(st)
     q = np.ascontiguousarray(st["q"], dtype=real)
     v = np.ascontiguousarray(st["v"], dtype=real)
-    acc = {k: np.array(st[k], dtype=np.float64) for k in ACCUMULATORS}
-    z1a, z2a, z1b, z2b = (np.array(st[k], dtype=np.float64) for k in ("z1a", "z2a", "z1b", "z2b"))
+    acc = np.array(st["acc"], dtype=np.float64)  # [N, A], outputs.ACCUMULATORS
+    z1a, z2a, z1b, z2b = np.array(st["hp"], dtype=np.float64).T  # high-pass delay lines
     prev_flags = np.array(st["flags"], dtype=np.int64)
     step = np.array(st["step"], dtype=np.int64)
     alive = np.asarray(st["diverged"]) == 0
@@ -449,7 +480,8 @@ def run_numpy(
             z1b, z2b = np.where(act, nz1b, z1b), np.where(act, nz2b, z2b)
         rec = act & (k >= P.warmup)
         if rec.any():
-            _record(acc, rec, d, fx, flags, prev_flags, ex0[3], v, a1, torque2, q, y2)
+            sig = step_signals(q, v, a1, fx, torque2, d, flags, prev_flags, ex0[3], y2)
+            accumulate(acc, sig, rec, _STEP_GROUPS)
         prev_flags = np.where(act, flags, prev_flags)
         qn, vn, crossed = rk4_step(P, q, v, a1, flags, t, h, -1, float(k + 1) * h)
         redo = act & crossed & (P.substeps > 1)
@@ -468,64 +500,45 @@ def run_numpy(
     st["step"] = step
     st["flags"] = prev_flags
     st["diverged"] = diverged.astype(st["diverged"].dtype)
-    for name, val in zip(("z1a", "z2a", "z1b", "z2b"), (z1a, z2a, z1b, z2b), strict=True):
-        st[name] = val
-    for name in ACCUMULATORS:
-        st[name] = acc[name]
+    st["hp"] = np.stack([z1a, z2a, z1b, z2b], axis=1)
+    st["acc"] = acc
     return finish(prep, st, wall)
 
 
-def _record(acc, rec, d, fx, flags, prev_flags, bm, v, a1, torque2, q, y2) -> None:
-    """Streaming accumulators of the recorded window (stage-1 values at the step start)."""
-    one = rec.astype(np.float64)
-    dl = d.astype(np.float64)
-    w1 = v[:, 2].astype(np.float64)
-    w2 = v[:, 5].astype(np.float64)
-    al1 = a1[:, 2].astype(np.float64)
-    al2 = a1[:, 5].astype(np.float64)
-    tq = torque2.astype(np.float64)
-    drive = (flags & integrator.FLAG_DRIVE) != 0
-    back = (flags & integrator.FLAG_BACK) != 0
-    inf = np.inf
+def step_signals(q, v, a1, force, torque2, d, flags, prev_flags, bm, hf) -> np.ndarray:
+    """The signals of ``outputs.STEP_SIGNALS`` at a step start (stage-1 values; ``force`` and
+    ``hf`` float64), [N, S] float64 in the table's order -- ``observers.step_signals``."""
+    f64 = np.float64
+    drive = (flags & FLAG_DRIVE) != 0
+    back = (flags & FLAG_BACK) != 0
+    s = {
+        "one": np.ones(len(d)),
+        "dte": d.astype(f64),
+        "force": force,
+        "in_drive": drive,
+        "in_back": back,
+        "in_gap": flags == 0,
+        "interference": bm < 0.0,
+        "enter_drive": drive & ((prev_flags & FLAG_DRIVE) == 0),
+        "enter_back": back & ((prev_flags & FLAG_BACK) == 0),
+        "omega_pinion": v[:, 2].astype(f64),
+        "omega_gear": v[:, 5].astype(f64),
+        "alpha_pinion": a1[:, 2].astype(f64),
+        "alpha_gear": a1[:, 5].astype(f64),
+        "torque_gear": torque2.astype(f64),
+        "radial2_pinion": (q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1]).astype(f64),
+        "radial2_gear": (q[:, 3] * q[:, 3] + q[:, 4] * q[:, 4]).astype(f64),
+        "force_hf": hf,
+    }
+    if len(s) != len(outputs.STEP_SIGNALS):
+        raise RuntimeError("outputs.STEP_SIGNALS changed: update bench step_signals")
+    return np.stack([np.asarray(s[x.name], dtype=f64) for x in outputs.STEP_SIGNALS], axis=1)
 
-    def add(name, x):
-        acc[name] += np.where(rec, x, 0.0)
 
-    def lo(name, x):
-        acc[name] = np.minimum(acc[name], np.where(rec, x, inf))
-
-    def hi(name, x):
-        acc[name] = np.maximum(acc[name], np.where(rec, x, -inf))
-
-    acc["n_rec"] += one
-    add("d_sum", dl)
-    add("d_sq", dl * dl)
-    lo("d_min", dl)
-    hi("d_max", dl)
-    add("f_sum", fx)
-    add("f_sq", fx * fx)
-    lo("f_min", fx)
-    hi("f_max", fx)
-    acc["n_drive"] += one * drive
-    acc["imp_drive"] += one * (drive & ((prev_flags & integrator.FLAG_DRIVE) == 0))
-    acc["n_back"] += one * back
-    acc["imp_back"] += one * (back & ((prev_flags & integrator.FLAG_BACK) == 0))
-    acc["n_gap"] += one * (flags == 0)
-    acc["n_interf"] += one * (bm < 0.0)
-    add("w1_sum", w1)
-    add("w1_sq", w1 * w1)
-    lo("w1_min", w1)
-    hi("w1_max", w1)
-    add("w2_sum", w2)
-    add("w2_sq", w2 * w2)
-    lo("w2_min", w2)
-    hi("w2_max", w2)
-    add("a1_sq", al1 * al1)
-    hi("a1_pk", np.abs(al1))
-    add("a2_sq", al2 * al2)
-    hi("a2_pk", np.abs(al2))
-    add("t2_sum", tq)
-    add("t2_sq", tq * tq)
-    add("x1_sq", (q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1]).astype(np.float64))
-    add("x2_sq", (q[:, 3] * q[:, 3] + q[:, 4] * q[:, 4]).astype(np.float64))
-    add("hf_sq", y2 * y2)
+def accumulate(acc: np.ndarray, sig: np.ndarray, rec: np.ndarray, groups) -> None:
+    """Apply the accumulators of ``groups`` (:func:`_op_groups`) to the signals ``sig`` [N, S],
+    in place on ``acc`` [N, A], for the rows where ``rec``."""
+    every = bool(rec.all())
+    for op, ka, ks in groups:
+        new = OPS[op](acc[:, ka], sig[:, ks])
+        acc[:, ka] = new if every else np.where(rec[:, None], new, acc[:, ka])

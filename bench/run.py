@@ -301,16 +301,11 @@ def numba_config(impl, precision, threads, n, spp) -> Config:
         a = numba_rk4.plain_arrays(prep)
         a["pi"][:, numba_rk4.I_TOTAL] = steps
         numba.set_num_threads(threads)
-        if impl == NB_DIRECT:
-            aw2 = np.ascontiguousarray(prep.wm_a2 * prep.wm_w2)
-            args = (prep.wm_w2, prep.wm_a2, prep.wm_ph2, aw2)
-            kern = numba_rk4.kernel_direct
-        else:
-            rot = np.ascontiguousarray(prep.inputs.wm_rot, dtype=prep.real)
-            args = (prep.wm_w, prep.wm_c, prep.wm_s, rot)
-            kern = numba_rk4.kernel_merged
+        merged = impl != NB_DIRECT
+        kern = numba_rk4.kernel_merged if merged else numba_rk4.kernel_direct
+        args = numba_rk4.kernel_args(prep, a, merged)
         t0 = time.perf_counter()
-        kern(a["pf"], a["pr"], a["pi"], *args, a["q"], a["v"], a["acc"], a["filt"], a["ist"])
+        kern(*args)
         wall = time.perf_counter() - t0
         return int(a["ist"][:, numba_rk4.S_STEP].sum()), wall
 
