@@ -6,8 +6,10 @@ The public API (imported lazily, so ``import gearsweep`` is cheap and loads no W
   (:func:`gearsweep.study.keys.resolve`);
 * :func:`run_ensemble` -- integrate them with the Warp kernel
   (:func:`gearsweep.study.engine.run_ensemble`);
-* :func:`open_dataset` -- a study's instance table as a pandas DataFrame with units
-  (:func:`gearsweep.study.dataset.open_dataset`);
+* :func:`open_dataset` -- a study as a labelled ``xarray.Dataset`` (grid axes and replicate
+  as dimensions, units as attributes; :func:`gearsweep.study.labelled.open_dataset`);
+* :func:`open_table` -- its instance table as a pandas DataFrame with units and ordered
+  categorical labels (:func:`gearsweep.study.labelled.open_table`);
 * :class:`InputError`, :class:`StudyError`, :class:`DatasetError` -- the error types.
 
 Subpackages: :mod:`gearsweep.kernels` (Warp kernels and pure numerics, no I/O),
@@ -29,7 +31,8 @@ except PackageNotFoundError:  # pragma: no cover - running from a checkout witho
 _LAZY = {
     "resolve": "gearsweep.study.keys",
     "run_ensemble": "gearsweep.study.engine",
-    "open_dataset": "gearsweep.study.dataset",
+    "open_dataset": "gearsweep.study.labelled",
+    "open_table": "gearsweep.study.labelled",
 }
 
 __all__ = ["DatasetError", "InputError", "StudyError", "__version__", *_LAZY]

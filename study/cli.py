@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
+import os
 import sys
 from collections.abc import Sequence
 
 import numpy as np
 
 from gearsweep.errors import InputError
-from gearsweep.kernels.outputs import HISTORY_CHANNELS, STATISTICS
+from gearsweep.study import console, faults
 
 
 def _parse_sets(pairs: Sequence[str]) -> dict[str, str]:
@@ -27,6 +27,8 @@ def _simulate(args: argparse.Namespace) -> int:
     from gearsweep.study import engine, keys
 
     cols = keys.resolve(_parse_sets(args.set), 1)
+    if args.series:
+        _check_writable_file(args.series, "--series")
     result = engine.run_ensemble(
         cols,
         [args.instance],
@@ -38,16 +40,41 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.series:
         _write_series(args.series, result.histories[args.instance], cols, args.instance)
     if args.json:
-        print(json.dumps({"statistics": stats, "derived": derived}, indent=2))
+        print(console.dumps(_simulate_record(args, result, stats, derived)))
         return 0
+    _print_simulate(args, result, stats, derived)
+    return 0
+
+
+def _simulate_record(args: argparse.Namespace, result, stats: dict, derived: dict) -> dict:
+    """The ``simulate --json`` record: versions, device, instance, statistics, derived."""
+    import warp
+
+    import gearsweep
+
+    return {
+        "gearsweep": gearsweep.__version__,
+        "warp": warp.__version__,
+        "device": args.device,
+        "instance": args.instance,
+        "instance_steps": int(result.instance_steps),
+        "statistics": stats,
+        "derived": derived,
+    }
+
+
+def _print_simulate(args: argparse.Namespace, result, stats: dict, derived: dict) -> None:
+    """The human table: engineering units, 4 significant digits."""
+    from gearsweep.study.dataset import stat_unit
+
     print(
         f"gear pair instance {args.instance}: {result.instance_steps} RK4 steps, "
-        f"dt = {derived['dt']:.6g} s ({int(derived['steps_per_period'])} per mesh period), "
-        f"{result.wall_time:.3f} s wall"
+        f"dt = {console.eng(derived['dt'], 's')} ({int(derived['steps_per_period'])} per mesh "
+        f"period), {result.wall_time:.3f} s wall"
     )
     for name, value in stats.items():
-        print(f"  {name:20s} {value!s:>24}   {STATISTICS[name]}")
-    return 0
+        unit, doc = stat_unit(name)
+        print(f"  {name:20s} {console.eng(value, unit):>14s}   {doc}")
 
 
 def _scalar(value: object) -> object:
@@ -59,24 +86,46 @@ def _scalar(value: object) -> object:
 
 
 def _write_series(path: str, series: dict[str, np.ndarray], cols: dict, instance: int) -> None:
+    """The time history as Parquet: one field per channel with its unit and meaning in the
+    field metadata; the settings as typed JSON (numbers stay numbers)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.table({name: series[name] for name in HISTORY_CHANNELS})
-    meta = {k: str(v[0]) for k, v in cols.items()}
-    meta["instance"] = str(instance)
-    table = table.replace_schema_metadata({"gearsweep.settings": json.dumps(meta)})
+    from gearsweep.kernels.outputs import HISTORY
+
+    fields = [
+        pa.field(
+            c.name,
+            pa.from_numpy_dtype(np.asarray(series[c.name]).dtype),
+            metadata={"unit": c.unit, "description": c.doc},
+        )
+        for c in HISTORY
+    ]
+    table = pa.table({c.name: series[c.name] for c in HISTORY}, schema=pa.schema(fields))
+    meta = {k: _scalar(v[0]) for k, v in cols.items()}
+    meta["instance"] = instance
+    table = table.replace_schema_metadata({"gearsweep.settings": console.dumps(meta, indent=None)})
     pq.write_table(table, path, compression="zstd")
 
 
 def _keys(args: argparse.Namespace) -> int:
-    from gearsweep.study.keys import KEYS
+    import shutil
 
-    for key in KEYS.values():
-        gear = " (per gear: _pinion/_gear)" if key.per_gear else ""
-        print(f"{key.name:22s} default {key.default!s:>10} [{key.unit}]  {key.doc}{gear}")
-        print(f"{'':22s} allowed {key.range_text()}")
+    from gearsweep.study import keylist
+
+    found = keylist.matching(args.pattern)
+    if args.json:
+        print(console.dumps(keylist.as_records(found)))
+        return 0
+    width = max(shutil.get_terminal_size((100, 24)).columns, 60)
+    print("\n".join(keylist.table_lines(found, width)))
     return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from gearsweep.study import plot
+
+    return plot.main(args)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -99,9 +148,40 @@ def _status(args: argparse.Namespace) -> int:
     return runner.status(args.dataset, verify=args.verify, as_json=args.json)
 
 
+#: Largest ``report --bootstrap`` (memory and time grow with it).
+MAX_BOOTSTRAP = 100_000
+
+
+def _check_writable_file(path: str, option: str) -> None:
+    """Refuse, before any computing, a file path that cannot be written (one line)."""
+    target = os.path.abspath(path)
+    folder = os.path.dirname(target)
+    if os.path.isdir(target):
+        raise InputError(f"{option} {path}: is a folder: give a file name")
+    if not os.path.isdir(folder):
+        raise InputError(f"{option} {path}: folder {folder} does not exist: create it first")
+    existed = os.path.exists(target)
+    with open(target, "ab"):  # an OSError (read-only, permissions) names the path: exit 3
+        pass
+    if not existed:
+        os.unlink(target)
+
+
+def _check_out_dir(path: str) -> None:
+    """Refuse, before any computing, an output folder that cannot be written."""
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise InputError(f"--output {path}: is a file, not a folder: remove it or choose another")
+    os.makedirs(path, exist_ok=True)
+    _check_writable_file(os.path.join(path, ".gearsweep-write-check"), "--output")
+
+
 def _report(args: argparse.Namespace) -> int:
     from gearsweep.study import report
 
+    if not 100 <= args.bootstrap <= MAX_BOOTSTRAP:
+        raise InputError(f"--bootstrap {args.bootstrap}: allowed 100 <= N <= {MAX_BOOTSTRAP}")
+    if args.output:
+        _check_out_dir(args.output)
     return report.main(args)
 
 
@@ -117,6 +197,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="gearsweep",
         description="Helical gear pair with fractal (W-M) backlash: Warp ensemble simulations.",
     )
+    import gearsweep
+
+    parser.add_argument("--version", action="version", version=f"gearsweep {gearsweep.__version__}")
+    _verbosity_flags(parser, 0)
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("simulate", help="run one instance and print its statistics")
     sim.add_argument(
@@ -136,7 +220,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0")
     sim.set_defaults(func=_simulate)
-    k = sub.add_parser("keys", help="list the model keys, defaults and ranges")
+    pl = sub.add_parser(
+        "plot",
+        help="time histories, spectra and Poincaré section of one instance",
+        description="One instance at a glance: a kept history of DATASET (--instance N), or a "
+        "fresh simulation with --set KEY=VALUE. Writes plot_<dataset>_instance-N.png (and .svg) "
+        "in the current directory unless --output.",
+    )
+    pl.add_argument("dataset", nargs="?", metavar="DATASET", help="dataset directory")
+    pl.add_argument("--instance", type=int, default=0, help="instance id (default 0)")
+    pl.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="simulate instead"
+    )
+    pl.add_argument("-o", "--output", metavar="FILE.png", help="the PNG (an SVG beside it)")
+    pl.add_argument("--device", default="cpu", help="Warp device of --set: cpu or cuda:0")
+    pl.set_defaults(func=_plot)
+    k = sub.add_parser(
+        "keys",
+        help="list the model keys, defaults and ranges, by section",
+        description="The model keys grouped by section, wrapped to the terminal; PATTERN "
+        "filters by part of a name or meaning, a glob (hertz_*) or a section name.",
+    )
+    k.add_argument("pattern", nargs="?", metavar="PATTERN", help="filter, e.g. hertz_* or mesh")
+    k.add_argument("--json", action="store_true", help="print JSON (sections -> key records)")
     k.set_defaults(func=_keys)
     r = sub.add_parser(
         "run",
@@ -147,7 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "study", metavar="STUDY.toml", help="study file, e.g. study/studies/default.toml"
     )
-    r.add_argument("--output", metavar="DIR", help="dataset directory (default data/<name>)")
+    r.add_argument("-o", "--output", metavar="DIR", help="dataset directory (default data/<name>)")
     r.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0 (default cpu)")
     r.add_argument(
         "--overwrite",
@@ -188,7 +294,23 @@ def build_parser() -> argparse.ArgumentParser:
         "(PNG, SVG) and the CSV tables behind them (docs/report.md).",
     )
     rp.add_argument("dataset", metavar="DATASET", help="dataset directory, e.g. data/default")
-    rp.add_argument("--out", metavar="DIR", help="output directory (default reports/<name>)")
+    rp.add_argument(
+        "-o",
+        "--output",
+        metavar="DIR",
+        help="output directory (default reports/<dataset directory name>)",
+    )
+    rp.add_argument("--out", dest="output", help=argparse.SUPPRESS)  # deprecated spelling
+    rp.add_argument(
+        "--allow-incomplete",
+        action="store_true",
+        help="report a dataset whose run is not finished (flagged on the page and figures)",
+    )
+    rp.add_argument(
+        "--facets",
+        metavar="AXIS=V[|V],...",
+        help="combinations the bifurcation and history sections show (default: all)",
+    )
     rp.add_argument(
         "--axes",
         metavar="A[,B]",
@@ -221,13 +343,27 @@ def build_parser() -> argparse.ArgumentParser:
         "writes reports/benchmarks.md under the current directory (bench/run.py).",
     )
     be.add_argument(
-        "--quick", action="store_true", help="tiny sizes, one round (CI); no file unless --out"
+        "--quick",
+        action="store_true",
+        help="tiny sizes, one round (CI); the record goes to ./reports/benchmarks-quick.md",
     )
     be.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0 (default cpu)")
     be.add_argument(
-        "--out", metavar="FILE.md", help="report (default ./reports/benchmarks.md; none if --quick)"
+        "-o",
+        "--output",
+        metavar="FILE.md",
+        help="the long record (default ./reports/benchmarks.md; --quick: benchmarks-quick.md)",
     )
-    be.add_argument("--json", metavar="FILE.json", help="also write the raw results")
+    be.add_argument("--out", dest="output", help=argparse.SUPPRESS)  # deprecated spelling
+    be.add_argument(
+        "--json",
+        nargs="?",
+        const=True,
+        default=False,
+        metavar="",
+        help="print the raw results as JSON on stdout",
+    )
+    be.add_argument("--json-file", metavar="FILE.json", help="write the raw results as JSON")
     be.add_argument(
         "--sizes", metavar="N,N,...", help="instance counts (default 100,1000,10000,100000)"
     )
@@ -236,17 +372,50 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--target", type=float, help="seconds per measurement (default 1.5)")
     be.add_argument("--no-numba", action="store_true", help="skip the Numba rows")
     be.set_defaults(func=_bench)
+    from gearsweep.study import analysis_cmds  # sensitivity, compare, export
+
+    analysis_cmds.add_parsers(sub)
     return parser
+
+
+def _verbosity_flags(parser: argparse.ArgumentParser, default) -> None:
+    """``-q`` / ``-v`` (before or after the subcommand)."""
+    parser.add_argument(
+        "-q", "--quiet", action="store_true", default=default, help="results and errors only"
+    )
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=default, help="more detail (repeatable)"
+    )
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    actions = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return [p for a in actions for p in dict.fromkeys(a.choices.values())]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 for bad input)."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    for choice in _subparsers(parser):
+        _verbosity_flags(choice, argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    console.set_verbosity(getattr(args, "quiet", False), getattr(args, "verbose", 0))
     try:
         return args.func(args)
     except InputError as err:
         print(f"gearsweep: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("gearsweep: interrupted (Ctrl-C); complete parts stay", file=sys.stderr)
+        return faults.EXIT_INTERRUPTED
+    except OSError as err:
+        print(f"gearsweep: error: {faults.os_error_line(err)}", file=sys.stderr)
+        return faults.EXIT_IO
+    except Exception as err:  # never a traceback: one line, exit 1 (GEARSWEEP_TRACEBACK=1 shows it)
+        if os.environ.get("GEARSWEEP_TRACEBACK"):
+            raise
+        print(f"gearsweep: error: {faults.unexpected_line(err)}", file=sys.stderr)
+        return faults.EXIT_INTERNAL
 
 
 if __name__ == "__main__":

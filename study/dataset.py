@@ -42,7 +42,19 @@ INSTANCES = "instances"
 HISTORIES = "_histories"
 TMP = ".tmp"
 LOCKS = ".locks"
+STRAY = ".stray"
 COMPRESSION = "zstd"
+#: What the root of a dataset may hold; anything else is a stray (see :func:`strays`).
+LAYOUT = {
+    STUDY_FILE: "file",
+    INSTANCES: "dir",
+    HISTORIES: "dir",
+    TMP: "dir",
+    LOCKS: "dir",
+    STRAY: "dir",
+}
+#: Keys every ``_study.json`` holds (a file without them is damaged).
+STUDY_KEYS = ("format", "hash", "study", "n_instances", "part_size", "n_parts", "history_instances")
 
 #: Units and meaning of the identifier columns.
 ID_COLUMNS = {
@@ -211,8 +223,9 @@ class Layout:
         return self.root / TMP / run
 
 
-def write_atomic(table: pa.Table, path: Path, tmp_dir: Path) -> None:
-    """Write a Parquet file under a temporary name in ``tmp_dir``, then rename it to ``path``."""
+def write_atomic(table: pa.Table, path: Path, tmp_dir: Path, may_write=None) -> bool:
+    """Write a Parquet file under a temporary name in ``tmp_dir``, then rename it to ``path``;
+    where ``may_write()`` says False just before the rename, nothing is renamed (False)."""
     tmp_dir.mkdir(parents=True, exist_ok=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = tmp_dir / f"{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
@@ -220,7 +233,11 @@ def write_atomic(table: pa.Table, path: Path, tmp_dir: Path) -> None:
         pq.write_table(table, tmp, compression=COMPRESSION)
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
+        if may_write is not None and not may_write():
+            return False
         os.replace(tmp, path)
+    except OSError as err:  # pyarrow's errors name no file: name the part being written
+        raise OSError(err.errno, _strerror(err), str(path)) from None
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
@@ -230,6 +247,12 @@ def write_atomic(table: pa.Table, path: Path, tmp_dir: Path) -> None:
             os.fsync(fd)
         finally:
             os.close(fd)
+    return True
+
+
+def _strerror(err: OSError) -> str:
+    """The OS's text for ``err`` (pyarrow wraps it in a longer sentence)."""
+    return os.strerror(err.errno) if err.errno else str(err)
 
 
 def with_metadata(table: pa.Table, meta: dict[str, object]) -> pa.Table:
@@ -254,6 +277,8 @@ class PartCheck:
     rows: int = 0
     diverged: int = 0
     device: str = ""
+    table: pa.Table | None = None  # the instance table read back (``keep=True``)
+    history: pa.Table | None = None  # its history table, where it has one (``keep=True``)
 
 
 def check_part(
@@ -265,10 +290,12 @@ def check_part(
     history_ids: np.ndarray,
     *,
     full: bool = True,
+    keep: bool = False,
 ) -> PartCheck:
     """Read part ``k`` back: its row count, instance range, study hash and checksums.
 
-    ``full=False`` reads only the footers (for a quick status).
+    ``full=False`` reads only the footers (for a quick status); ``keep=True`` returns the
+    tables read (a reader then reads exactly the verified data, once).
     """
     path = layout.instance_part(k)
     if not path.exists():
@@ -302,6 +329,7 @@ def check_part(
         if digest(table.replace_schema_metadata(None)) != part["checksum"]:
             return PartCheck(k, "broken", "checksum mismatch")
         hist = history_ids[(history_ids >= start) & (history_ids < stop)]
+        htable = None
         if len(hist):
             hpath = layout.history_part(k)
             if not hpath.exists():
@@ -312,7 +340,10 @@ def check_part(
             if not np.array_equal(np.unique(htable.column("instance").to_numpy()), hist):
                 return PartCheck(k, "broken", "history instances do not match")
         diverged = int(np.count_nonzero(table.column("diverged").to_numpy()))
-        return PartCheck(k, "complete", rows=table.num_rows, diverged=diverged, device=device)
+        done = PartCheck(k, "complete", rows=table.num_rows, diverged=diverged, device=device)
+        if keep:
+            done.table, done.history = table, htable
+        return done
     except Exception as err:  # any unreadable file is a broken part
         return PartCheck(k, "broken", f"unreadable ({type(err).__name__}: {err})")
 
@@ -331,19 +362,53 @@ def read_study_file(root: Path) -> dict | None:
     path = Path(root) / STUDY_FILE
     if not path.exists():
         return None
+    if not path.is_file():
+        raise DatasetError(f"{path} is not a file: remove it, or use --overwrite to start over")
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        content = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:
-        raise DatasetError(f"{path} is unreadable ({err}): remove it or use --overwrite") from None
+        raise DatasetError(
+            f"{path} is unreadable ({err}): use --overwrite to start the dataset over"
+        ) from None
+    missing = [k for k in STUDY_KEYS if not isinstance(content, dict) or k not in content]
+    if missing or not _study_record_ok(content):
+        what = f"lacks {', '.join(missing)}" if missing else "holds wrong types"
+        raise DatasetError(
+            f"{path} is not a gearsweep study record ({what}; it holds "
+            f"{type(content).__name__}): use --overwrite to start the dataset over"
+        )
+    return content
+
+
+def _study_record_ok(c: dict) -> bool:
+    """Types of the fields every reader of ``_study.json`` uses."""
+    ints = ("n_instances", "part_size", "n_parts")
+    return (
+        all(isinstance(c[k], int) and not isinstance(c[k], bool) and c[k] >= 0 for k in ints)
+        and c["part_size"] > 0
+        and isinstance(c["hash"], str)
+        and isinstance(c["study"], dict)
+        and isinstance(c["study"].get("name"), str)
+        and isinstance(c["history_instances"], list)
+        and all(isinstance(i, int) for i in c["history_instances"])
+    )
 
 
 def check_output(root: Path, content: dict, overwrite: bool) -> str:
     """Decide, without writing, what a run does with ``root``: 'new', 'resume' or 'replace'."""
     root = Path(root)
     if root.exists() and not root.is_dir():
-        raise DatasetError(f"output '{root}' exists and is not a directory")
+        raise DatasetError(
+            f"output '{root}' exists and is not a directory: choose another --output"
+        )
     if not root.exists() or not any(root.iterdir()):
         return "new"
+    locks = root / LOCKS
+    if locks.exists() and not locks.is_dir() and not overwrite:
+        raise DatasetError(
+            f"'{locks}' is a file where the dataset keeps its lock directory: remove it "
+            "(no run can hold a lock there), or use --overwrite to start the dataset over"
+        )
     try:
         old = read_study_file(root)
     except DatasetError:
@@ -351,8 +416,16 @@ def check_output(root: Path, content: dict, overwrite: bool) -> str:
             return "replace"
         raise
     if old is None:
-        if set(p.name for p in root.iterdir()) <= {LOCKS, TMP}:
+        names = {p.name for p in root.iterdir()}
+        if names <= {LOCKS, TMP}:
             return "new"
+        if names <= set(LAYOUT):  # a dataset that lost its _study.json
+            if overwrite:
+                return "replace"
+            raise DatasetError(
+                f"output '{root}' holds dataset files but no {STUDY_FILE} (damaged): use "
+                "--overwrite to start it over, or another --output"
+            )
         raise DatasetError(
             f"output '{root}' is a non-empty directory without {STUDY_FILE}, "
             "not a gearsweep dataset: choose another --output"
@@ -372,10 +445,127 @@ def clear(root: Path) -> None:
     """Remove a dataset's contents (not its locks)."""
     for name in (INSTANCES, HISTORIES, TMP, STUDY_FILE):
         path = Path(root) / name
-        if path.is_dir():
+        if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
-        elif path.exists():
+        elif path.exists() or path.is_symlink():
             path.unlink()
+
+
+# --- files that are not parts of the study ----------------------------------------------------
+
+
+def strays(root: Path, n_parts: int) -> list[Path]:
+    """Everything in a dataset that is not part of its layout: files and folders beside the
+    layout's entries, layout entries of the wrong type, and in ``instances/`` and
+    ``_histories/`` anything but the part files of parts 0 .. ``n_parts`` - 1 (copies, junk,
+    parts of another partition). pandas, pyarrow and duckdb would read these; gearsweep's own
+    readers never do. ``.tmp``, ``.locks`` and ``.stray`` are not looked into."""
+    root = Path(root)
+    layout = Layout(root, n_parts)
+    wanted = {
+        INSTANCES: {layout.instance_part(k).name for k in range(n_parts)},
+        HISTORIES: {layout.history_part(k).name for k in range(n_parts)},
+    }
+    out: list[Path] = []
+    for entry in sorted(root.iterdir()):
+        kind = LAYOUT.get(entry.name)
+        is_dir = entry.is_dir() and not entry.is_symlink()
+        if kind is None or (kind == "dir") != is_dir or (kind == "file" and not entry.is_file()):
+            out.append(entry)
+        elif entry.name in wanted:
+            out.extend(
+                p
+                for p in sorted(entry.iterdir())
+                if p.name not in wanted[entry.name] or not p.is_file() or p.is_symlink()
+            )
+    return out
+
+
+def move_strays(root: Path, found: list[Path]) -> Path:
+    """Move ``found`` (from :func:`strays`) into ``.stray/<time>/``, each file renamed with a
+    ``.stray`` suffix so that no ``*.parquet`` glob reads it; returns that folder."""
+    root = Path(root)
+    dest = root / STRAY / time.strftime("%Y%m%d-%H%M%S")
+    for path in found:
+        rel = path.relative_to(root)
+        files = [path] if not path.is_dir() or path.is_symlink() else sorted(path.rglob("*"))
+        for f in files:
+            if f.is_dir() and not f.is_symlink():
+                continue
+            target = dest / rel / f.relative_to(path) if f != path else dest / rel
+            target = target.with_name(target.name + ".stray")
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with contextlib.suppress(FileNotFoundError):  # another run moved it first
+                os.replace(f, target)
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)  # only empty folders are left
+    return dest
+
+
+# --- readers: exactly the verified parts -----------------------------------------------------
+
+
+@dataclass
+class Verified:
+    """The parts of a dataset read back and checked (:func:`read_verified`)."""
+
+    content: dict
+    parts: list[PartCheck]  # the complete parts, tables kept
+    broken: list[PartCheck]
+    missing: list[int]
+    strays: list[Path]
+
+    def table(self) -> pa.Table:
+        """The instance table of the complete parts (schema-level metadata dropped)."""
+        return _concat([c.table for c in self.parts])
+
+    def histories(self) -> pa.Table | None:
+        """The history table of the complete parts, or None where none has histories."""
+        tables = [c.history for c in self.parts if c.history is not None]
+        return _concat(tables) if tables else None
+
+
+def _concat(tables: list[pa.Table]) -> pa.Table:
+    first = tables[0].schema.metadata
+    return pa.concat_tables(
+        [t.replace_schema_metadata(None) for t in tables]
+    ).replace_schema_metadata(first)
+
+
+def read_verified(root: Path, content: dict) -> Verified:
+    """Read every part of a dataset back with its checks (row count, range, hash, checksums)
+    and keep the complete ones: what every gearsweep reader reads. Strays are listed, never
+    read."""
+    root = Path(root)
+    n_parts, size, n = content["n_parts"], content["part_size"], content["n_instances"]
+    layout = Layout(root, n_parts)
+    hist = np.asarray(content["history_instances"], dtype=np.int64)
+    got = Verified(content, [], [], [], strays(root, n_parts))
+    for k in range(n_parts):
+        a, b = k * size, min(n, (k + 1) * size)
+        check = check_part(layout, k, a, b, content["hash"], hist, keep=True)
+        if check.state == "complete":
+            got.parts.append(check)
+        elif check.state == "broken":
+            got.broken.append(check)
+        else:
+            got.missing.append(k)
+    return got
+
+
+def readable(root: Path, content: dict) -> Verified:
+    """:func:`read_verified`, refusing a dataset with a broken part or no complete part."""
+    got = read_verified(root, content)
+    if got.broken:
+        c = got.broken[0]
+        path = Layout(Path(root), content["n_parts"]).instance_part(c.index)
+        raise DatasetError(
+            f"dataset '{root}': part {c.index} ({path}) is broken ({c.reason}): run "
+            "`gearsweep run STUDY.toml` again to redo it"
+        )
+    if not got.parts:
+        raise DatasetError(f"dataset '{root}' has no complete parts yet: run the study first")
+    return got
 
 
 def write_study_file(root: Path, content: dict) -> None:
@@ -408,6 +598,18 @@ class RunLock:
     path: Path
     fd: int | None = None
     info: dict = field(default_factory=dict)
+
+    @property
+    def token(self) -> str:
+        """A random id of this holding of the lock (Dask workers check it before writing)."""
+        return self.info.get("token", "")
+
+    def mark_stopping(self) -> None:
+        """Record in the lock file that this run stops: its Dask tasks then write nothing."""
+        if self.fd is not None:
+            with contextlib.suppress(OSError):
+                os.ftruncate(self.fd, 0)
+                os.pwrite(self.fd, json.dumps({**self.info, "stopping": True}).encode(), 0)
 
     def release(self) -> None:
         if self.fd is not None:
@@ -454,6 +656,28 @@ def running(root: Path) -> dict[str, str]:
     return out
 
 
+def lock_live(root: str | Path, run: str, token: str) -> bool:
+    """Whether the lock of ``run`` on ``root`` is still held by the holding ``token`` and not
+    stopping: a Dask task asks between segments and before it writes a part, so no part is
+    written after its client stopped or released the lock."""
+    path = Path(root) / LOCKS / f"{run}.lock"
+    try:
+        info = json.loads(path.read_text())
+        fd = os.open(path, os.O_RDONLY)
+    except (OSError, ValueError):
+        return False
+    try:
+        if not isinstance(info, dict) or info.get("token") != token or info.get("stopping"):
+            return False
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)  # succeeds only where nobody holds it
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    except OSError as err:
+        return err.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK)
+    finally:
+        os.close(fd)
+
+
 def acquire(root: Path, run: str, conflicts) -> RunLock:
     """Lock ``run`` on ``root``; refuse where it or a conflicting run is running.
 
@@ -470,7 +694,13 @@ def acquire(root: Path, run: str, conflicts) -> RunLock:
             f"another gearsweep run ({who}) is writing {run} of '{root}': wait "
             "for it to finish (`gearsweep status` shows progress)"
         )
-    info = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time(), "run": run}
+    info = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "started": time.time(),
+        "run": run,
+        "token": uuid.uuid4().hex,
+    }
     os.ftruncate(fd, 0)
     os.write(fd, json.dumps(info).encode())
     lock = RunLock(path, fd, info)
@@ -483,23 +713,3 @@ def acquire(root: Path, run: str, conflicts) -> RunLock:
             )
     return lock
 
-
-def open_dataset(path: str | Path):
-    """The instance table of a dataset as a pandas DataFrame, one row per instance, sorted by
-    instance id; ``frame.attrs["units"]`` and ``frame.attrs["descriptions"]`` map each column
-    to its unit and meaning (the Parquet field metadata). Raises :class:`DatasetError` when
-    ``path`` is not a dataset or has no complete part."""
-    import pyarrow.dataset as pads
-
-    root = Path(path)
-    if read_study_file(root) is None:
-        raise DatasetError(f"'{root}' is not a gearsweep dataset (no {STUDY_FILE} there)")
-    parts = sorted((root / INSTANCES).glob("part-*.parquet"))
-    if not parts:
-        raise DatasetError(f"dataset '{root}' has no complete parts yet: run the study first")
-    table = pads.dataset([str(p) for p in parts], format="parquet").to_table()
-    frame = table.to_pandas().sort_values("instance").reset_index(drop=True)
-    meta = {f.name: f.metadata or {} for f in table.schema}
-    frame.attrs["units"] = {k: m.get(b"unit", b"").decode() for k, m in meta.items()}
-    frame.attrs["descriptions"] = {k: m.get(b"description", b"").decode() for k, m in meta.items()}
-    return frame

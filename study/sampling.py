@@ -19,8 +19,8 @@ from scipy.stats import qmc
 
 from gearsweep.errors import InputError
 
-#: Unit-cube sampling methods.
-METHODS = ("random", "sobol", "halton", "lhs")
+#: Unit-cube sampling methods ("saltelli": SALib's Saltelli/Sobol design for Sobol indices).
+METHODS = ("random", "sobol", "halton", "lhs", "saltelli")
 #: Distribution name -> (required parameters, optional parameters).
 DISTRIBUTIONS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "uniform": (("low", "high"), ()),
@@ -188,6 +188,17 @@ def check_design(options: dict, d: int, replicates: int) -> None:
             )
         if d > qmc.Sobol.MAXDIM:
             raise InputError(f"method 'sobol' allows at most {qmc.Sobol.MAXDIM} parameters")
+    if method == "saltelli":
+        base, rest = divmod(replicates, d + 2)
+        if rest or base < 2 or base & (base - 1):
+            raise InputError(
+                f"method 'saltelli' needs replicates = M x (number of random parameters + 2) "
+                f"with M a power of two >= 2 per grid cell (M base samples, first-order and total "
+                f"indices): with {d} parameters use {4 * (d + 2)}, {8 * (d + 2)}, "
+                f"{16 * (d + 2)}, ... (got replicates = {replicates})"
+            )
+        if options["optimization"] != "none" or options["strength"] != 1:
+            raise InputError("method 'saltelli' takes no strength or optimization")
     if method == "lhs" and options["strength"] == 2:
         p = math.isqrt(replicates)
         if p * p != replicates or not _is_prime(p) or d > p + 1:
@@ -224,4 +235,17 @@ def unit_draws(options: dict, d: int, replicates: int, *, seed: int, cell: int) 
         return np.zeros((replicates, 0))
     if options["method"] == "random":
         return gen.random((replicates, d))
+    if options["method"] == "saltelli":
+        return saltelli_unit(d, replicates // (d + 2), seed=int(gen.integers(2**31)))
     return np.asarray(_engine(options, d, gen).random(replicates), dtype=np.float64)
+
+
+def saltelli_unit(d: int, base: int, *, seed: int) -> np.ndarray:
+    """Saltelli design on the unit cube for first-order and total Sobol indices (SALib's
+    ``sample.sobol``, scrambled, no second-order rows): [base x (d + 2), d], in blocks of
+    d + 2 rows per base sample (A, AB_1 .. AB_d, B), the order ``SALib.analyze.sobol`` needs."""
+    from SALib.sample import sobol as salib_sobol
+
+    problem = {"num_vars": d, "names": [f"x{j}" for j in range(d)], "bounds": [[0.0, 1.0]] * d}
+    u = salib_sobol.sample(problem, base, calc_second_order=False, scramble=True, seed=seed)
+    return np.clip(u, EPS, 1.0 - EPS)

@@ -236,6 +236,14 @@ def loads(text: str, source: str = "<study>") -> Study:
             f"{histories.samples_per_period} samples_per_period is more than "
             f"{MAX_HISTORY_SAMPLES} samples: keep fewer histories or fewer samples",
         )
+    if sampling["method"] == "saltelli" and not constant_phases(model):
+        raise ck.fail(
+            "[model] wm_phases",
+            "'random' with [sampling] method = 'saltelli': each instance's own W-M phases "
+            "would be an input outside the design, which the Sobol estimators cannot separate; "
+            "set wm_phases = 'zero' (one roughness realisation) or use another sampling method "
+            "(`gearsweep sensitivity` then gives given-data indices)",
+        )
     if replicates > 1 and not random and constant_phases(model):
         raise ck.fail(
             "[model] wm_phases",

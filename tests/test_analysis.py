@@ -1,0 +1,185 @@
+"""The overnight-sweep analysis: sensitivity indices against the analytic Ishigami values and
+on a kernel study with a parameter that provably has no effect, Newcombe's interval against
+the published example, compare and export through the CLI, polars reading a dataset."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_study_common import error_lines
+
+import gearsweep
+from gearsweep.study import cli, compare, sampling, sensitivity
+
+SALTELLI = {"method": "saltelli", "scramble": True, "strength": 1, "optimization": "none"}
+#: Ishigami (a = 7, b = 0.1) on [-pi, pi]^3: first-order and total Sobol indices.
+ISHIGAMI_S1 = (0.3139, 0.4424, 0.0)
+ISHIGAMI_ST = (0.5576, 0.4424, 0.2437)
+
+
+def write_study(directory, text: str, name: str = "study.toml"):
+    path = directory / name
+    path.write_text(text)
+    return path
+
+
+def ishigami(x: np.ndarray) -> np.ndarray:
+    return np.sin(x[:, 0]) + 7 * np.sin(x[:, 1]) ** 2 + 0.1 * x[:, 2] ** 4 * np.sin(x[:, 0])
+
+
+def test_sobol_indices_of_ishigami_match_the_analytic_values():
+    u = sampling.unit_draws(SALTELLI, 3, 4096 * 5, seed=3, cell=0)
+    y = ishigami(-np.pi + 2 * np.pi * u)
+    res = sensitivity.sobol_saltelli(y, ["x1", "x2", "x3"], resamples=300, seed=1)
+    for index, exact in (("S1", ISHIGAMI_S1), ("ST", ISHIGAMI_ST)):
+        value, low, high = res[index]
+        assert np.all(np.abs(value - exact) < 0.02), (index, value)
+        assert np.all((low <= exact) & (exact <= high)), (index, low, high)
+
+
+def test_pawn_excess_separates_an_effect_from_none():
+    gen = np.random.default_rng(5)
+    x = np.column_stack([gen.uniform(size=800), gen.uniform(size=800), gen.integers(0, 3, 800)])
+    y = (x[:, 0] + 0.3 * gen.normal(size=800) > 0.7).astype(float)  # only x0 acts
+    res = sensitivity.pawn_given_data(x, y, ["x0", "none", "level"], resamples=200, seed=2)
+    value, low, high = res["pawn_excess"]
+    assert low[0] > 0.1
+    assert low[1] <= 0.0 <= high[1] and low[2] <= 0.0 <= high[2]
+    assert np.all(res["pawn_dummy"][0] > 0)  # the finite-sample bias the excess removes
+
+
+def test_newcombe_hybrid_interval_matches_the_published_example():
+    # Newcombe (1998), Stat. Med. 17, 873, table II: 56/70 - 48/80 = 0.2, method 10
+    d, lo, hi = compare.newcombe(48, 80, 56, 70)
+    assert d == pytest.approx(0.2)
+    assert lo == pytest.approx(0.0524, abs=1e-4)
+    assert hi == pytest.approx(0.3339, abs=1e-4)
+
+
+SALTELLI_STUDY = """
+name = "saltelli"
+seed = 3
+replicates = 32            # 8 base samples x (2 parameters + 2)
+[model]
+wm_phases = "zero"         # one roughness realisation: the output is a function of the draws
+te_amplitude = 4e-6
+roughness_rms = 2e-6
+load = 150.0
+drive_stiffness = 5e4
+drive_damping = 20.0
+[random.backlash]
+dist = "uniform"
+low = 4e-6
+high = 6e-6
+[random.hertz_cmax]        # linear contact: the impact damping of the Hertz law never acts
+dist = "uniform"
+low = 1e3
+high = 5e3
+[sampling]
+method = "saltelli"
+[integration]
+warmup_periods = 10
+record_periods = 10
+"""
+
+
+def test_saltelli_study_gives_zero_total_index_to_a_parameter_without_effect(tmp_path, capsys):
+    study = write_study(tmp_path, SALTELLI_STUDY)
+    ds = tmp_path / "ds"
+    assert cli.main(["run", str(study), "--output", str(ds)]) == 0
+    capsys.readouterr()
+    out = tmp_path / "sens"
+    args = ["sensitivity", str(ds), "--of", "force_std,dte_rms", "--json", "--out", str(out)]
+    assert cli.main(args) == 0
+    rows = pd.DataFrame(json.loads(capsys.readouterr().out))
+    assert (out / "sensitivity.csv").exists() and (out / "sensitivity.png").exists()
+    for stat in ("force_std", "dte_rms"):
+        part = rows[rows["output"] == stat].set_index(["parameter", "index"])
+        # f(A) and f(AB_i) are the same bits when parameter i has no effect: ST = 0 exactly
+        assert part.loc[("hertz_cmax", "ST"), "value"] == 0.0
+        s1 = part.loc[("hertz_cmax", "S1")]
+        assert s1["low"] <= 0.0 <= s1["high"]
+        assert part.loc[("backlash", "ST"), "low"] > 0.0
+
+
+def test_saltelli_study_with_random_phases_is_refused(tmp_path, capsys):
+    study = write_study(
+        tmp_path, SALTELLI_STUDY.replace('wm_phases = "zero"', 'wm_phases = "random"')
+    )
+    assert cli.main(["run", str(study), "--output", str(tmp_path / "ds")]) == 2
+    (line,) = error_lines(capsys.readouterr().err)
+    assert "wm_phases" in line and "saltelli" in line
+    assert not (tmp_path / "ds").exists()
+
+
+def test_compare_a_dataset_with_itself_and_with_a_disjoint_grid(tmp_path, capsys):
+    tiny = """
+name = "{name}"
+seed = 1
+replicates = 4
+[model]
+wm_phases = "random"
+[grid]
+load = {loads}
+[integration]
+warmup_periods = 2
+record_periods = 2
+"""
+    a = write_study(tmp_path, tiny.format(name="a", loads="[0.0, 150.0]"), "a.toml")
+    b = write_study(tmp_path, tiny.format(name="b", loads="[300.0]"), "b.toml")
+    for study, ds in ((a, "da"), (b, "db")):
+        assert cli.main(["run", str(study), "--output", str(tmp_path / ds)]) == 0
+    capsys.readouterr()
+    da, db = str(tmp_path / "da"), str(tmp_path / "db")
+    out = tmp_path / "cmp"
+    assert cli.main(["compare", da, da, "--of", "force_std", "--json", "--out", str(out)]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 2 and all(r["dp"] == 0 and not r["dp_excludes_0"] for r in rows)
+    assert all(r["force_std_shift"] == 0 for r in rows)
+    assert (out / "compare_unstable.png").exists()
+    assert cli.main(["compare", da, db, "--out", str(out)]) == 2
+    (line,) = error_lines(capsys.readouterr().err)
+    assert "share no grid cell" in line
+
+
+def test_export_and_readers_label_the_dataset(tmp_path, capsys):
+    study = write_study(
+        tmp_path,
+        """
+name = "labelled"
+seed = 2
+replicates = 3
+[model]
+wm_phases = "random"
+[grid]
+D = [1.2, 1.5, 1.8]
+load = [0.0, 150.0]
+[integration]
+warmup_periods = 2
+record_periods = 2
+""",
+    )
+    ds = tmp_path / "ds"
+    assert cli.main(["run", str(study), "--output", str(ds)]) == 0
+    xr_ds = gearsweep.open_dataset(ds)
+    assert dict(xr_ds.sizes) == {"D": 3, "load": 2, "replicate": 3, "strobe": 32}
+    assert xr_ds["dte_rms"].attrs["units"] == "m"
+    table = gearsweep.open_table(ds)
+    assert table["regime"].cat.ordered and table.attrs["units"]["force_std"] == "N"
+    # the labelled array holds the table's values in place
+    row = table.iloc[7]
+    cell = xr_ds["force_std"].sel(D=row["D"], load=row["load"], replicate=row["replicate"])
+    assert float(cell) == row["force_std"]
+    nc = tmp_path / "out.nc"
+    assert cli.main(["export", str(ds), "--netcdf", str(nc)]) == 0
+    import xarray as xr
+
+    back = xr.open_dataset(nc, engine="h5netcdf")
+    np.testing.assert_array_equal(back["force_std"].values, xr_ds["force_std"].values)
+    assert back["force_std"].attrs["units"] == "N"
+    polars = pytest.importorskip("polars")
+    frame = polars.read_parquet(str(ds / "instances" / "*.parquet"))
+    assert frame.height == 18 and "poincare_dte" in frame.columns
