@@ -118,7 +118,9 @@ def sensitivity_figure(table: pd.DataFrame, path: Path, *, title: str) -> None:
             ax.legend(fontsize=8, loc="lower left", bbox_to_anchor=(1.01, 0.0), frameon=False)
     sobol = "ST" in set(agg["index"])
     method = "Sobol indices (Saltelli design)" if sobol else "PAWN excess over a dummy input"
-    scope = f"mean over {n_cells} cells" if n_cells > 1 else "one cell" if sobol else "all instances"
+    scope = (
+        f"mean over {n_cells} cells" if n_cells > 1 else "one cell" if sobol else "all instances"
+    )
     axes[-1, 0].set_xlabel("index with 95 % bootstrap interval")
     fig.suptitle(f"{title}: {method}, n = {int(agg['n'].max())} ({scope})", fontsize=10)
     fig.tight_layout()
