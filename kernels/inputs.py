@@ -127,7 +127,7 @@ def build(
     if history_samples_per_period < 1:
         raise InputError(f"history_samples_per_period = {history_samples_per_period}: allowed >= 1")
     p, wm_rot = _params(precision, c, f, m, w, t, history_samples_per_period)
-    s = _state(precision, f, m, w, t, initial_state, n)
+    s = _state(precision, c, f, m, w, t, initial_state, instance)
     return ModelInputs(precision, p, s, w.wm_w, w.wm_c, w.wm_s, wm_rot, _derived(f, m, w, t))
 
 
@@ -399,20 +399,19 @@ def _params(precision, c, f, m, w, t, history_samples_per_period: int):
     return p, wm_rot
 
 
-def _state(precision, f, m, w, t, initial_state, n: int) -> np.ndarray:
-    """The kernel's initial ``State`` rows: static equilibrium (or ``initial_state``), fresh
-    accumulators, the tangent vector's start direction."""
+def _state(precision, c, f, m, w, t, initial_state, instance: np.ndarray) -> np.ndarray:
+    """The kernel's initial ``State`` rows: static equilibrium (or the ``initial`` keys' delta_0
+    and delta_dot_0, or ``initial_state``), fresh accumulators, the tangent vector's start."""
+    n = len(instance)
     _, State, _ = integrator.build(precision)
     s = np.zeros(n, dtype=State.numpy_dtype())
     s["acc"] = outputs.initial_accumulators(n)
+    delta0, rate0 = _initial_dte(c, f, m, instance)
+    static = _static_delta(t.load_mesh, w.b_mean, m.k_mean, t.hertz, m.hertz_K, t.e_h)
     s["q"] = (
         initial_positions(
             load_mesh=t.load_mesh,
-            b_mean=w.b_mean,
-            k_mean=m.k_mean,
-            hertz=t.hertz,
-            hertz_K=m.hertz_K,
-            hertz_exp=t.e_h,
+            delta=np.where(np.isnan(delta0), static, delta0),
             psi=m.psi,
             beta=m.beta,
             R2=m.geo.rb2,
@@ -421,6 +420,9 @@ def _state(precision, f, m, w, t, initial_state, n: int) -> np.ndarray:
         )
         * (f["ramp_time"] <= 0.0)[:, None]
     )
+    # delta_dot = -R2 theta2_dot - e_dot with every other velocity 0; e_dot(0) = e1 cos(phi_e) w_m
+    edot0 = f["te_amplitude"] * np.cos(f["te_phase"]) * m.z1 * m.omega
+    s["v"][:, 5] = np.where(np.isnan(rate0), 0.0, -(rate0 + edot0) / m.geo.rb2)
     if initial_state is not None:
         for name, value in zip(("q", "v"), initial_state, strict=True):
             value = np.asarray(value, dtype=float)
@@ -460,11 +462,37 @@ def _derived(f, m, w, t) -> dict[str, np.ndarray]:
     }
 
 
-def initial_positions(
-    *, load_mesh, b_mean, k_mean, hertz, hertz_K, hertz_exp, psi, beta, R2, bearing_k, e0
-) -> np.ndarray:
-    """Static equilibrium of the mean frictionless system [N, 6] (theta_1 = 0)."""
-    delta = _static_delta(load_mesh, b_mean, k_mean, hertz, hertz_K, hertz_exp)
+def _initial_dte(c, f, m, instance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """delta_0 [m] and delta_dot_0 [m/s] of the ``initial`` keys; NaN for ``equilibrium``.
+
+    Units: b_0 (1 um where the backlash is 0) and b_0 w_m, w_m = z_1 Omega_1; ``random`` draws
+    both uniformly within +-``initial_dte_range`` / +-``initial_rate_range``, keyed by
+    (seed, instance) like the W-M phases (stream ``rng.STREAM_INITIAL``)."""
+    mode = np.asarray(c["initial"])
+    bad = (mode != "equilibrium") & (f["ramp_time"] > 0.0)
+    if bad.any():
+        raise InputError(
+            f"initial = {mode[np.flatnonzero(bad)[0]]!r} needs steady speed: with ramp_time = "
+            f"{_first_bad(bad, f['ramp_time'])} s the start-up begins at rest (allowed with a "
+            "ramp: initial = 'equilibrium')"
+        )
+    unit = np.where(f["backlash"] > 0.0, f["backlash"], 1e-6)
+    rate_unit = unit * m.z1 * m.omega
+    d = np.where(mode == "set", f["initial_dte"], np.nan)
+    r = np.where(mode == "set", f["initial_dte_rate"], np.nan)
+    rand = mode == "random"
+    for seed in np.unique(np.asarray(c["seed"])[rand]):
+        rows = rand & (np.asarray(c["seed"]) == seed)
+        u = rng.uniform(int(seed), np.asarray(instance)[rows, None], rng.STREAM_INITIAL, [0, 1])
+        d[rows] = (2.0 * u[:, 0] - 1.0) * f["initial_dte_range"][rows]
+        r[rows] = (2.0 * u[:, 1] - 1.0) * f["initial_rate_range"][rows]
+    return d * unit, r * rate_unit
+
+
+def initial_positions(*, load_mesh, delta, psi, beta, R2, bearing_k, e0) -> np.ndarray:
+    """Positions [N, 6] of the mean frictionless system under the load with the dynamic
+    transmission error ``delta`` [m] (the static equilibrium for the static delta;
+    theta_1 = 0)."""
     gx = np.cos(beta) * np.sin(psi)
     gy = np.cos(beta) * np.cos(psi)
     x1 = -load_mesh * gx / bearing_k[0]

@@ -16,6 +16,7 @@ _M2 = np.uint64(0x94D049BB133111EB)
 #: Stream numbers used by the project (one per kind of draw).
 STREAM_WM_PHASE_PINION = 1
 STREAM_WM_PHASE_GEAR = 2
+STREAM_INITIAL = 3  # index 0: delta_0, index 1: delta_dot_0 (initial = 'random')
 
 
 def _mix(x: np.ndarray) -> np.ndarray:

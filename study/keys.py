@@ -10,7 +10,7 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -35,6 +35,7 @@ class Key:
     choices: tuple[str, ...] = ()
     per_gear: bool = False
     auto: bool = False
+    section: str = ""
 
     def range_text(self) -> str:
         """Human-readable allowed range, e.g. ``1 < D < 2``."""
@@ -345,6 +346,15 @@ KEYS: dict[str, Key] = {
             choices=("float32", "float64"),
         ),
         _k(
+            "kernel_variant",
+            "auto",
+            "-",
+            "CPU kernel: K instances per thread in SIMD lanes or one per thread (same results; "
+            "auto: lanes on the CPU where they cover the model, scalar on CUDA)",
+            kind="choice",
+            choices=("auto", "scalar", "lanes"),
+        ),
+        _k(
             "hf_cutoff_orders",
             5.0,
             "mesh orders",
@@ -361,6 +371,48 @@ KEYS: dict[str, Key] = {
             lo=0,
             lo_open=True,
             hi=1,
+        ),
+        # initial state (multistability)
+        _k(
+            "initial",
+            "equilibrium",
+            "-",
+            "initial state: the static equilibrium, a uniform random (delta_0, delta_dot_0) per "
+            "instance within the initial_*_range keys, or the initial_dte / initial_dte_rate keys",
+            kind="choice",
+            choices=("equilibrium", "random", "set"),
+        ),
+        _k(
+            "initial_dte",
+            0.0,
+            "b_0",
+            "initial delta_0 / b_0 with initial = 'set' (b_0 = 1 um where backlash = 0)",
+            lo=-1e3,
+            hi=1e3,
+        ),
+        _k(
+            "initial_dte_rate",
+            0.0,
+            "b_0 w_m",
+            "initial delta_dot_0 / (b_0 w_m) with initial = 'set' (w_m: mesh angular frequency)",
+            lo=-1e3,
+            hi=1e3,
+        ),
+        _k(
+            "initial_dte_range",
+            3.0,
+            "b_0",
+            "initial = 'random': delta_0 / b_0 uniform in [-range, range]",
+            lo=0,
+            hi=1e3,
+        ),
+        _k(
+            "initial_rate_range",
+            1.0,
+            "b_0 w_m",
+            "initial = 'random': delta_dot_0 / (b_0 w_m) uniform in [-range, range]",
+            lo=0,
+            hi=1e3,
         ),
         _k(
             "loa_angle_deg",
@@ -384,8 +436,81 @@ KEYS: dict[str, Key] = {
     )
 }
 
+#: The sections of ``gearsweep keys``, in order, and the keys of each (every key is in one).
+SECTIONS: dict[str, tuple[str, ...]] = {
+    "gear geometry": (
+        "teeth",
+        "normal_module",
+        "pressure_angle_deg",
+        "helix_angle_deg",
+        "face_width",
+        "profile_shift",
+        "mass",
+        "inertia",
+        "bearing_stiffness",
+        "bearing_damping",
+        "loa_angle_deg",
+        "force_helix_angle_deg",
+    ),
+    "mesh": (
+        "mesh_stiffness",
+        "stiffness_variation",
+        "stiffness_phase",
+        "mesh_damping",
+        "mesh_damping_mode",
+        "te_amplitude",
+        "te_phase",
+    ),
+    "backlash/W-M": (
+        "backlash",
+        "D",
+        "G",
+        "gamma",
+        "n_min",
+        "n_max",
+        "sample_length",
+        "roughness_rms",
+        "wm_amplitude",
+        "wm_phases",
+        "seed",
+    ),
+    "contact": (
+        "contact",
+        "hertz_stiffness",
+        "hertz_exponent",
+        "hertz_cmax",
+        "hertz_dmax",
+        "youngs_modulus",
+        "poisson_ratio",
+        "mu",
+    ),
+    "drive": ("speed_rph", "load", "ramp_time", "drive_stiffness", "drive_damping"),
+    "integration": (
+        "dt",
+        "warmup_periods",
+        "record_periods",
+        "wm_evaluation",
+        "impact_substeps",
+        "precision",
+        "kernel_variant",
+        "divergence_limit",
+    ),
+    "outputs": ("lyapunov", "poincare_points", "poincare_tol", "hf_cutoff_orders"),
+    "initial state": (
+        "initial",
+        "initial_dte",
+        "initial_dte_rate",
+        "initial_dte_range",
+        "initial_rate_range",
+    ),
+}
+KEYS = {
+    name: replace(key, section=next((s for s, ks in SECTIONS.items() if name in ks), "other"))
+    for name, key in KEYS.items()
+}
+
 #: Keys that must take one value for a whole ensemble (they select the compiled kernel).
-ENSEMBLE_KEYS = ("precision", "poincare_points")
+ENSEMBLE_KEYS = ("precision", "poincare_points", "kernel_variant")
 
 
 def column_names() -> list[str]:
@@ -446,10 +571,14 @@ def _parse_scalar(key: Key, name: str, value: object) -> object:
 
 
 def _column(key: Key, name: str, value: object, n: int) -> np.ndarray:
-    values = np.asarray(value, dtype=object)
-    if values.ndim == 0:
-        values = np.full(n, values.item(), dtype=object)
-    elif values.shape != (n,):
+    dtype = {"choice": object, "int": np.int64, "float": np.float64}[key.kind]
+    if isinstance(value, (str, bytes)) or np.ndim(value) == 0:  # one value for all: parse once
+        return np.full(n, _parse_scalar(key, name, value), dtype=dtype)
+    try:
+        values = np.asarray(value, dtype=object)
+    except ValueError:  # ragged nesting
+        raise InputError(f"key '{name}' is not a flat list of values for {n} instances") from None
+    if values.shape != (n,):
         raise InputError(f"key '{name}' has {values.size} values for {n} instances")
     parsed = []
     for i, v in enumerate(values):
@@ -457,7 +586,6 @@ def _column(key: Key, name: str, value: object, n: int) -> np.ndarray:
             parsed.append(_parse_scalar(key, name, v))
         except InputError as err:
             raise InputError(f"{err} (instance {i})" if n > 1 else str(err)) from None
-    dtype = {"choice": object, "int": np.int64, "float": np.float64}[key.kind]
     return np.asarray(parsed, dtype=dtype)
 
 
@@ -467,6 +595,15 @@ def resolve(settings: Mapping[str, object], n: int = 1) -> dict[str, np.ndarray]
     Unset keys take their defaults; whole-key settings are applied before per-gear ones.
     Raises :class:`InputError` with the key, the value and the allowed range.
     """
+    if not isinstance(settings, Mapping):
+        raise InputError(
+            f"settings must be a mapping of key -> value (e.g. {{'D': 1.3}}), not "
+            f"{type(settings).__name__}"
+        )
+    _check_n(n)
+    for name in settings:
+        if not isinstance(name, str):
+            raise InputError(f"key {name!r} is not a string: `gearsweep keys` lists the keys")
     cols: dict[str, np.ndarray] = {}
     for key in KEYS.values():
         for col in column_names_of(key):
@@ -477,6 +614,27 @@ def resolve(settings: Mapping[str, object], n: int = 1) -> dict[str, np.ndarray]
         col = _column(key, name, value, n)
         for target in targets:
             cols[target] = col
+    _check_together(cols)
+    return cols
+
+
+#: Most instances one :func:`resolve` or ``run_ensemble`` call takes (memory grows with it);
+#: a study of any size runs in parts.
+MAX_INSTANCES = 2**24
+
+
+def _check_n(n: object) -> None:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        raise InputError(f"n = {n!r} is not an integer: allowed 1 <= n <= {MAX_INSTANCES}")
+    if not 1 <= n <= MAX_INSTANCES:
+        raise InputError(
+            f"n = {n} instances: allowed 1 <= n <= {MAX_INSTANCES} per call (run a bigger "
+            "ensemble as a study, which works in parts)"
+        )
+
+
+def _check_together(cols: dict[str, np.ndarray]) -> None:
+    """Checks across keys: one value per run for the ensemble keys, the W-M index span."""
     for name in ENSEMBLE_KEYS:
         if len(set(cols[name])) > 1:
             raise InputError(f"key '{name}' must take one value for all instances of a run")
@@ -487,4 +645,108 @@ def resolve(settings: Mapping[str, object], n: int = 1) -> dict[str, np.ndarray]
             f"keys n_min = {cols['n_min'][i]}, n_max = {cols['n_max'][i]}: allowed "
             f"n_min <= n_max <= n_min + 63"
         )
-    return cols
+
+
+def _first_bad_value(key: Key, name: str, values: np.ndarray, bad: np.ndarray) -> None:
+    """Raise the one-line message of :func:`resolve` for the first flagged value."""
+    i = int(np.flatnonzero(bad)[0])
+    value = values[i].item() if isinstance(values[i], np.generic) else values[i]
+    try:
+        _parse_scalar(key, name, value)
+    except InputError as err:
+        raise InputError(f"{err} (instance {i})") from None
+    raise InputError(f"key '{name}' = {value!r} is not allowed: {key.range_text()} (instance {i})")
+
+
+def _checked_column(key: Key, name: str, values: object, n: int) -> np.ndarray:
+    """A hand-made or edited column checked like :func:`resolve` checks a setting."""
+    arr = np.asarray(values)
+    if arr.shape != (n,):
+        raise InputError(f"column '{name}' has shape {arr.shape}: allowed ({n},), one per instance")
+    if key.kind == "choice":
+        uniq = set(arr.tolist())
+        if not uniq <= set(key.choices):
+            _first_bad_value(key, name, arr, ~np.isin(arr.astype(str), key.choices))
+        return arr.astype(object)
+    if arr.dtype.kind not in "iuf":
+        try:
+            num = arr.astype(np.float64)
+        except (TypeError, ValueError):
+            num = None
+        if num is None or arr.dtype.kind == "b":
+            kinds = [isinstance(v, (bool, np.bool_, str)) or not np.isscalar(v) for v in arr]
+            _first_bad_value(key, name, arr, np.asarray(kinds) | (arr.dtype.kind == "b"))
+        arr = num
+    f = arr.astype(np.float64)
+    ok = np.isfinite(f) & (f >= key.lo) & (f <= key.hi)
+    ok &= ~((f == key.lo) & key.lo_open) & ~((f == key.hi) & key.hi_open)
+    if key.kind == "int":
+        ok &= f == np.round(f)
+    if key.auto:
+        ok |= np.isnan(f)
+    if not ok.all():
+        _first_bad_value(key, name, np.asarray(values), ~ok)
+    return arr.astype(np.int64) if key.kind == "int" else f
+
+
+def check_columns(cols: object, n: int) -> dict[str, np.ndarray]:
+    """Check per-instance columns (as :func:`resolve` gives, possibly edited by hand) for
+    ``n`` instances: exactly the canonical columns, each of length ``n`` with allowed values.
+    Returns them as :func:`resolve` types them; raises :class:`InputError` in one line."""
+    if not isinstance(cols, Mapping):
+        raise InputError(
+            f"cols must be the mapping that gearsweep.resolve returns, not {type(cols).__name__}"
+        )
+    names = column_names()
+    for name in cols:
+        if name not in names:
+            hint = difflib.get_close_matches(str(name), names, n=1, cutoff=0.5)
+            extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+            raise InputError(
+                f"unknown column {name!r}{extra}: the columns are those of gearsweep.resolve"
+            )
+    missing = [name for name in names if name not in cols]
+    if missing:
+        raise InputError(
+            f"column '{missing[0]}' is missing ({len(missing)} missing): build the columns "
+            "with gearsweep.resolve(settings, n)"
+        )
+    out = {}
+    for key in KEYS.values():
+        for col in column_names_of(key):
+            out[col] = _checked_column(key, col, cols[col], n)
+    _check_together(out)
+    return out
+
+
+def check_instances(instance: object) -> np.ndarray:
+    """Instance ids as int64: a flat sequence of integers 0 <= id < 2**63 (they key the
+    random W-M phases); raises :class:`InputError` in one line."""
+    try:
+        arr = np.asarray(instance)
+    except ValueError:
+        arr = np.asarray(instance, dtype=object)
+    if arr.ndim != 1 or arr.size == 0:
+        raise InputError(
+            f"instance ids have shape {arr.shape}: allowed a flat, non-empty sequence of "
+            "integers, one per instance"
+        )
+    _check_n(arr.size)
+    if arr.dtype.kind in "iu":
+        bad = (arr < 0) if arr.dtype.kind == "i" else (arr >= 2**63)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InputError(f"instance id {arr[i]} (position {i}): allowed 0 <= id < 2**63")
+        return arr.astype(np.int64)
+    if arr.dtype.kind == "f":  # whole numbers as floats are fine, like an int key's 3.0
+        bad = ~(np.isfinite(arr) & (arr == np.round(arr)) & (arr >= 0) & (arr < 2.0**63))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InputError(
+                f"instance id {float(arr[i])!r} (position {i}) is not an integer 0 <= id < 2**63"
+            )
+        return arr.astype(np.int64)
+    for i, v in enumerate(arr.tolist()):
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 2**63:
+            raise InputError(f"instance id {v!r} (position {i}) is not an integer 0 <= id < 2**63")
+    return arr.astype(np.int64)
