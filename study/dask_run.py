@@ -1,17 +1,33 @@
 """``gearsweep run --dask ADDRESS``: the parts of a run as tasks on a Dask cluster. Each worker
 computes whole parts with :func:`study.parts.compute` and writes them into the dataset (a path
-on a shared file system), with as many engine threads as its share of its host's cores."""
+on a shared file system), with as many engine threads as its share of its host's cores.
+
+The client never blocks for long: it polls its futures and the scheduler's workers every
+``POLL`` seconds, so a signal stops it within seconds, a cluster without workers is reported
+("waiting for workers") and refused after ``GEARSWEEP_DASK_WORKER_TIMEOUT`` seconds, and on a
+stop it marks its lock as stopping, cancels its futures and waits ``STOP_GRACE`` seconds before
+the lock is released. A task asks the lock before each segment and before each file it writes
+(:func:`study.dataset.lock_live`), so no part is written after its client stopped."""
 
 from __future__ import annotations
 
+import contextlib
 import os
+import time
 from typing import TYPE_CHECKING
 
 from gearsweep.errors import InputError
+from gearsweep.study import dataset
 from gearsweep.study.parts import PartResult, PartTask, compute, cores
+from gearsweep.study.plan import env_seconds
 
 if TYPE_CHECKING:
     from gearsweep.study.runner import Progress, RunContext
+
+#: Seconds between two looks at the futures and the workers.
+POLL = 0.5
+#: Seconds between a stop (lock marked stopping, futures cancelled) and the lock's release.
+STOP_GRACE = 1.0
 
 
 def connect_dask(address: str):
@@ -22,17 +38,20 @@ def connect_dask(address: str):
         raise InputError(
             "--dask needs the 'distributed' package: pip install 'dask[distributed]'"
         ) from None
-    timeout = float(os.environ.get("GEARSWEEP_DASK_TIMEOUT", "20"))
+    timeout = env_seconds("GEARSWEEP_DASK_TIMEOUT", 20.0, positive=True)
     try:
         return Client(address, timeout=timeout)
-    except (OSError, TimeoutError, ValueError) as exc:
+    except Exception as exc:  # OSError, TimeoutError, ValueError for a bad address, ...
         raise InputError(
-            f"--dask {address}: no Dask scheduler answers there ({type(exc).__name__}: {exc})"
+            f"--dask {address}: no Dask scheduler answers there within {timeout:g} s "
+            f"({type(exc).__name__}: {exc}); start one or check the address "
+            "(GEARSWEEP_DASK_TIMEOUT sets the wait)"
         ) from None
 
 
 def dask_compute(task: PartTask, threads_by_worker: dict[str, int]) -> list[dict]:
-    """Entry point on a Dask worker: engine threads as the client planned for this worker."""
+    """Entry point on a Dask worker: engine threads as the client planned for this worker;
+    stops (and writes nothing) once the client's lock is no longer live."""
     from distributed import get_worker
 
     try:
@@ -42,32 +61,93 @@ def dask_compute(task: PartTask, threads_by_worker: dict[str, int]) -> list[dict
         )
     except ValueError:  # not on a worker (e.g. a synchronous scheduler)
         threads = 1
-    return [r.__dict__ for r in compute(task, threads=threads)]
+
+    def live() -> bool:
+        return not task.lock_token or dataset.lock_live(task.root, task.run, task.lock_token)
+
+    if not live():
+        return []
+    done = compute(task, threads=threads, should_stop=lambda: not live(), may_write=live)
+    return [r.__dict__ for r in done]
+
+
+def _n_workers(client) -> int:
+    try:
+        return len(client.scheduler_info().get("workers", {}))
+    except Exception:  # the scheduler does not answer: no worker we can use now
+        return 0
+
+
+def _wait_for_workers(ctx: RunContext, stopper, since: float, pending: int) -> bool:
+    """Wait until the cluster has a worker; False on a signal; refused after the timeout."""
+    limit = env_seconds("GEARSWEEP_DASK_WORKER_TIMEOUT", 300.0, positive=True)
+    from gearsweep.study import runner
+
+    last = -float("inf")
+    while _n_workers(ctx.client) == 0:
+        now = time.monotonic()
+        if stopper():
+            return False
+        if now - since > limit:
+            raise InputError(
+                f"--dask {ctx.options.dask}: no Dask worker for {limit:g} s, {pending} parts "
+                "not run (parts written stay): start workers and run the same command again "
+                "(GEARSWEEP_DASK_WORKER_TIMEOUT sets the wait)"
+            )
+        if now - last >= max(runner.log_interval(), 5.0):
+            last = now
+            print(
+                f"gearsweep: waiting for Dask workers at {ctx.options.dask} "
+                f"({now - since:.0f} s, {pending} parts pending; Ctrl-C stops)",
+                file=ctx.err,
+                flush=True,
+            )
+        time.sleep(POLL)
+    return True
 
 
 def _threads_by_worker(client) -> dict[str, int]:
     """Engine threads per worker: its host's cores shared among the host's worker threads."""
     workers = client.scheduler_info()["workers"]
-    if not workers:
-        client.wait_for_workers(1, timeout=300)
-        workers = client.scheduler_info()["workers"]
-    cpus = client.run(cores)
+    cpus = client.run(cores, on_error="return")
     per_host: dict[str, int] = {}
     for info in workers.values():
         per_host[info["host"]] = per_host.get(info["host"], 0) + info["nthreads"]
-    return {
-        addr: max(1, cpus.get(addr, 1) // per_host[info["host"]]) for addr, info in workers.items()
-    }
+    out = {}
+    for addr, info in workers.items():
+        n = cpus.get(addr, 1)
+        out[addr] = max(1, (n if isinstance(n, int) else 1) // per_host[info["host"]])
+    return out
+
+
+def _stop(ctx: RunContext, futures) -> None:
+    """Mark the lock stopping, cancel the futures, give running tasks time to see it."""
+    if ctx.lock is not None:
+        ctx.lock.mark_stopping()
+    with contextlib.suppress(Exception):  # a scheduler gone has nothing left to cancel
+        ctx.client.cancel(list(futures))
+    time.sleep(STOP_GRACE)
+
+
+def _collect(fut, part: int, results: list[PartResult], failed: list[str]) -> int:
+    """Take a finished future's parts into ``results``; returns the instance-steps done."""
+    try:
+        done = [PartResult(**r) for r in fut.result()]
+    except Exception as exc:  # a task's error, reported after the others finish
+        failed.append(f"part {part}: {type(exc).__name__}: {exc}")
+        return 0
+    results.extend(done)
+    return len(done)
 
 
 def run_dask(ctx: RunContext, todo: list[int], progress: Progress, stopper) -> list[PartResult]:
     """Submit one task per missing part and collect the results as they come."""
-    from distributed import as_completed
-
     results: list[PartResult] = []
     if not todo:
         return results
     client, plan = ctx.client, ctx.plan
+    if not _wait_for_workers(ctx, stopper, time.monotonic(), len(todo)):
+        return results
     threads = _threads_by_worker(client)
     futures = {
         client.submit(
@@ -79,20 +159,26 @@ def run_dask(ctx: RunContext, todo: list[int], progress: Progress, stopper) -> l
         ): k
         for k in todo
     }
-    base = 0
-    failed = []
-    for fut in as_completed(list(futures)):
-        if stopper():
-            break
-        try:
-            for r in fut.result():
-                results.append(PartResult(**r))
-                base += plan.part_steps(r["index"])
-        except Exception as exc:  # a task's error, reported after the others finish
-            failed.append(f"part {futures[fut]}: {type(exc).__name__}: {exc}")
-        progress.update(base)
-    if stopper():
-        client.cancel(list(futures))
+    pending, failed = dict(futures), []
+    try:
+        _poll(ctx, pending, results, failed, progress, stopper)
+    finally:
+        if pending:
+            _stop(ctx, pending)
     if failed:
         raise InputError(f"{len(failed)} parts failed on the Dask cluster; first: {failed[0]}")
     return results
+
+
+def _poll(ctx: RunContext, pending: dict, results: list, failed: list, progress, stopper) -> None:
+    """Collect finished futures until none is pending or a signal came."""
+    while pending and not stopper():
+        finished = [f for f in pending if f.done()]
+        for fut in finished:
+            _collect(fut, pending.pop(fut), results, failed)
+        progress.update(sum(ctx.plan.part_steps(r.index) for r in results))
+        if pending and not finished and _n_workers(ctx.client) == 0:
+            if not _wait_for_workers(ctx, stopper, time.monotonic(), len(pending)):
+                return
+        elif not finished:
+            time.sleep(POLL)

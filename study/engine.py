@@ -20,7 +20,13 @@ import warp as wp
 
 from gearsweep.errors import InputError
 from gearsweep.kernels import integrator, outputs, regime
-from gearsweep.kernels.inputs import HISTORY_SAMPLES_PER_PERIOD, ModelInputs, build
+from gearsweep.kernels.inputs import (
+    HISTORY_SAMPLES_PER_PERIOD,
+    STEPS_PER_WM,
+    ModelInputs,
+    build,
+)
+from gearsweep.study import keys
 
 wp.config.log_level = wp.LOG_WARNING
 
@@ -83,8 +89,10 @@ def run_ensemble(
         progress: called after each segment with (instance-steps done, total).
         should_stop: polled between segments; True stops the run (``completed`` False).
     """
-    instance = np.asarray(instance, dtype=np.int64)
-    inputs = build(
+    instance = keys.check_instances(instance)
+    cols = keys.check_columns(cols, len(instance))
+    _check_run_options(threads, chunks, segment_periods, history_ids, history_samples_per_period)
+    inputs = build_checked(
         cols,
         instance,
         precision=str(cols["precision"][0]),
@@ -106,6 +114,101 @@ def run_ensemble(
     completed = _advance(inputs, arrays, device, segment_periods, progress, should_stop)
     wall = time.perf_counter() - start
     return _collect(cols, instance, inputs, arrays, wall, completed)
+
+
+def _check_run_options(threads, chunks, segment_periods, history_ids, samples) -> None:
+    """The integer options of :func:`run_ensemble`, in one line each."""
+    for name, value, low in (
+        ("threads", threads, 1),
+        ("chunks", chunks, 1),
+        ("segment_periods", segment_periods, 1),
+        ("history_samples_per_period", samples, 1),
+    ):
+        if value is None and name != "history_samples_per_period":
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise InputError(f"{name} = {value!r}: allowed an integer >= {low}")
+    if samples > 1_000_000:
+        raise InputError(f"history_samples_per_period = {samples}: allowed <= 1000000")
+    for i in history_ids:
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
+            raise InputError(f"history instance id {i!r} is not an integer")
+
+
+#: Most instance-steps one instance may take (the kernel counts steps in 32-bit integers).
+MAX_STEPS = 2**31
+_STEP_LIMIT = "warmup_periods + record_periods give more than 2**31 steps"
+
+
+def build_checked(cols: dict[str, np.ndarray], instance: np.ndarray, **kw) -> ModelInputs:
+    """:func:`gearsweep.kernels.inputs.build`, with the real cause of a refusal (the
+    automatic dt behind a step-count limit, a W-M span too wide for any dt) in one line."""
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # extreme values: refused below
+            return build(cols, instance, **kw)
+    except InputError as err:
+        if str(err).startswith(_STEP_LIMIT):
+            raise InputError(_step_budget(cols, instance, kw)) from None
+        raise
+    except (ArithmeticError, ValueError) as err:  # a set-up step broke on extreme values
+        raise InputError(_unbuildable(cols, err)) from None
+
+
+def _step_budget(cols: dict[str, np.ndarray], instance: np.ndarray, kw: dict) -> str:
+    """Which instance needs too many steps, and why (one period built to see its dt)."""
+    one = dict(cols, warmup_periods=np.zeros(len(instance), np.int64))
+    one["record_periods"] = np.ones(len(instance), np.int64)
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            d = build(one, instance, **kw).derived
+    except (ArithmeticError, ValueError):  # even one mesh period is too long
+        t_mesh = 3600.0 / (cols["speed_rph"] * cols["teeth_pinion"])
+        i = int(np.argmax(t_mesh))
+        dt = "dt = 'auto'" if np.isnan(cols["dt"][i]) else f"dt = {cols['dt'][i]:g} s"
+        return (
+            f"instance {instance[i]}: one mesh period of {t_mesh[i]:.4g} s (speed_rph = "
+            f"{cols['speed_rph'][i]:g}, teeth_pinion = {cols['teeth_pinion'][i]}) at {dt} "
+            "already needs more than the 2**31 steps a run may take: raise speed_rph"
+            + (" or dt" if not np.isnan(cols["dt"][i]) else "")
+        )
+    periods = cols["warmup_periods"].astype(float) + cols["record_periods"]
+    steps = d["steps_per_period"] * periods
+    i = int(np.argmax(steps))
+    auto = bool(np.isnan(cols["dt"][i]))
+    head = (
+        f"instance {instance[i]}: {periods[i]:.0f} mesh periods (warmup_periods + "
+        f"record_periods) of {1.0 / d['mesh_frequency'][i]:.4g} s (speed_rph = "
+        f"{cols['speed_rph'][i]:g}) at {d['steps_per_period'][i]:.0f} steps each "
+        f"(dt = {d['dt'][i]:.4g} s) need {steps[i]:.4g} steps, more than the 2**31 allowed"
+    )
+    if not auto:
+        return f"{head}: raise dt, raise speed_rph or lower the periods"
+    return (
+        f"{head}; dt = 'auto' resolves the highest natural frequency "
+        f"({d['natural_frequency_max'][i]:.4g} Hz) and the top W-M term "
+        f"({d['wm_top_frequency'][i]:.4g} Hz): raise speed_rph, lower n_max or gamma, or "
+        "lower warmup_periods + record_periods"
+    )
+
+
+def _unbuildable(cols: dict[str, np.ndarray], err: Exception) -> str:
+    """One line for a set-up step that broke (overflow, an impossible filter)."""
+    with np.errstate(over="ignore"):
+        span = STEPS_PER_WM * cols["gamma"] ** cols["n_max"].astype(float)
+    wide = ~(span < MAX_STEPS)
+    if wide.any():
+        i = int(np.flatnonzero(wide)[0])
+        return (
+            f"keys gamma = {cols['gamma'][i]:g}, n_max = {cols['n_max'][i]} (instance "
+            f"position {i}): the top W-M term is gamma^n_max = "
+            f"{cols['gamma'][i] ** float(cols['n_max'][i]):.3g} times the lowest, so dt = 'auto' "
+            f"would need more than 2**31 steps per mesh period: allowed {STEPS_PER_WM} x "
+            "gamma^n_max < 2**31 (lower n_max or gamma)"
+        )
+    return (
+        f"these settings cannot be integrated ({type(err).__name__}: {err}): check extreme "
+        "values against `gearsweep keys`"
+    )
 
 
 def _history_length(p: np.ndarray, rows: Sequence[int]) -> np.ndarray:

@@ -37,6 +37,7 @@ class PartTask:
     study_json: str
     study_hash: str
     device: str
+    lock_token: str = ""  # the run's lock holding (Dask: checked before computing and writing)
 
     @property
     def start(self) -> int:
@@ -57,7 +58,9 @@ class PartResult:
     host: str
 
 
-def part_task(plan: Plan, root: Path, run: str, parts: list[int], device: str) -> PartTask:
+def part_task(
+    plan: Plan, root: Path, run: str, parts: list[int], device: str, lock_token: str = ""
+) -> PartTask:
     """The task of computing the consecutive ``parts`` of ``plan`` into ``root``."""
     ranges = [(k, *plan.part_range(k)) for k in parts]
     a, b = ranges[0][1], ranges[-1][2]
@@ -76,6 +79,7 @@ def part_task(plan: Plan, root: Path, run: str, parts: list[int], device: str) -
         study_json=json.dumps(plan.content["study"], sort_keys=True),
         study_hash=plan.hash,
         device=device,
+        lock_token=lock_token,
     )
 
 
@@ -122,9 +126,15 @@ class _Written:
     meta: dict  # the metadata every file of the task shares
     run_info: dict  # host, start and wall time of the ensemble
     host: str
+    may_write: Callable[[], bool] | None = None
 
 
-def _write_part(w: _Written, k: int, a: int, b: int) -> PartResult:
+def _write(w: _Written, table, path: Path) -> bool:
+    return dataset.write_atomic(table, path, w.tmp, w.may_write)
+
+
+def _write_part(w: _Written, k: int, a: int, b: int) -> PartResult | None:
+    """Write part ``k`` (history file first); None where ``w.may_write`` stopped it."""
     task, result = w.task, w.result
     rows = slice(a - task.start, b - task.start)
     inst = w.inst[rows]
@@ -158,16 +168,12 @@ def _write_part(w: _Written, k: int, a: int, b: int) -> PartResult:
         htable = dataset.history_table(hist, task.replicates)
         part["history_checksum"] = dataset.digest(htable)
         part["history_rows"] = htable.num_rows
-        dataset.write_atomic(
-            dataset.with_metadata(htable, dict(meta, **{"gearsweep.part": part})),
-            w.layout.history_part(k),
-            w.tmp,
-        )
-    dataset.write_atomic(
-        dataset.with_metadata(table, dict(meta, **{"gearsweep.part": part})),
-        w.layout.instance_part(k),
-        w.tmp,
-    )
+        htable = dataset.with_metadata(htable, dict(meta, **{"gearsweep.part": part}))
+        if not _write(w, htable, w.layout.history_part(k)):
+            return None
+    table = dataset.with_metadata(table, dict(meta, **{"gearsweep.part": part}))
+    if not _write(w, table, w.layout.instance_part(k)):
+        return None
     share = (b - a) / len(w.inst)
     return PartResult(
         k, b - a, part["diverged"], int(w.steps[rows].sum()), result.wall_time * share, w.host
@@ -180,8 +186,12 @@ def compute(
     threads: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    may_write: Callable[[], bool] | None = None,
 ) -> list[PartResult]:
-    """Run the task's instances in one ensemble and write each part; [] if stopped early."""
+    """Run the task's instances in one ensemble and write each part; [] if stopped early.
+
+    ``may_write`` is asked before each part is written; False writes nothing more (a Dask task
+    whose client stopped or lost its lock)."""
     import warp as wp
 
     from gearsweep.study import engine
@@ -214,5 +224,11 @@ def compute(
     run_info = {"host": host, "started": started, "wall_time": result.wall_time}
     steps = result.state["step"].astype(np.int64)
     tmp = layout.tmp_dir(task.run)
-    w = _Written(task, result, inst, steps, layout, tmp, meta, run_info, host)
-    return [_write_part(w, k, a, b) for k, a, b in task.parts]
+    w = _Written(task, result, inst, steps, layout, tmp, meta, run_info, host, may_write)
+    written = []
+    for k, a, b in task.parts:
+        done = _write_part(w, k, a, b)
+        if done is None:
+            break
+        written.append(done)
+    return written

@@ -13,12 +13,12 @@ import hashlib
 import json
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from gearsweep.errors import InputError, StudyError
-from gearsweep.kernels import inputs
 from gearsweep.study import dataset, keys
 from gearsweep.study.design import Design, build_design
 from gearsweep.study.studyfile import Study
@@ -52,6 +52,26 @@ class Shard:
             return Shard()
         _, i, _, n = name.split("-")
         return Shard(int(i), int(n))
+
+
+def env_seconds(name: str, default: float, *, positive: bool = False, env=None) -> float:
+    """A number of seconds from the environment variable ``name`` (``default`` where unset);
+    a bad value is refused in one line naming the variable."""
+    env = os.environ if env is None else env
+    text = env.get(name, "").strip()
+    if not text:
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        allowed = "> 0" if positive else ">= 0"
+        raise InputError(
+            f"environment variable {name}={text!r} is not a number of seconds: allowed "
+            f"{name} {allowed} (unset it for the default {default:g})"
+        )
+    return value
 
 
 def _slurm_shard(env) -> Shard:
@@ -139,10 +159,12 @@ class Plan:
 
 
 def _validate_block(design: Design, start: int, stop: int, precision: str) -> np.ndarray:
+    from gearsweep.study.engine import build_checked
+
     cols = design.columns(start, stop)
     inst = np.arange(start, stop, dtype=np.int64)
     try:
-        built = inputs.build(cols, inst, precision=precision)
+        built = build_checked(cols, inst, precision=precision)
     except InputError as err:
         if stop - start == 1:
             r = design.study.replicates
@@ -195,16 +217,19 @@ def _study_hash(resolved: dict, part_size: int) -> str:
     return hashlib.sha256(json.dumps(hashed, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def make_plan(study: Study) -> Plan:
-    """Build the design and check every instance's kernel inputs; nothing is written."""
+def make_plan(study: Study, progress: Callable[[int, int], None] | None = None) -> Plan:
+    """Build the design and check every instance's kernel inputs; nothing is written.
+
+    ``progress(done, total)`` is called after each block of ``VALIDATE_BLOCK`` instances."""
     design = build_design(study)
     precision = str(design.cell_cols["precision"][0])
-    steps = np.concatenate(
-        [
-            _validate_block(design, a, min(a + VALIDATE_BLOCK, study.n_instances), precision)
-            for a in range(0, study.n_instances, VALIDATE_BLOCK)
-        ]
-    )
+    blocks = []
+    for a in range(0, study.n_instances, VALIDATE_BLOCK):
+        b = min(a + VALIDATE_BLOCK, study.n_instances)
+        blocks.append(_validate_block(design, a, b, precision))
+        if progress is not None:
+            progress(b, study.n_instances)
+    steps = np.concatenate(blocks)
     part_size = _part_size(study, steps)
     resolved = _resolved(study, design, part_size)
     content = {

@@ -8,8 +8,8 @@ written, the run loop, progress, the stop flag and the summary. See ``docs/study
 
 from __future__ import annotations
 
+import errno
 import math
-import os
 import signal
 import sys
 import threading
@@ -22,14 +22,26 @@ from gearsweep.errors import InputError
 from gearsweep.study import dataset
 from gearsweep.study.dask_run import connect_dask, run_dask
 from gearsweep.study.parts import PartResult, PartTask, compute, cores, part_task
-from gearsweep.study.plan import Plan, Shard, make_plan, parse_shard
+from gearsweep.study.plan import Plan, Shard, env_seconds, make_plan, parse_shard
 from gearsweep.study.status import status
 from gearsweep.study.studyfile import load
 
 __all__ = ["Progress", "RunOptions", "Shard", "make_plan", "parse_shard", "run", "status"]
 
-#: Seconds between plain progress lines when stderr is not a terminal.
-LOG_INTERVAL = float(os.environ.get("GEARSWEEP_LOG_INTERVAL", "10"))
+#: Seconds between plain progress lines when stderr is not a terminal (None: from
+#: ``GEARSWEEP_LOG_INTERVAL``, default 10; a bad value is refused when a run starts).
+LOG_INTERVAL: float | None = None
+#: Errors of a file system that may not be written (read-only, permissions).
+READ_ONLY = (errno.EROFS, errno.EACCES, errno.EPERM)
+
+
+def log_interval() -> float:
+    """Seconds between plain progress lines [s]."""
+    if LOG_INTERVAL is not None:
+        return LOG_INTERVAL
+    return env_seconds("GEARSWEEP_LOG_INTERVAL", 10.0)
+
+
 #: A local CPU batch holds at least this many instances per thread (small parts are merged).
 MIN_PER_THREAD = 4
 #: A CUDA batch holds at least this many instances.
@@ -57,6 +69,7 @@ class Progress:
         self.last_log = self.start
         self.bar = None
         self.done = 0.0
+        self.interval = log_interval()
         if total_instances and hasattr(stream, "isatty") and stream.isatty():
             from tqdm import tqdm
 
@@ -75,7 +88,7 @@ class Progress:
             self.bar.update(done - self.done)
         else:
             now = time.perf_counter()
-            if now - self.last_log >= LOG_INTERVAL:
+            if now - self.last_log >= self.interval:
                 self.last_log = now
                 self._line(done, now)
         self.done = done
@@ -145,6 +158,7 @@ class RunContext:
     out: TextIO
     err: TextIO
     t0: float  # time.perf_counter() at the start of the command
+    lock: dataset.RunLock | None = None  # held while the run writes
 
     @property
     def mine(self) -> list[int]:
@@ -152,7 +166,10 @@ class RunContext:
         return self.shard.parts(self.plan.n_parts)
 
     def task(self, parts: list[int]) -> PartTask:
-        return part_task(self.plan, self.layout.root, self.shard.name, parts, self.options.device)
+        token = self.lock.token if self.lock is not None else ""
+        return part_task(
+            self.plan, self.layout.root, self.shard.name, parts, self.options.device, token
+        )
 
 
 @dataclass
@@ -165,16 +182,38 @@ class _Survey:
     devices: set[str] = field(default_factory=set)
 
 
+def _check_environment() -> None:
+    """Refuse bad values of the environment variables a run reads, before any work."""
+    log_interval()
+    env_seconds("GEARSWEEP_DASK_TIMEOUT", 20.0, positive=True)
+    env_seconds("GEARSWEEP_DASK_WORKER_TIMEOUT", 300.0, positive=True)
+
+
+def _validation_progress(err: TextIO):
+    """A callback of :func:`make_plan`: a line every ``log_interval()`` s on big studies."""
+    last = [time.perf_counter()]
+    interval = log_interval()
+
+    def report(done: int, total: int) -> None:
+        now = time.perf_counter()
+        if done < total and now - last[0] >= interval:
+            last[0] = now
+            print(f"gearsweep: validating: {done} of {total} instances checked", file=err)
+
+    return report
+
+
 def run(study_path: str, options: RunOptions, out=None, err=None) -> int:
     """Run (or resume) a study; returns the exit code."""
     out = out or sys.stdout
     err = err or sys.stderr
     t0 = time.perf_counter()
+    _check_environment()
     study = load(study_path)
     shard = parse_shard(options.shard)
     if options.threads is not None and options.threads < 1:
         raise InputError(f"--threads {options.threads}: allowed --threads >= 1")
-    plan = make_plan(study)
+    plan = make_plan(study, progress=_validation_progress(err))
     if options.dask is None:
         from gearsweep.study import engine
 
@@ -193,9 +232,9 @@ def run(study_path: str, options: RunOptions, out=None, err=None) -> int:
             client.close()
 
 
-def _run_prepared(ctx: RunContext, mode: str) -> int:
-    """Take the shard's lock, prepare the directory, run."""
-    root, mine = ctx.layout.root, set(ctx.mine)
+def _lock(ctx: RunContext, mode: str) -> dataset.RunLock:
+    """Create the dataset directory and take the shard's lock."""
+    mine = set(ctx.mine)
 
     def conflicts(other: str) -> bool:
         try:
@@ -204,23 +243,64 @@ def _run_prepared(ctx: RunContext, mode: str) -> int:
             return True
         return bool(set(theirs.parts(ctx.plan.n_parts)) & mine) or mode == "replace"
 
-    root.mkdir(parents=True, exist_ok=True)
-    lock = dataset.acquire(root, ctx.shard.name, conflicts)
+    ctx.layout.root.mkdir(parents=True, exist_ok=True)
+    locks = ctx.layout.root / dataset.LOCKS
+    if mode == "replace" and (locks.is_file() or locks.is_symlink()):
+        locks.unlink()  # a file there holds no lock: --overwrite starts the layout over
+    return dataset.acquire(ctx.layout.root, ctx.shard.name, conflicts)
+
+
+def _run_prepared(ctx: RunContext, mode: str) -> int:
+    """Take the shard's lock, prepare the directory, run."""
+    root = ctx.layout.root
+    try:
+        ctx.lock = _lock(ctx, mode)
+    except OSError as err:
+        if err.errno in READ_ONLY:
+            return _read_only(ctx, mode, err)
+        raise
     try:
         if mode == "replace":
             dataset.clear(root)
         dataset.write_study_file(root, ctx.plan.content)
+        _move_strays(ctx)
         tmp = ctx.layout.tmp_dir(ctx.shard.name)
         if tmp.exists():
             for path in tmp.iterdir():
                 path.unlink()
         return _run_locked(ctx)
     finally:
-        lock.release()
+        ctx.lock.release()
 
 
-def _survey(ctx: RunContext) -> _Survey:
-    """Check the shard's parts; broken ones are removed and redone."""
+def _move_strays(ctx: RunContext) -> None:
+    """Move files that are not parts of the study aside (readers would count them)."""
+    found = dataset.strays(ctx.layout.root, ctx.plan.n_parts)
+    if not found:
+        return
+    dest = dataset.move_strays(ctx.layout.root, found)
+    names = [str(p.relative_to(ctx.layout.root)) for p in found]
+    more = f" and {len(names) - 3} more" if len(names) > 3 else ""
+    print(
+        f"gearsweep: moved {len(names)} entries that are not parts of this study aside to "
+        f"{dest} (readers of the directory would count them): {', '.join(names[:3])}{more}",
+        file=ctx.err,
+    )
+
+
+def _read_only(ctx: RunContext, mode: str, err: OSError) -> int:
+    """A dataset this process may not write: fine where it is complete, else one line."""
+    if mode == "resume":
+        got = _survey(ctx, repair=False)
+        if not got.todo and not dataset.strays(ctx.layout.root, ctx.plan.n_parts):
+            _announce(ctx, got)
+            _summary(ctx, got, [], 0.0)
+            return 0
+    raise OSError(err.errno, err.strerror, err.filename) from None
+
+
+def _survey(ctx: RunContext, repair: bool = True) -> _Survey:
+    """Check the shard's parts; broken ones are removed and redone (``repair``)."""
     plan, hist = ctx.plan, ctx.plan.design.history_ids
     got = _Survey()
     for k in ctx.mine:
@@ -231,7 +311,7 @@ def _survey(ctx: RunContext) -> _Survey:
             got.done_diverged += check.diverged
             got.devices.add(check.device.split(" ")[0])
             continue
-        if check.state == "broken":
+        if check.state == "broken" and repair:
             print(f"gearsweep: part {k} is broken ({check.reason}); redoing it", file=ctx.err)
             dataset.remove_part(ctx.layout, k)
         got.todo.append(k)
@@ -306,7 +386,10 @@ def _summary(ctx: RunContext, got: _Survey, results: list[PartResult], wall: flo
     rate = n_run / wall if wall > 0 else 0.0
     srate = steps / wall if wall > 0 else 0.0
     which = f" (shard {shard.index}/{shard.count})" if shard.count > 1 else ""
-    state = "complete" if complete == plan.n_parts else "incomplete"
+    stray = dataset.strays(ctx.layout.root, plan.n_parts)
+    state = "complete" if complete == plan.n_parts and not stray else "incomplete"
+    if stray:
+        state += f" ({len(stray)} entries that are not parts of the study: see gearsweep status)"
     print(
         f"study {plan.study.name}{which}: {n_run} instances run now, {got.done_rows} already "
         f"done, {diverged} diverged",

@@ -24,6 +24,7 @@ def _survey(root: Path, content: dict, verify: bool) -> tuple[dict, dict]:
         for k in range(n_parts)
     ]
     by = {s: [c for c in checks if c.state == s] for s in ("complete", "missing", "broken")}
+    stray = [str(p.relative_to(root)) for p in dataset.strays(root, n_parts)]
     report = {
         "dataset": str(root),
         "study": content["study"]["name"],
@@ -36,13 +37,14 @@ def _survey(root: Path, content: dict, verify: bool) -> tuple[dict, dict]:
         "parts_broken": len(by["broken"]),
         "diverged": sum(c.diverged for c in by["complete"]),
         "running": dataset.running(root),
-        "complete": len(by["complete"]) == n_parts,
+        "stray": stray,
+        "complete": len(by["complete"]) == n_parts and not stray,
     }
     return report, by
 
 
 def status(path: str, *, verify: bool = False, as_json: bool = False, out=None) -> int:
-    """Print how far a dataset is; exit code 0."""
+    """Print how far a dataset is; exit code 0 (also for an incomplete one)."""
     out = out or sys.stdout
     root = Path(path)
     content = dataset.read_study_file(root)
@@ -65,10 +67,17 @@ def status(path: str, *, verify: bool = False, as_json: bool = False, out=None) 
         print(f"  broken part {c.index}: {c.reason}", file=out)
     for run_name, who in report["running"].items():
         print(f"  running: {run_name} ({who})", file=out)
-    state = (
-        "complete"
-        if report["complete"]
-        else ("incomplete: run `gearsweep run STUDY.toml` again to finish it")
-    )
+    for name in report["stray"]:
+        print(f"  not a part of this study: {name}", file=out)
+    if report["complete"]:
+        state = "complete"
+    elif len(by["complete"]) == report["parts"]:
+        state = (
+            f"incomplete: {len(report['stray'])} entries above are not parts of this study "
+            "(pandas, pyarrow and duckdb would read them): remove them, or run `gearsweep run "
+            "STUDY.toml` again to move them aside"
+        )
+    else:
+        state = "incomplete: run `gearsweep run STUDY.toml` again to finish it"
     print(f"  {state}", file=out)
     return 0

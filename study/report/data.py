@@ -77,37 +77,27 @@ def _column(frame: pd.DataFrame, name: str) -> str:
     return name if name in frame else f"{name}_requested"
 
 
-def _read_parts(paths: list[Path]):
-    import pyarrow.dataset as pads
-
-    return pads.dataset([str(p) for p in paths], format="parquet").to_table()
-
-
-def _histories(root: Path) -> pd.DataFrame | None:
-    hdir = root / ds_mod.HISTORIES
-    hparts = sorted(hdir.glob("part-*.pq")) if hdir.is_dir() else []
-    if not hparts:
+def _histories(got: ds_mod.Verified) -> pd.DataFrame | None:
+    table = got.histories()
+    if table is None:
         return None
-    return (
-        _read_parts(hparts).to_pandas().sort_values(["instance", "sample"]).reset_index(drop=True)
-    )
+    return table.to_pandas().sort_values(["instance", "sample"]).reset_index(drop=True)
 
 
 def load(path: str | Path) -> Data:
-    """Read a dataset (instance table, histories, study file, units, versions)."""
+    """Read a dataset (instance table, histories, study file, units, versions): exactly its
+    verified parts (:func:`gearsweep.study.dataset.readable`); refused where a part is broken."""
     root = Path(path)
     if not root.is_dir():
         raise InputError(f"dataset '{root}' does not exist (run `gearsweep run STUDY.toml` first)")
     content = ds_mod.read_study_file(root)
     if content is None:
         raise InputError(f"'{root}' is not a gearsweep dataset (no {ds_mod.STUDY_FILE})")
-    parts = sorted((root / ds_mod.INSTANCES).glob("part-*.parquet"))
-    if not parts:
-        raise InputError(f"dataset '{root}' has no complete parts yet: run the study first")
-    table = _read_parts(parts)
+    got = ds_mod.readable(root, content)
+    table = got.table()
     frame = table.to_pandas().sort_values("instance").reset_index(drop=True)
     units = {fld.name: (fld.metadata or {}).get(b"unit", b"").decode() for fld in table.schema}
-    meta = ds_mod.read_metadata(parts[0])
+    meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
     try:
         versions = json.loads(meta.get("gearsweep.versions", "{}"))
     except ValueError:
@@ -119,7 +109,7 @@ def load(path: str | Path) -> Data:
         root,
         content,
         frame,
-        _histories(root),
+        _histories(got),
         units,
         versions,
         meta.get("gearsweep.device", ""),
