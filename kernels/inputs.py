@@ -128,7 +128,9 @@ def build(
         raise InputError(f"history_samples_per_period = {history_samples_per_period}: allowed >= 1")
     p, wm_rot = _params(precision, c, f, m, w, t, history_samples_per_period)
     s = _state(precision, c, f, m, w, t, initial_state, instance)
-    return ModelInputs(precision, p, s, w.wm_w, w.wm_c, w.wm_s, wm_rot, _derived(f, m, w, t))
+    derived = _derived(f, m, w, t)
+    derived["dte_initial"], derived["dte_rate_initial"] = _initial_dte_of(s, f, m)
+    return ModelInputs(precision, p, s, w.wm_w, w.wm_c, w.wm_s, wm_rot, derived)
 
 
 def _mesh(f: dict[str, np.ndarray]) -> SimpleNamespace:
@@ -435,6 +437,18 @@ def _state(precision, c, f, m, w, t, initial_state, instance: np.ndarray) -> np.
     # tangent vector: a fixed unit direction without rigid-body rotation (theta_1 = theta_2 = 0)
     s["dq"] = np.array([1.0, 1.0, 0.0, -1.0, -1.0, 0.0]) / 2.0
     return s
+
+
+def _initial_dte_of(s: np.ndarray, f, m) -> tuple[np.ndarray, np.ndarray]:
+    """delta(0) [m] and delta_dot(0) [m/s] of the initial state ``s`` (steady TE phase)."""
+    q, v = s["q"].astype(float), s["v"].astype(float)
+    sp, cp = np.sin(m.psi), np.cos(m.psi)
+    e0 = f["te_amplitude"] * np.sin(f["te_phase"]) * (f["ramp_time"] <= 0.0)
+    edot0 = f["te_amplitude"] * np.cos(f["te_phase"]) * m.z1 * m.omega * (f["ramp_time"] <= 0.0)
+    rb1, rb2 = m.geo.rb1, m.geo.rb2
+    d = rb1 * q[:, 2] - rb2 * q[:, 5] + (q[:, 0] - q[:, 3]) * sp + (q[:, 1] - q[:, 4]) * cp - e0
+    dd = rb1 * v[:, 2] - rb2 * v[:, 5] + (v[:, 0] - v[:, 3]) * sp + (v[:, 1] - v[:, 4]) * cp
+    return d, dd - edot0
 
 
 def _derived(f, m, w, t) -> dict[str, np.ndarray]:

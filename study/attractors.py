@@ -11,12 +11,16 @@ match; two instances match when
   points (delta once per mesh period, rotated so that the cycle starts at its smallest value,
   which removes the phase of a period-p orbit) differ by at most ``tol`` times the cell's scale
   (the median peak-to-peak delta of its instances); or
-* both are non-periodic (p = 0) with the same regime and impact class, their ``dte_rms``
-  differ by at most ``rms_tol`` relative and their gap fractions by at most ``rms_tol``.
+* both are non-periodic (p = 0: chaotic, quasi-periodic or not settled) with the same regime
+  and impact class and their ``dte_rms`` values are not separated: the non-periodic instances
+  of a (regime, impact class) are sorted by ``dte_rms`` and split where two neighbours differ
+  by more than the factor 1 + ``rms_tol`` (single linkage on log dte_rms; the statistics of a
+  chaotic orbit scatter over a finite window, so only a clear gap separates two such
+  attractors).
 
 The statistics cover the recorded window. Groups are numbered by basin size (0 = the largest),
 ties by first instance, so the assignment depends only on the instances' results, never on the
-chunking or partition of a run.
+chunking, partition or row order of a run.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from gearsweep.study import maps
 
 #: Default tolerances of the matching rule.
 TOL = 0.02
-RMS_TOL = 0.05
+RMS_TOL = 0.25
 #: Impact classes that count as "safe": no impact, or single-sided impacts only.
 SAFE_CLASSES = ("NC", "NI", "SSI")
 
@@ -38,22 +42,43 @@ def _signature(row, period: int) -> np.ndarray:
     return np.roll(points, -int(np.argmin(points)))
 
 
-def _same(a, b, scale: float, tol: float, rms_tol: float) -> bool:
+def _same_periodic(a, b, scale: float, tol: float) -> bool:
     if a["diverged"] or b["diverged"]:
         return bool(a["diverged"] and b["diverged"])
     p = int(a["poincare_period"])
     if p != int(b["poincare_period"]) or a["impact_class"] != b["impact_class"]:
         return False
-    if p >= 1:
-        sa, sb = _signature(a, p), _signature(b, p)
-        return bool(np.all(np.isfinite(sa)) and np.max(np.abs(sa - sb)) <= tol * scale)
-    if a["regime"] != b["regime"]:
-        return False
-    rms = max(abs(a["dte_rms"]), abs(b["dte_rms"]), 1e-300)
-    return bool(
-        abs(a["dte_rms"] - b["dte_rms"]) <= rms_tol * rms
-        and abs(a["frac_gap"] - b["frac_gap"]) <= rms_tol
-    )
+    sa, sb = _signature(a, p), _signature(b, p)
+    return bool(np.all(np.isfinite(sa)) and np.max(np.abs(sa - sb)) <= tol * scale)
+
+
+def _cell_groups(part: pd.DataFrame, tol: float, rms_tol: float) -> np.ndarray:
+    """Group number per row of one cell's rows (in instance order), before renumbering."""
+    p2p = (part["dte_max"] - part["dte_min"]).to_numpy(dtype=float)
+    scale = max(float(np.nanmedian(p2p)) if np.isfinite(p2p).any() else 1.0, 1e-15)
+    label = np.full(len(part), -1, dtype=np.int64)
+    periodic = (part["diverged"].to_numpy(bool)) | (part["poincare_period"].to_numpy() >= 1)
+    reps: list[int] = []
+    for j in np.flatnonzero(periodic):
+        a = part.iloc[j]
+        match = [g for g, r in enumerate(reps) if _same_periodic(a, part.iloc[r], scale, tol)]
+        if match:
+            label[j] = match[0]
+        else:
+            reps.append(j)
+            label[j] = len(reps) - 1
+    n_groups = len(reps)
+    rest = np.flatnonzero(~periodic)
+    regime, cls = part["regime"].to_numpy(), part["impact_class"].to_numpy()
+    keys = np.array([f"{regime[j]}|{cls[j]}" for j in rest], dtype=object)
+    for key in dict.fromkeys(keys):
+        rows = rest[keys == key]
+        rms = np.log(np.maximum(part["dte_rms"].to_numpy(dtype=float)[rows], 1e-300))
+        order = np.argsort(rms, kind="stable")
+        cut = np.concatenate([[0], np.cumsum(np.diff(rms[order]) > np.log1p(rms_tol))])
+        label[rows[order]] = n_groups + cut
+        n_groups += int(cut[-1]) + 1
+    return label
 
 
 def assign(frame: pd.DataFrame, *, tol: float = TOL, rms_tol: float = RMS_TOL) -> np.ndarray:
@@ -62,24 +87,11 @@ def assign(frame: pd.DataFrame, *, tol: float = TOL, rms_tol: float = RMS_TOL) -
     order = np.argsort(frame["instance"].to_numpy(), kind="stable")
     cells = frame["cell"].to_numpy()
     for cell in np.unique(cells):
-        rows = [i for i in order if cells[i] == cell]
-        part = frame.iloc[rows]
-        p2p = (part["dte_max"] - part["dte_min"]).to_numpy(dtype=float)
-        scale = float(np.nanmedian(p2p)) if np.isfinite(p2p).any() else 1.0
-        scale = max(scale, 1e-15)
-        reps: list[int] = []
-        label = np.empty(len(rows), dtype=np.int64)
-        for j in range(len(rows)):
-            a = part.iloc[j]
-            for g, r in enumerate(reps):
-                if _same(a, part.iloc[r], scale, tol, rms_tol):
-                    label[j] = g
-                    break
-            else:
-                reps.append(j)
-                label[j] = len(reps) - 1
+        rows = order[cells[order] == cell]
+        label = _cell_groups(frame.iloc[rows], tol, rms_tol)
+        first = np.array([np.flatnonzero(label == g)[0] for g in range(label.max() + 1)])
         sizes = np.bincount(label)
-        rank = np.argsort(-sizes, kind="stable")  # stable: ties keep first-found order
+        rank = np.lexsort((first, -sizes))  # by basin size, ties by first instance
         renumber = np.empty_like(rank)
         renumber[rank] = np.arange(len(rank))
         out[rows] = renumber[label]

@@ -65,6 +65,8 @@ ID_COLUMNS = {
 #: Units and meaning of the derived per-instance quantities reported by the engine.
 DERIVED = {
     "dt": ("s", "time step used (a whole number of steps per mesh period)"),
+    "dte_initial": ("m", "delta at t = 0 of the initial state used"),
+    "dte_rate_initial": ("m/s", "delta_dot at t = 0 of the initial state used"),
     "steps_per_period": ("-", "RK4 steps per mesh period"),
     "mesh_frequency": ("Hz", "mesh frequency z_pinion * n_pinion"),
     "mesh_stiffness_used": ("N/m", "mean mesh stiffness used (after 'auto')"),
