@@ -159,8 +159,39 @@ def compare_main(args: argparse.Namespace) -> int:
 
 
 def compare_figure(table: pd.DataFrame, axes: list[str], path: Path, *, title: str) -> None:
-    """Heat map of the difference in P(unstable) per shared cell over the first two grid axes
-    (further axes as panels); cells whose interval excludes 0 are marked with a star."""
+    """Heat map of the difference in P(unstable) per shared cell (a star where its interval
+    excludes 0)."""
+
+    def text(row) -> str:
+        return f"{row['dp']:+.2f}" + ("*" if row["dp_excludes_0"] else "")
+
+    cell_map(
+        table,
+        axes,
+        "dp",
+        path,
+        text=text,
+        title=title,
+        label="ΔP(unstable), * : 95 % interval excludes 0",
+        cmap="RdBu_r",
+        limits=(-1.0, 1.0),
+    )
+
+
+def cell_map(
+    table: pd.DataFrame,
+    axes: list[str],
+    column: str,
+    path: Path,
+    *,
+    text,
+    title: str,
+    label: str,
+    cmap: str,
+    limits: tuple[float, float],
+) -> None:
+    """Heat map of ``column`` per grid cell over the first two ``axes`` (further axes as
+    panels), each cell annotated with ``text(row)``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -176,23 +207,27 @@ def compare_figure(table: pd.DataFrame, axes: list[str], path: Path, *, title: s
     xs = list(dict.fromkeys(table[x]))
     ys = list(dict.fromkeys(table[y])) if y else [0]
     image = None
+    colours = plt.get_cmap(cmap)
     for ax, (key, part) in zip(panels[0], groups, strict=True):
         grid = np.full((len(ys), len(xs)), np.nan)
         for _, row in part.iterrows():
             i, j = (ys.index(row[y]) if y else 0), xs.index(row[x])
-            grid[i, j] = row["dp"]
-            text = f"{row['dp']:+.2f}" + ("*" if row["dp_excludes_0"] else "")
-            ax.text(j, i, text, ha="center", va="center", fontsize=7)
-        image = ax.imshow(grid, cmap="RdBu_r", vmin=-1, vmax=1, origin="lower", aspect="auto")
+            grid[i, j] = row[column]
+            r, g, b, _ = colours((row[column] - limits[0]) / (limits[1] - limits[0]))
+            ink = "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"
+            ax.text(j, i, text(row), ha="center", va="center", fontsize=7, color=ink)
+        image = ax.imshow(
+            grid, cmap=cmap, vmin=limits[0], vmax=limits[1], origin="lower", aspect="auto"
+        )
         ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=7)
         ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys] if y else [""], fontsize=7)
         ax.set_xlabel(x)
         if y:
             ax.set_ylabel(y)
         if rest:
-            label = key if isinstance(key, tuple) else (key,)
-            ax.set_title(", ".join(f"{n} = {v:g}" for n, v in zip(rest, label, strict=True)))
-    fig.colorbar(image, ax=panels[0].tolist(), label="ΔP(unstable), * : 95 % interval excludes 0")
+            key = key if isinstance(key, tuple) else (key,)
+            ax.set_title(", ".join(f"{n} = {v:g}" for n, v in zip(rest, key, strict=True)))
+    fig.colorbar(image, ax=panels[0].tolist(), label=label)
     fig.suptitle(title, fontsize=10)
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
@@ -251,3 +286,6 @@ def add_parsers(sub) -> None:
     ex.add_argument("dataset", metavar="DATASET")
     ex.add_argument("--netcdf", metavar="FILE.nc", required=True, help="output file")
     ex.set_defaults(func=export_main)
+    from gearsweep.study import basins_cmd
+
+    basins_cmd.add_parser(sub)

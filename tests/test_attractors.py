@@ -63,3 +63,47 @@ def test_initial_keys_are_refused_with_a_ramp():
 
     with pytest.raises(InputError, match="initial = 'random' needs steady speed"):
         run({"initial": "random", "ramp_time": 0.05, "drive_stiffness": 5e4})
+
+
+def test_basins_command_on_a_study_with_drawn_initial_states(tmp_path, capsys):
+    import json
+
+    from gearsweep.study import cli
+
+    study = tmp_path / "b.toml"
+    study.write_text(
+        """
+name = "b"
+seed = 4
+replicates = 8
+[model]
+wm_phases = "zero"
+te_amplitude = 4e-6
+initial = "set"
+[grid]
+load = [0.0, 150.0]
+[random.initial_dte]
+dist = "uniform"
+low = -3.0
+high = 3.0
+[random.initial_dte_rate]
+dist = "uniform"
+low = -3.0
+high = 3.0
+[integration]
+warmup_periods = 5
+record_periods = 5
+"""
+    )
+    ds, out = tmp_path / "ds", tmp_path / "out"
+    assert cli.main(["run", str(study), "--output", str(ds)]) == 0
+    capsys.readouterr()
+    assert cli.main(["basins", str(ds), "--json", "--out", str(out)]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["n"] for r in rows] == [8, 8]
+    for name in ("attractors.csv", "basins.csv", "n_attractors.png", "safe_basin.png"):
+        assert (out / name).exists(), name
+    assert list(out.glob("basin_cell*.png"))
+    # the drawn initial states are the ones the instances started from
+    table = __import__("gearsweep").open_table(ds)
+    np.testing.assert_allclose(table["dte_initial"] / 5e-6, table["initial_dte"], rtol=1e-12)
