@@ -88,6 +88,28 @@ def save(fig, out_dir: Path, stem: str) -> list[Path]:
     return paths
 
 
+def fit(text: str, fig, fontsize: float = 10.0) -> str:
+    """``text`` wrapped so that every line fits the figure's width (about 0.6 em a glyph)."""
+    import textwrap
+
+    chars = max(int(fig.get_figwidth() * 72.0 / (0.6 * fontsize)), 20)
+    return "\n".join(
+        "\n".join(textwrap.wrap(line, chars, break_on_hyphens=False)) or line
+        for line in text.split("\n")
+    )
+
+
+def suptitle(fig, text: str, fontsize: float = 10.0, **kwargs) -> None:
+    """The figure title, wrapped to fit (a long title is never clipped at the sides)."""
+    fig.suptitle(fit(text, fig, fontsize), fontsize=fontsize, **kwargs)
+
+
+def flag_title(fig, flag: str) -> None:
+    """Put ``flag`` (e.g. INCOMPLETE DATASET ...) in front of the figure title, in red."""
+    old = fig._suptitle.get_text() if fig._suptitle is not None else ""
+    suptitle(fig, f"{flag}\n{old}" if old else flag, color="#a94442")
+
+
 def _text_colour(value: float, cmap, vmin: float, vmax: float) -> str:
     if not math.isfinite(value):
         return "black"
@@ -245,7 +267,7 @@ def probability_figure(
             ax.set_title(f"{head}, {facet}" if facet else head, fontsize=9)
     _axis_labels(axes, spec, units)
     fig.colorbar(im, ax=axes.ravel().tolist(), label="probability", shrink=0.9)
-    fig.suptitle(title, fontsize=10)
+    suptitle(fig, title)
     n_all = table["n"].to_numpy()
     cells = (
         "cells: p, Wilson 95 % interval, n"
@@ -258,6 +280,105 @@ def probability_figure(
     if note:
         foot += "\n" + note
     _footnote(fig, foot)
+    return fig
+
+
+#: Short cell labels of the regimes in the dominant-regime map.
+REGIME_SHORT = {
+    "periodic-NC": "P-NC",
+    "periodic-NI": "P-NI",
+    "periodic-SSI": "P-SSI",
+    "periodic-DSI": "P-DSI",
+    "subharmonic": "sub",
+    "chaotic": "chaos",
+    "aperiodic": "aper",
+    "diverged": "div",
+}
+
+
+def dominant_cells(table: pd.DataFrame, spec: maps.MapSpec, labels: list[str], facet: str):
+    """(index into ``labels`` of the most frequent regime [ny, nx] (-1: no instance), its
+    share p, n) of one facet of the long probability table."""
+    p = np.stack([maps.grid_of(table[table["label"] == lab], spec, facet, "p") for lab in labels])
+    n = maps.grid_of(table[table["label"] == labels[0]], spec, facet, "n")
+    filled = np.nan_to_num(p.astype(float), nan=-1.0)
+    best = np.argmax(filled, axis=0)
+    share = np.take_along_axis(filled, best[None], axis=0)[0]
+    best = np.where(n > 0, best, -1)
+    return best, share, n
+
+
+def dominant_figure(
+    table: pd.DataFrame,
+    spec: maps.MapSpec,
+    labels: list[str],
+    *,
+    units: dict,
+    title: str,
+    note: str = "",
+):
+    """One map per facet, each cell in the colour of its most frequent regime (the colours of
+    ``REGIME_COLOURS``), annotated with the regime, its share and n; hatched where no regime
+    holds a majority. The legend sits outside the panels."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    colours = [REGIME_COLOURS.get(lab, "0.5") for lab in labels]
+    cmap = ListedColormap(colours)
+    nx = spec.x.size
+    ny = spec.y.size if spec.y is not None else 1
+    annotated = nx * ny <= MAX_ANNOTATED_CELLS
+    ncol = min(spec.n_facets, 2 if nx > 4 else 3)
+    nrow = math.ceil(spec.n_facets / ncol)
+    cell_w = max(2.6, (0.8 if annotated else 0.12) * nx)
+    cell_h = max(1.4, (0.5 if annotated else 0.2) * ny) if spec.y is not None else 1.3
+    fig, axes = _grid_axes(nrow, ncol, cell_w=cell_w, cell_h=cell_h, extra_w=2.6, extra_h=1.4)
+    seen: set[int] = set()
+    for k, facet in enumerate(spec.facet_labels):
+        ax = axes[k // ncol, k % ncol]
+        best, share, n = dominant_cells(table, spec, labels, facet)
+        seen |= {int(b) for b in best.ravel() if b >= 0}
+        arr = np.where(best >= 0, best, np.nan)
+        texts = [
+            [
+                f"{REGIME_SHORT.get(labels[best[iy, ix]], labels[best[iy, ix]])}\n"
+                f"{share[iy, ix]:.2f}, n={int(n[iy, ix])}"
+                if best[iy, ix] >= 0
+                else "n=0"
+                for ix in range(nx)
+            ]
+            for iy in range(ny)
+        ]
+        _heat_panel(
+            ax,
+            arr,
+            spec,
+            cmap=cmap,
+            vmin=-0.5,
+            vmax=len(labels) - 0.5,
+            texts=texts,
+            wide=(share < 0.5) | (n == 0),
+            fs=6.5,
+        )
+        ax.set_title(facet or "most frequent regime", fontsize=9)
+    for k in range(spec.n_facets, nrow * ncol):
+        axes[k // ncol, k % ncol].set_visible(False)
+    _axis_labels(axes, spec, units)
+    handles = [Patch(color=colours[i], label=labels[i]) for i in sorted(seen)]
+    fig.legend(
+        handles=handles,
+        loc="outside right upper",
+        fontsize=8,
+        title="most frequent regime",
+        title_fontsize=8,
+        frameon=False,
+    )
+    suptitle(fig, title)
+    foot = "cells: the most frequent regime, its share of the cell's instances, n; hatched: no "
+    foot += "regime holds a majority (shares of every regime in the CSV table)"
+    if spec.pooled:
+        foot += f"; pooled over {', '.join(spec.pooled)}"
+    _footnote(fig, foot + ("\n" + note if note else ""))
     return fig
 
 
@@ -314,7 +435,7 @@ def median_figure(
         label=f"median {stat} [{shown}]" if shown else stat,
         shrink=0.9,
     )
-    fig.suptitle(title, fontsize=10)
+    suptitle(fig, title)
     foot = (
         "cells: median, percentile-bootstrap 95 % interval, n (finite values)"
         if annotated
@@ -339,16 +460,20 @@ def bifurcation_figure(
     from matplotlib.lines import Line2D
 
     scale, _ = maps.display_scale(units.get(axis, ""))
+    ncol = 1 if len(panels) <= 3 else 2
+    nrow = math.ceil(len(panels) / ncol)
     fig, axes = pyplot.subplots(
-        len(panels),
-        1,
-        figsize=(8.0, 1.2 + 2.6 * len(panels)),
+        nrow,
+        ncol,
+        figsize=(8.0 if ncol == 1 else 11.0, 1.4 + (2.6 if ncol == 1 else 2.2) * nrow),
         squeeze=False,
         layout="constrained",
         sharex=True,
     )
+    for k in range(len(panels), nrow * ncol):
+        axes[k // ncol, k % ncol].set_visible(False)
     seen = set()
-    for ax, (name, frame) in zip(axes[:, 0], panels, strict=True):
+    for ax, (name, frame) in zip(axes.ravel(), panels, strict=False):
         for reg, sub in frame.groupby(frame["regime"].astype(str)):
             xs, ys = [], []
             for xv, pts in zip(sub[axis].to_numpy(dtype=float), sub["poincare_dte"], strict=True):
@@ -366,11 +491,14 @@ def bifurcation_figure(
                     rasterized=True,
                 )
                 seen.add(reg)
-        ax.set_ylabel("Poincaré δ [µm]")
-        ax.set_title(name, fontsize=9)
+        ax.set_ylabel("Poincaré δ [µm]", fontsize=8)
+        ax.set_title(fit(name, fig, 9) if ncol == 1 else name, fontsize=9 if ncol == 1 else 8)
+        ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel(label(axis, units.get(axis, "")))
-    _thousands(axes[-1, 0].xaxis)
+    for ax in axes.ravel()[max(len(panels) - ncol, 0) : len(panels)]:
+        ax.set_xlabel(label(axis, units.get(axis, "")), fontsize=8)
+        ax.xaxis.set_tick_params(labelbottom=True)
+        _thousands(ax.xaxis)
     handles = [
         Line2D([], [], ls="", marker="o", ms=5, color=REGIME_COLOURS.get(r, "0.5"), label=r)
         for r in REGIME_COLOURS
@@ -384,7 +512,7 @@ def bifurcation_figure(
         title="regime",
         title_fontsize=8,
     )
-    fig.suptitle(title, fontsize=10)
+    suptitle(fig, title)
     return fig
 
 
@@ -441,7 +569,7 @@ def history_figure(
             if r == 0:
                 ax.set_title(name, fontsize=9)
         axes[-1, c].set_xlabel("time t [s]", fontsize=8)
-    fig.suptitle(title, fontsize=10)
+    suptitle(fig, title)
     return fig
 
 
@@ -502,8 +630,16 @@ def spectrum_figure(
     right = min(max_order, math.ceil(top)) if top > 0 else max_order
     axes[-1, 0].set_xlim(0, right)
     axes[-1, 0].set_xticks(range(0, int(right) + 1, 1 if right <= 10 else 2))
-    axes[0, 0].legend(fontsize=7, ncol=min(len(columns), 5), loc="upper right")
-    fig.suptitle(title, fontsize=10)
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(
+        handles,
+        names,
+        loc="outside lower center",
+        ncol=min(len(names), 6),
+        fontsize=7,
+        frameon=False,
+    )
+    suptitle(fig, title)
     return fig
 
 
@@ -546,7 +682,7 @@ def claims_figure(
             and pos.max() / pos.min() > 30
             and all((x > 0).all() for x in data)
         ):
-            ax.set_yscale("log")  # a range over orders of magnitude (the mb convention)
+            _readable_log(ax)  # a range over orders of magnitude (the mb convention)
         colour = VERDICT_COLOURS.get(row["verdict"], "black")
         ax.set_title(
             f"{row['claim']} (case {int(row['case'])}): {row['stat']}\n"
@@ -561,8 +697,19 @@ def claims_figure(
         ax.grid(alpha=0.3, axis="y")
     for k in range(n, nrow * ncol):
         axes[k // ncol, k % ncol].set_visible(False)
-    fig.suptitle(title, fontsize=10)
+    suptitle(fig, title)
     return fig
+
+
+def _readable_log(ax) -> None:
+    """A log y axis with plain-number labels at 1-2-5 steps and a light minor grid."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.grid(alpha=0.15, axis="y", which="minor")
 
 
 def balance_figure(result: dict, *, title: str):

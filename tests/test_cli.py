@@ -88,3 +88,118 @@ def test_keys_lists_every_key():
     assert out.returncode == 0
     for name in KEYS:
         assert name in out.stdout
+
+
+# --- conventions (issue 12) ---------------------------------------------------------------------
+
+
+def _readme_simulate() -> list[str]:
+    """The README's `simulate` example that shows contact (the one with --instance 17)."""
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    line = next(
+        ln for ln in readme.splitlines() if "gearsweep simulate" in ln and "--instance 17" in ln
+    )
+    return line.split("#")[0].split()[2:]
+
+
+def _strict(text: str):
+    def refuse(name):
+        raise AssertionError(f"not strict JSON: {name}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_version_and_strict_simulate_json():
+    import warp
+
+    import gearsweep as pkg
+
+    out = gearsweep("--version")
+    assert out.returncode == 0 and out.stdout.strip() == f"gearsweep {pkg.__version__}"
+    args = _readme_simulate()
+    runs = []
+    for inst in ("17", "18"):
+        sel = [a if a != "17" else inst for a in args]
+        out = gearsweep("simulate", *sel, "--json", "-q")
+        assert out.returncode == 0, out.stderr
+        assert "CUDA" not in out.stderr or warp.is_cuda_available(), out.stderr
+        runs.append(_strict(out.stdout))
+    first = runs[0]
+    assert first["gearsweep"] == pkg.__version__ and first["warp"] == warp.__version__
+    assert first["device"] == "cpu" and first["instance"] == 17
+    assert first["statistics"]["lle"] is None  # not computed: null, never NaN
+    # the README example touches the flanks, and the instances differ
+    assert first["statistics"]["frac_drive"] > 0 and first["statistics"]["frac_back"] > 0
+    assert first["statistics"]["dte_rms"] != runs[1]["statistics"]["dte_rms"]
+
+
+def test_simulate_table_has_engineering_units_and_series_units(tmp_path):
+    import re
+
+    import pyarrow.parquet as pq
+
+    path = tmp_path / "s.parquet"
+    out = gearsweep("simulate", "--set", "record_periods=5", "--series", str(path), "-v")
+    assert out.returncode == 0, out.stderr
+    rows = {ln.split()[0]: ln for ln in out.stdout.splitlines()[1:]}
+    assert re.search(r"dte_rms\s+\d\.\d{3} µm\s", rows["dte_rms"]), rows["dte_rms"]
+    assert "e-0" not in rows["dte_rms"] and re.search(r"dt = \d\.\d{3} µs", out.stdout)
+    schema = pq.read_schema(path)
+    assert schema.field("dte").metadata[b"unit"] == b"m"
+    assert schema.field("t").metadata[b"unit"] == b"s"
+    settings = _strict(schema.metadata[b"gearsweep.settings"].decode())
+    assert settings["record_periods"] == 5 and isinstance(settings["D_pinion"], float)
+    assert settings["contact"] == "linear" and settings["instance"] == 0
+
+
+def test_missing_cuda_is_one_line_and_cpu_runs_say_nothing_about_it():
+    import warp
+
+    if warp.is_cuda_available():
+        pytest.skip("a CUDA device exists here")
+    out = gearsweep("simulate", "--device", "cuda", "--set", "record_periods=2")
+    assert out.returncode == 2 and out.stderr.count("\n") == 1, out.stderr
+    assert "device 'cuda' is not available here (no NVIDIA CUDA driver found)" in out.stderr
+    assert "Warp CUDA warning" not in out.stderr
+
+
+def test_keys_grouped_filtered_wrapped_and_json():
+    import os
+
+    from gearsweep.study.keys import KEYS, SECTIONS
+
+    env = dict(os.environ, COLUMNS="80")
+    out = subprocess.run(
+        [sys.executable, "-m", "study.cli", "keys"], capture_output=True, text=True, env=env
+    )
+    assert out.returncode == 0
+    lines = out.stdout.splitlines()
+    assert max(len(ln) for ln in lines) <= 80
+    heads = [ln[:-1] for ln in lines if ln and not ln.startswith(" ")]
+    assert heads == list(SECTIONS)
+    assert all(f"  {name} " in out.stdout for name in KEYS)
+    out = gearsweep("keys", "hertz_*", "--json")
+    data = _strict(out.stdout)
+    assert list(data) == ["contact"]
+    assert {r["name"] for r in data["contact"]} == {n for n in KEYS if n.startswith("hertz_")}
+    out = gearsweep("keys", "nosuchkey")
+    lines = _error_lines(out.stderr)
+    assert out.returncode == 2 and len(lines) == 1 and "no key matches 'nosuchkey'" in lines[0]
+
+
+def test_one_spelling_per_option():
+    from gearsweep.study import cli
+
+    parser = cli.build_parser()
+    subs = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    for name in ("run", "report", "bench", "plot"):
+        opts = {o for a in subs.choices[name]._actions for o in a.option_strings}
+        assert {"-o", "--output"} <= opts, name
+    for name, p in subs.choices.items():
+        for a in p._actions:
+            if "--json" in a.option_strings and name != "bench":
+                assert a.nargs == 0, name  # a switch
+    bench_json = next(a for a in subs.choices["bench"]._actions if "--json" in a.option_strings)
+    assert bench_json.const is True and bench_json.default is False

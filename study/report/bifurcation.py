@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 
 from gearsweep.study import figures
-from gearsweep.study.report.common import MAX_FIGURES, combos, select, value_text
+from gearsweep.study.report.common import combos, keep_combos, select, value_text
 from gearsweep.study.report.data import Data
 from gearsweep.study.report.render import Report
 
@@ -22,10 +22,15 @@ def default_axis(data: Data) -> str | None:
     return None
 
 
+#: At most this many panels in one bifurcation figure (more: further pages, ``_2``, ``_3``, ...).
+PANELS_PER_PAGE = 12
+
+
 def panels(
-    data: Data, axis: str
+    data: Data, axis: str, facets: dict | None = None
 ) -> tuple[list[tuple[str, pd.DataFrame]], list[str], list[str], int]:
-    """(panels (name, rows), the other axes, notes on what is shown, instances drawn from)."""
+    """(panels (name, rows), the other axes, notes on what is shown, instances drawn from);
+    every combination of the other grid axes, or those ``facets`` selects."""
     frame = data.frame
     note = []
     if data.content.get("replicates", 1) > 1:
@@ -33,9 +38,10 @@ def panels(
         note.append("replicate 0 of each cell")
     others = [g for g in data.grid_axes if g != axis and frame[g].nunique() > 1]
     found = combos(frame, others)
-    if len(found) > MAX_FIGURES:
-        note.append(f"the first {MAX_FIGURES} of {len(found)} combinations of {', '.join(others)}")
-        found = found[:MAX_FIGURES]
+    kept = keep_combos(found, others, facets or {})
+    if len(kept) < len(found):
+        note.append(f"{len(kept)} of {len(found)} combinations of {', '.join(others)} (--facets)")
+    found = kept
     if axis in data.drawn_axes:
         note.append(f"{axis} is a drawn parameter: the other draws vary with it")
     out = []
@@ -66,7 +72,10 @@ def points_table(panels_: list, axis: str, others: list[str]) -> pd.DataFrame:
     return pd.DataFrame(long)
 
 
-def bifurcation_section(rep: Report, data: Data, axis: str | None) -> None:
+def bifurcation_section(
+    rep: Report, data: Data, axis: str | None, facets: dict | None = None
+) -> None:
+    """The bifurcation section: one figure per page of at most ``PANELS_PER_PAGE`` panels."""
     sec = rep.section("Bifurcation diagram")
     if "poincare_dte" not in data.frame:
         rep.add(sec, "bifurcation.html", missing=True)
@@ -75,22 +84,28 @@ def bifurcation_section(rep: Report, data: Data, axis: str | None) -> None:
     if axis is None:
         rep.add(sec, "bifurcation.html", missing=False, axis=None)
         return
-    shown, others, note, frame_n = panels(data, axis)
+    shown, others, note, frame_n = panels(data, axis, facets)
     fixed = ", ".join(note)
-    fig = figures.bifurcation_figure(
-        shown,
-        axis,
-        units=data.units,
-        title=f"{data.name}: Poincaré section of δ against {axis} — {frame_n} of "
-        f"{data.n} instances" + (f" ({fixed})" if fixed else ""),
-    )
     csv = rep.csv(points_table(shown, axis, others), f"bifurcation_{axis}")
+    pages = [shown[k : k + PANELS_PER_PAGE] for k in range(0, len(shown), PANELS_PER_PAGE)]
+    figs = []
+    for page, part in enumerate(pages, 1):
+        of = f", page {page} of {len(pages)}" if len(pages) > 1 else ""
+        fig = figures.bifurcation_figure(
+            part,
+            axis,
+            units=data.units,
+            title=f"{data.name}: Poincaré section of δ against {axis} — {frame_n} of "
+            f"{data.n} instances" + (f" ({fixed})" if fixed else "") + of,
+        )
+        stem = f"bifurcation_{axis}" + (f"_{page}" if page > 1 else "")
+        figs.append(rep.figure(fig, stem))
     rep.add(
         sec,
         "bifurcation.html",
         missing=False,
         axis=axis,
-        fig=rep.figure(fig, f"bifurcation_{axis}"),
+        figs=figs,
         csv=csv,
         points=data.model.get("poincare_points", "K"),
     )

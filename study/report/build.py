@@ -12,9 +12,11 @@ import pandas as pd
 from markupsafe import Markup
 
 from gearsweep.errors import InputError
-from gearsweep.study import maps
+from gearsweep.study import console, maps
+from gearsweep.study.report import output
 from gearsweep.study.report.bifurcation import bifurcation_section
 from gearsweep.study.report.claims import case_frames
+from gearsweep.study.report.common import parse_facets
 from gearsweep.study.report.data import Data, find_paper, load
 from gearsweep.study.report.histories import history_sections
 from gearsweep.study.report.paper_section import claims_on_dataset, paper_section
@@ -63,17 +65,18 @@ def _choose_axes(data: Data, axes: list[str] | None) -> list[str]:
         if len(axes) > 2 or len(set(axes)) != len(axes):
             raise InputError(f"--axes {','.join(axes)}: give one or two different axes")
         return list(axes)
-    varying = [g for g in data.grid_axes if data.frame[g].nunique() > 1]
+    # the study's grid order (x first), from the study file, not from the rows present: an
+    # incomplete dataset gets the same axes as the complete one
+    grid = data.study.get("grid", {})
+    varying = [g for g in data.grid_axes if _levels(grid, g) > 1]
     varying += [r for r in data.drawn_axes if data.frame[r].nunique() > 1]
-    # the first two, the one with more levels on x (a wide map rather than a tall one)
-    return sorted(
-        varying[:2],
-        key=lambda a: (
-            -min(data.frame[a].nunique(), maps.MAX_BINS + 1)
-            if a in data.grid_axes
-            else -maps.MAX_BINS
-        ),
-    )
+    return varying[:2]
+
+
+def _levels(grid: dict, column: str) -> int:
+    """Number of values the study file gives a grid axis (``dt_requested`` is key ``dt``)."""
+    values = grid.get(column, grid.get(column.removesuffix("_requested")))
+    return len(values) if isinstance(values, list) else 1
 
 
 def _check_stats(data: Data, stats: list[str]) -> None:
@@ -158,6 +161,30 @@ def _paper(rep: Report, cases: dict, n_boot: int, seed: int, conventions, summar
         summary["steady"] = res["steady_groups"].to_dict("records")
 
 
+def completeness(data: Data) -> str:
+    """'' for a complete dataset, else the flag text (INCOMPLETE DATASET: k of N instances)."""
+    total = data.content.get("n_instances")
+    if total is None or data.n >= int(total):
+        return ""
+    return f"INCOMPLETE DATASET: {data.n} of {total} instances ({data.root.name})"
+
+
+def _check_complete(datasets: list[Data], allow: bool) -> str:
+    """Refuse incomplete datasets unless ``allow``; the flag text of the incomplete ones."""
+    flags = [(d, completeness(d)) for d in datasets]
+    bad = [(d, f) for d, f in flags if f]
+    if bad and not allow:
+        d = bad[0][0]
+        raise InputError(
+            f"dataset '{d.root}' is incomplete: {d.n} of {d.content.get('n_instances')} "
+            "instances done; finish it (`gearsweep run STUDY.toml` resumes) or pass "
+            "--allow-incomplete"
+        )
+    for _, f in bad:
+        console.warn(f"{f}: the report says so on every figure and at the top of the page")
+    return "; ".join(f for _, f in bad)
+
+
 def report(
     dataset_path: str,
     *,
@@ -169,35 +196,74 @@ def report(
     bifurcation: str | None = None,
     n_boot: int = maps.N_BOOT,
     seed: int = 0,
+    allow_incomplete: bool = False,
+    facets: str | None = None,
 ) -> dict:
-    """Build the report of a dataset; returns a summary (paths, verdicts)."""
+    """Build the report of a dataset into ``out`` (default ``reports/<dataset folder name>``)
+    through a temporary folder swapped into place; returns a summary (paths, verdicts)."""
     started = time.perf_counter()
     data = load(dataset_path)
     axes = _choose_axes(data, axes)
     stats = list(stats or DEFAULT_STATS)
     _check_stats(data, stats)
     _check(data, bifurcation, n_boot)
+    chosen = parse_facets(facets, data.frame, data.grid_axes)
     cases = find_paper(data, paper_arg)
-    rep = Report(Path(out) if out else Path("reports") / data.name)
-    header = _header(data)
-    map_stem = map_section(rep, data, axes, stats, seed, n_boot)
-    bifurcation_section(rep, data, bifurcation)
-    history_stems = history_sections(rep, data)
-    summary = {"out": str(rep.out), "map": map_stem, "histories": history_stems}
-    if cases:
-        _paper(rep, cases, n_boot, seed, conventions, summary)
-    else:
-        _claims_here(rep, data, n_boot, seed, summary)
-    page = rep.page(f"gearsweep report: {data.name} ({data.n} instances)", header)
-    index = rep.out / "index.html"
-    index.write_text(page, encoding="utf-8")
-    summary["html"] = str(index)
-    summary["files"] = len(rep.files) + 1
+    flag = _check_complete([data, *[c for c in cases.values() if c is not data]], allow_incomplete)
+    final = Path(out) if out else output.default_output(dataset_path)
+    output.check_target(final)
+    tmp = output.staging(final)
+    try:
+        summary = _build(
+            tmp, data, cases, flag, axes, stats, bifurcation, n_boot, seed, conventions, chosen
+        )
+        output.write_marker(tmp, data.root, data.content.get("hash", ""), not flag)
+        output.swap(tmp, final)
+    except BaseException:
+        output.discard(tmp)
+        raise
+    summary["out"] = str(final)
+    summary["html"] = str(final / "index.html")
+    summary["incomplete"] = flag
     summary["wall_time"] = time.perf_counter() - started
     return summary
 
 
+def _build(tmp, data, cases, flag, axes, stats, bifurcation, n_boot, seed, conventions, facets):
+    """The sections into the folder ``tmp`` (progress on stderr); the summary."""
+    steps = console.Steps(5 if cases else 4, "gearsweep report")
+    rep = Report(tmp, flag=flag)
+    rep.on_figure = lambda stem: console.note(f"  {stem}", level=1)
+    try:
+        steps.step("stability maps")
+        header = _header(data)
+        map_stem = map_section(rep, data, axes, stats, seed, n_boot)
+        steps.step("bifurcation diagram")
+        bifurcation_section(rep, data, bifurcation, facets)
+        steps.step("time histories and spectra")
+        history_stems = history_sections(rep, data, facets=facets)
+        summary = {"map": map_stem, "histories": history_stems}
+        steps.step("paper claims" if cases else "claims")
+        if cases:
+            _paper(rep, cases, n_boot, seed, conventions, summary)
+        else:
+            _claims_here(rep, data, n_boot, seed, summary)
+        if cases:
+            steps.step("page")
+        title = f"gearsweep report: {data.name} ({data.n} instances)"
+        (tmp / "index.html").write_text(rep.page(title, header), encoding="utf-8")
+    finally:
+        steps.close()
+    summary["files"] = len(rep.files) + 1
+    return summary
+
+
 def _print_summary(summary: dict) -> None:
+    if summary.get("incomplete"):
+        console.warn(f"this report is of an {summary['incomplete']}")
+    if console.VERBOSITY < 0:
+        print(summary["html"])
+        return
     print(
         f"report {summary['html']}: {summary['files']} files in {summary['out']}, "
         f"{summary['wall_time']:.1f} s"
@@ -229,13 +295,15 @@ def main(args) -> int:
 
     summary = report(
         args.dataset,
-        out=args.out,
+        out=args.output,
         axes=split(args.axes),
         stats=split(args.stat),
         paper_arg=args.paper,
         conventions=args.conventions,
         bifurcation=args.bifurcation,
         n_boot=args.bootstrap,
+        allow_incomplete=args.allow_incomplete,
+        facets=args.facets,
     )
     _print_summary(summary)
     return 0

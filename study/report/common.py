@@ -50,3 +50,50 @@ def spread(values: list, k: int) -> list:
         return list(values)
     idx = np.unique(np.round(np.linspace(0, len(values) - 1, k)).astype(int))
     return [values[i] for i in idx]
+
+
+def _same(a, b) -> bool:
+    """Equal as numbers where both read as numbers (``18000`` and 18000.0), else as text."""
+    try:
+        return bool(np.isclose(float(a), float(b), rtol=1e-9, atol=0.0))
+    except (TypeError, ValueError):
+        return str(a) == str(b)
+
+
+def parse_facets(text: str | None, frame: pd.DataFrame, axes: list[str]) -> dict[str, list]:
+    """``--facets AXIS=V[|V],AXIS=V``: the values of each named grid axis to show ({} = all).
+    Unknown axes or values: :class:`InputError` naming the allowed ones."""
+    from gearsweep.errors import InputError
+
+    if not text or text.strip() == "all":
+        return {}
+    out: dict[str, list] = {}
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        name, sep, values = part.partition("=")
+        name = name.strip()
+        if not sep or name not in axes:
+            allowed = ", ".join(axes) or "none (no other grid axis)"
+            raise InputError(f"--facets {part!r}: give AXIS=V[|V] with AXIS one of {allowed}")
+        levels = sorted(frame[name].unique(), key=lambda v: (isinstance(v, str), v))
+        chosen = []
+        for v in (v.strip() for v in values.split("|")):
+            match = [lev for lev in levels if _same(lev, v)]
+            if not match:
+                shown = ", ".join(lev if isinstance(lev, str) else f"{lev:g}" for lev in levels)
+                raise InputError(f"--facets {name}={v}: not a value of {name}: allowed {shown}")
+            chosen.extend(match)
+        out[name] = chosen
+    return out
+
+
+def keep_combos(found: list[tuple], names: list[str], facets: dict[str, list]) -> list[tuple]:
+    """The combinations of ``found`` (values of ``names``) that ``facets`` selects."""
+    return [
+        combo
+        for combo in found
+        if all(
+            any(_same(v, w) for w in facets[n])
+            for n, v in zip(names, combo, strict=True)
+            if n in facets
+        )
+    ]

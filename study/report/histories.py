@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import pandas as pd
 
 from gearsweep.study import figures
-from gearsweep.study.report.common import MAX_FIGURES, combos, file_value, select, spread
+from gearsweep.study.report.common import combos, file_value, keep_combos, select, spread
 from gearsweep.study.report.common import value_text as _value_text
 from gearsweep.study.report.data import Data
 from gearsweep.study.report.render import Report, Section
@@ -89,8 +89,10 @@ def history_sections(
     prefix: str = "",
     title: str | None = None,
     section: Section | None = None,
+    facets: dict | None = None,
 ) -> list[str]:
-    """Paper-like time-history and spectrum figures from the kept histories; returns stems."""
+    """Paper-like time-history and spectrum figures from the kept histories, one pair per
+    combination of the other grid axes (all, or those ``facets`` selects); returns stems."""
     sec = section or rep.section("Time histories and spectra")
     got = history_columns(data)
     if got is None:
@@ -99,7 +101,7 @@ def history_sections(
     kept, col_axis, others = got
     found = combos(kept, others)
     n_combos = len(found)
-    found = found[:MAX_FIGURES]
+    found = keep_combos(found, others, facets or {})
     shown = []
     for combo in found:
         cols = _columns(data, kept[select(kept, others, combo)], col_axis)
@@ -113,7 +115,7 @@ def history_sections(
         "histories.html",
         kept=True,
         n_combos=n_combos,
-        max_figures=MAX_FIGURES,
+        n_shown=len(found),
         others=", ".join(others),
         shown=shown,
         ramp=data.ramp(),

@@ -79,11 +79,15 @@ class Section:
 class Report:
     """Collects figures, tables and sections for one output directory."""
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path, *, flag: str = ""):
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.sections: list[Section] = []
         self.files: list[Path] = []
+        #: Put in front of every figure title and at the top of the page (incomplete data).
+        self.flag = flag
+        #: Called with a step name as each figure is saved (progress).
+        self.on_figure = None
 
     def section(self, title: str) -> Section:
         s = Section(title)
@@ -92,6 +96,10 @@ class Report:
 
     def figure(self, fig, stem: str) -> Figure:
         """Save ``fig`` as ``stem.png`` / ``stem.svg``; the record the templates embed."""
+        if self.flag:
+            figures.flag_title(fig, self.flag)
+        if self.on_figure is not None:
+            self.on_figure(stem)
         paths = figures.save(fig, self.out, stem)
         self.files.extend(paths)
         png = base64.b64encode(paths[0].read_bytes()).decode()
@@ -109,4 +117,6 @@ class Report:
         sec.html.append(render(template, **context))
 
     def page(self, title: str, header: Markup) -> str:
-        return render("page.html", title=title, header=header, sections=self.sections)
+        return render(
+            "page.html", title=title, header=header, sections=self.sections, flag=self.flag
+        )

@@ -46,12 +46,12 @@ def _probability_figures(rep: Report, data: Data, spec, axes: list[str]) -> dict
         + (f"; {note}" if note else ""),
     )
     unstable = rep.figure(fig, f"map_unstable_{tag}")
-    fig = figures.probability_figure(
+    fig = figures.dominant_figure(
         probs,
         spec,
-        labels + ["unstable"],
+        labels,
         units=data.units,
-        title=f"{data.name}: regime probabilities over {over} — {data.n} instances",
+        title=f"{data.name}: most frequent regime over {over} — {data.n} instances",
         note=note,
     )
     regimes = rep.figure(fig, f"map_regimes_{tag}")

@@ -1,0 +1,99 @@
+"""Where a report goes, and how it gets there safely: the default folder follows the dataset
+folder's name, the build happens in a temporary folder beside the target, and the finished
+build replaces the old report in one swap, so a report folder only ever holds the files of one
+complete build (no stale figures of an earlier one)."""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+from gearsweep.errors import InputError
+
+#: The file that marks a folder as a gearsweep report (what may be replaced).
+MARKER = ".gearsweep-report"
+#: Files an older report (before the marker) held.
+_REPORT_SUFFIXES = {".html", ".png", ".svg", ".csv", ".json"}
+#: ``renameat2`` flag that swaps two paths atomically (Linux).
+_RENAME_EXCHANGE = 2
+
+
+def default_output(dataset: str | Path) -> Path:
+    """``reports/<dataset folder name>`` under the current directory."""
+    return Path("reports") / Path(dataset).resolve().name
+
+
+def _is_report(path: Path) -> bool:
+    if (path / MARKER).exists():
+        return True
+    files = list(path.iterdir())
+    return (path / "index.html").exists() and all(
+        f.is_file() and f.suffix in _REPORT_SUFFIXES for f in files
+    )
+
+
+def check_target(out: Path) -> None:
+    """Refuse an output folder that holds anything but an earlier report (one line)."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--output '{out}' is a file: give a directory")
+    if out.is_dir() and any(out.iterdir()) and not _is_report(out):
+        raise InputError(
+            f"--output '{out}' is not empty and is not a gearsweep report (no {MARKER}): "
+            "give a new or report directory"
+        )
+
+
+def staging(out: Path) -> Path:
+    """A fresh temporary folder beside ``out`` (same file system, so the swap is a rename)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.building-{os.getpid()}-{time.monotonic_ns()}"
+    tmp.mkdir()
+    return tmp
+
+
+def write_marker(tmp: Path, dataset: Path, study_hash: str, complete: bool) -> None:
+    """The marker file: which dataset the report was built from, and when."""
+    info = {
+        "dataset": str(dataset.resolve()),
+        "hash": study_hash,
+        "complete": complete,
+        "built": time.strftime("%Y-%m-%dT%H:%M:%S"),
+    }
+    (tmp / MARKER).write_text(json.dumps(info, indent=1) + "\n", encoding="utf-8")
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two existing paths atomically with ``renameat2(RENAME_EXCHANGE)``; False where the
+    system has no such call."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd = -100
+    rc = fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE)
+    return rc == 0
+
+
+def swap(tmp: Path, out: Path) -> None:
+    """Put the finished build ``tmp`` in place of ``out`` and delete the old report."""
+    if not out.exists():
+        os.rename(tmp, out)
+        return
+    if _exchange(tmp, out):
+        shutil.rmtree(tmp)  # now the old report
+        return
+    old = out.parent / f".{out.name}.old-{os.getpid()}-{time.monotonic_ns()}"
+    os.rename(out, old)
+    os.rename(tmp, out)
+    shutil.rmtree(old)
+
+
+def discard(tmp: Path) -> None:
+    """Remove an unfinished build."""
+    shutil.rmtree(tmp, ignore_errors=True)
