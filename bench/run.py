@@ -537,6 +537,14 @@ def make_plan(args: argparse.Namespace) -> Plan:
 
 def run(args: argparse.Namespace) -> dict:
     """Measure everything in ``args`` and return the results (also printed)."""
+def _say(*parts: object, flush: bool = True) -> None:
+    """Progress of the measurements on stderr (plain lines; nothing with ``-q``)."""
+    from gearsweep.study import console
+
+    if console.VERBOSITY >= 0:
+        print(*parts, file=sys.stderr, flush=flush)
+
+
     device = engine.check_device(args.device)  # InputError (exit 2) when it does not exist
     plan = make_plan(args)
     cuda = not device.startswith("cpu")
@@ -553,14 +561,14 @@ def run(args: argparse.Namespace) -> dict:
         "load_start": os.getloadavg()[0],
         "started": time.strftime("%Y-%m-%d %H:%M"),
     }
-    print(
+    _say(
         f"gearsweep bench: {info['model']}, {info['cores']} cores; Warp {info['warp']}, "
         f"NumPy {info['numpy']}, Numba {info['numba']}; device {device}; "
         f"{spp} steps per mesh period; load average {res['load_start']:.2f}",
         flush=True,
     )
     if not plan.with_numba:
-        print(
+        _say(
             "  Numba rows skipped ("
             + ("--no-numba" if numba is not None else "numba is not installed")
             + ")"
@@ -596,25 +604,25 @@ def run(args: argparse.Namespace) -> dict:
             configs.append(warp_config(precision, wt, plan.main_n, spp, device, variant, extra))
 
     try:
-        print(
+        _say(
             f"\nwarm-up and sizing ({len(configs)} configurations, target {plan.target:g} s "
             "per measurement)",
             flush=True,
         )
         for c in configs:
             c.prepare(plan.target)
-            print(
+            _say(
                 f"  {c.label:<58s} {c.warmup_s:6.1f} s -> {c.amount} "
                 f"{'periods' if c.unit_steps > 1 else 'steps'}",
                 flush=True,
             )
         for r in range(plan.repeat):
-            print(
+            _say(
                 f"\nround {r + 1}/{plan.repeat} (load average {os.getloadavg()[0]:.2f})", flush=True
             )
             for c in configs:
                 rate = c.run()
-                print(f"  {c.label:<58s} {rate:11.4g} instance-steps/s", flush=True)
+                _say(f"  {c.label:<58s} {rate:11.4g} instance-steps/s", flush=True)
     finally:
         for p in pools.values():
             p.close()
@@ -638,22 +646,22 @@ def run(args: argparse.Namespace) -> dict:
         for c in configs
     ]
 
-    print("\nstatistics agreement (load = 5000 N)", flush=True)
+    _say("\nstatistics agreement (load = 5000 N)", flush=True)
     res["agreement"] = agreement(
         plan.agree_n, plan.agree_warmup, plan.agree_periods, device, plan.with_numba
     )
     for row in res["agreement"]:
-        print(
+        _say(
             f"  {row['impl']:<40s} {row['precision']}  max rel. diff {row['reldiff']:.2e} "
             f"({row['worst']}), tolerance {row['tol']:g}: {'ok' if row['ok'] else 'FAIL'}"
         )
 
-    print("\npeak memory (one subprocess each)", flush=True)
+    _say("\npeak memory (one subprocess each)", flush=True)
     res["memory"] = []
     for spec in plan.memory:
         m = _child("memory_child", dict(spec, device=device if spec["impl"] == WARP else "cpu"))
         res["memory"].append(dict(spec, **m))
-        print(
+        _say(
             f"  {spec['impl']:<13s} {spec['precision']} N={spec['n']:<7d}"
             f"{' histories=' + str(spec['history']) if spec.get('history') else ''}"
             f" peak {m['peak'] / 2**20:7.1f} MiB, +{(m['peak'] - m['before']) / 2**20:6.1f} "
@@ -661,7 +669,7 @@ def run(args: argparse.Namespace) -> dict:
             flush=True,
         )
 
-    print("\nWarp kernel compile time (subprocess, empty then reused WARP_CACHE_PATH)", flush=True)
+    _say("\nWarp kernel compile time (subprocess, empty then reused WARP_CACHE_PATH)", flush=True)
     res["compile"] = []
     for precision in plan.compile_precisions:
         with tempfile.TemporaryDirectory(prefix="gearsweep-warp-cache-") as tmp:
@@ -671,12 +679,10 @@ def run(args: argparse.Namespace) -> dict:
         res["compile"].append(
             {"precision": precision, "cold": cold["seconds"], "warm": warm["seconds"]}
         )
-        print(f"  {precision}: cold {cold['seconds']:.2f} s, warm {warm['seconds']:.3f} s")
+        _say(f"  {precision}: cold {cold['seconds']:.2f} s, warm {warm['seconds']:.3f} s")
 
     res["flops"] = flops.per_step(11, spp)
     res["flops_lle"] = flops.per_step(11, spp, lyapunov=True)
-    print()
-    print(report(res))
     return res
 
 
@@ -1052,14 +1058,47 @@ on the shared machine; results are the same bits for any chunking).
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the benchmark for the parsed ``gearsweep bench`` arguments; exit code. The report
-    goes to ``--out`` or ``reports/benchmarks.md`` under the current directory."""
+    """Run the benchmark for the parsed ``gearsweep bench`` arguments; exit code. A short table
+    goes to stdout (or the raw results with ``--json``), the long record to ``--output``
+    (default ``reports/benchmarks.md``, ``--quick``: ``reports/benchmarks-quick.md``) under the
+    current directory."""
+    from gearsweep.study import console
+
+    json_file = getattr(args, "json_file", None)
+    if isinstance(args.json, str):  # the deprecated ``--json FILE``
+        console.warn("`bench --json FILE` is deprecated: use --json-file FILE")
+        json_file, args.json = json_file or args.json, False
     res = run(args)
-    out = args.out or (None if args.quick else str(Path("reports") / "benchmarks.md"))
-    if out:
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        Path(out).write_text(report(res))
-        print(f"wrote {out}")
+    name = "benchmarks-quick.md" if args.quick else "benchmarks.md"
+    out = Path(getattr(args, "output", None) or Path("reports") / name)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(report(res))
+    if json_file:
+        Path(json_file).write_text(console.dumps(res, indent=1))
     if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=1, default=str))
+        print(console.dumps(res, indent=1))
+    else:
+        print(short_table(res))
+        print(f"record: {out}" + (f", raw results: {json_file}" if json_file else ""))
     return 0
+def short_table(res: dict) -> str:
+    """The headline rows (the main N at the most threads, best of the rounds) as a small table;
+    the long record is the Markdown file."""
+    plan = res["plan"]
+    top = "gpu" if not str(plan["device"]).startswith("cpu") else max(plan["threads"])
+    lines = [
+        f"{'implementation':<16s} {'precision':<9s} {'variant':<16s} {'instance-steps/s':>16s}"
+    ]
+    for c in res["configs"]:
+        if c["n"] == plan["main_n"] and c["threads"] == top:
+            lines.append(
+                f"{c['impl']:<16s} {c['precision']:<9s} {c['variant'] or '-':<16s} "
+                f"{_g(c['best']):>16s}"
+            )
+    ok = all(row["ok"] for row in res.get("agreement", []))
+    lines.append(
+        f"statistics agreement: {'ok' if ok else 'FAIL'}; N = {plan['main_n']}, threads = {top}"
+    )
+    return "\n".join(lines)
+
+

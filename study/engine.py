@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -46,12 +47,49 @@ class EnsembleResult:
     completed: bool
 
 
+#: What Warp's native library prints on stderr at ``wp.init()`` where no CUDA driver exists.
+_NO_DRIVER = "Could not find or load the NVIDIA CUDA driver"
+_DRIVER_MISSING: list[bool] = []
+
+
+def init_warp() -> bool:
+    """``wp.init()`` with Warp's native "no CUDA driver" warning kept off stderr (CPU-only
+    machines need no such notice); other native output passes through. True if the CUDA driver
+    is missing."""
+    if _DRIVER_MISSING:
+        return _DRIVER_MISSING[0]
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        tmp.seek(0)
+        text = tmp.read().decode(errors="replace")
+    rest = [ln for ln in text.splitlines(keepends=True) if _NO_DRIVER not in ln]
+    if rest:
+        sys.stderr.write("".join(rest))
+    _DRIVER_MISSING.append(_NO_DRIVER in text)
+    return _DRIVER_MISSING[0]
+
+
 def check_device(device: str) -> str:
-    """Return ``device`` if Warp has it, else raise :class:`InputError` listing the devices."""
-    wp.init()
+    """Return ``device`` if Warp has it, else raise :class:`InputError` listing the devices
+    (one line; where CUDA is asked for and there is no driver, it says so)."""
+    no_driver = init_warp()
     names = [d.alias for d in wp.get_devices()]
+    if device == "cuda" and "cuda:0" in names:
+        return "cuda:0"
     if device not in names:
-        raise InputError(f"device '{device}' is not available here: allowed {', '.join(names)}")
+        why = " (no NVIDIA CUDA driver found)" if device.startswith("cuda") and no_driver else ""
+        raise InputError(
+            f"device '{device}' is not available here{why}: allowed {', '.join(names)}"
+        )
     return device
 
 
