@@ -26,6 +26,8 @@ if TYPE_CHECKING:
 
 #: Seconds between two looks at the futures and the workers.
 POLL = 0.5
+#: Seconds to fetch a finished task's result before looking again (its worker may be gone).
+RESULT_TIMEOUT = 2.0
 #: Seconds between a stop (lock marked stopping, futures cancelled) and the lock's release.
 STOP_GRACE = 1.0
 
@@ -129,15 +131,18 @@ def _stop(ctx: RunContext, futures) -> None:
     time.sleep(STOP_GRACE)
 
 
-def _collect(fut, part: int, results: list[PartResult], failed: list[str]) -> int:
-    """Take a finished future's parts into ``results``; returns the instance-steps done."""
+def _collect(fut, part: int, results: list[PartResult], failed: list[str]) -> bool:
+    """Take a finished future's parts into ``results``; False where its result cannot be
+    fetched now (its worker died after finishing: Dask reschedules it, so it stays pending)."""
     try:
-        done = [PartResult(**r) for r in fut.result()]
+        done = [PartResult(**r) for r in fut.result(timeout=RESULT_TIMEOUT)]
+    except TimeoutError:
+        return False
     except Exception as exc:  # a task's error, reported after the others finish
         failed.append(f"part {part}: {type(exc).__name__}: {exc}")
-        return 0
+        return True
     results.extend(done)
-    return len(done)
+    return True
 
 
 def run_dask(ctx: RunContext, todo: list[int], progress: Progress, stopper) -> list[PartResult]:
@@ -173,9 +178,9 @@ def run_dask(ctx: RunContext, todo: list[int], progress: Progress, stopper) -> l
 def _poll(ctx: RunContext, pending: dict, results: list, failed: list, progress, stopper) -> None:
     """Collect finished futures until none is pending or a signal came."""
     while pending and not stopper():
-        finished = [f for f in pending if f.done()]
+        finished = [f for f in pending if f.done() and _collect(f, pending[f], results, failed)]
         for fut in finished:
-            _collect(fut, pending.pop(fut), results, failed)
+            pending.pop(fut)
         progress.update(sum(ctx.plan.part_steps(r.index) for r in results))
         if pending and not finished and _n_workers(ctx.client) == 0:
             if not _wait_for_workers(ctx, stopper, time.monotonic(), len(pending)):

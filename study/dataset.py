@@ -714,4 +714,3 @@ def acquire(root: Path, run: str, conflicts) -> RunLock:
                 f"which overlaps {run}: wait for it to finish"
             )
     return lock
-

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -320,16 +321,20 @@ def _wait_for(predicate, timeout: float) -> bool:
 
 
 def _stderr_until(proc: subprocess.Popen, text: str, timeout: float) -> str:
-    """Read the client's stderr lines until one holds ``text``."""
+    """Read the client's stderr (raw, unbuffered) until it holds ``text``."""
     import selectors
 
+    fd = proc.stderr.fileno()
     sel = selectors.DefaultSelector()
-    sel.register(proc.stderr, selectors.EVENT_READ)
-    seen, end = "", time.monotonic() + timeout
-    while time.monotonic() < end and text not in seen and proc.poll() is None:
+    sel.register(fd, selectors.EVENT_READ)
+    seen, end = b"", time.monotonic() + timeout
+    while time.monotonic() < end and text.encode() not in seen:
         if sel.select(timeout=0.5):
-            seen += proc.stderr.readline()
-    return seen
+            chunk = os.read(fd, 65536)
+            if not chunk:
+                break
+            seen += chunk
+    return seen.decode(errors="replace")
 
 
 def test_dask_without_workers_waits_then_stops(tmp_path, scheduler):
