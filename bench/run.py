@@ -535,8 +535,6 @@ def make_plan(args: argparse.Namespace) -> Plan:
     )
 
 
-def run(args: argparse.Namespace) -> dict:
-    """Measure everything in ``args`` and return the results (also printed)."""
 def _say(*parts: object, flush: bool = True) -> None:
     """Progress of the measurements on stderr (plain lines; nothing with ``-q``)."""
     from gearsweep.study import console
@@ -545,6 +543,8 @@ def _say(*parts: object, flush: bool = True) -> None:
         print(*parts, file=sys.stderr, flush=flush)
 
 
+def run(args: argparse.Namespace) -> dict:
+    """Measure everything in ``args`` and return the results (also printed)."""
     device = engine.check_device(args.device)  # InputError (exit 2) when it does not exist
     plan = make_plan(args)
     cuda = not device.startswith("cpu")
