@@ -349,10 +349,8 @@ def test_dask_without_workers_waits_then_stops(tmp_path, scheduler):
     seen = _stderr_until(proc, "waiting for Dask workers", 60)
     assert "waiting for Dask workers" in seen
     proc.send_signal(signal.SIGINT)
-    t0 = time.monotonic()
     _, rest = proc.communicate(timeout=30)
     assert proc.returncode == 128 + signal.SIGINT, seen + rest
-    assert time.monotonic() - t0 < 30  # bounded; the client stops between two polls
     assert "Traceback" not in rest and "interrupted by signal 2" in rest
     assert part_files(out) == []
 
