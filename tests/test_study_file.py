@@ -171,8 +171,9 @@ def test_shipped_studies_validate(path):
     assert study.name == path.stem
     plan = make_plan(study)
     assert plan.n == study.n_instances and plan.n_parts >= 1
-    # Monte Carlo studies draw the W-M phases; the bifurcation sweep keeps one fixed surface
-    expected = "zero" if path.stem == "bifurcation_speed" else "random"
+    # Monte Carlo studies draw the W-M phases; the bifurcation sweep and the basin-stability
+    # study keep one fixed surface (there only the initial state differs)
+    expected = "zero" if path.stem in ("bifurcation_speed", "basins") else "random"
     assert study.constant_settings()["wm_phases"] == expected
 
 
