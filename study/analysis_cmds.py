@@ -1,13 +1,11 @@
 """The analysis commands of the overnight-sweep workflow: ``gearsweep sensitivity``,
 ``gearsweep compare`` and ``gearsweep export`` (a table on stdout or strict JSON with
-``--json``; CSV and figures under ``--out``, by default ``reports/<dataset>-sensitivity/`` and
+``--json``; CSV and figures under ``-o/--output``, by default ``reports/<dataset>-sensitivity/`` and
 ``reports/<A>-vs-<B>/`` under the current directory)."""
 
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from pathlib import Path
 
@@ -15,30 +13,17 @@ import numpy as np
 import pandas as pd
 
 from gearsweep.errors import InputError
+from gearsweep.study import console
 
 
 def _split(text: str | None, default: list[str]) -> list[str]:
     return [s.strip() for s in text.split(",") if s.strip()] if text else default
 
 
-def strict_records(frame: pd.DataFrame) -> list[dict]:
-    """Rows as dicts with NaN / inf as None (strict JSON) and NumPy scalars as Python ones."""
-
-    def clean(v):
-        if isinstance(v, np.generic):
-            v = v.item()
-        if isinstance(v, float) and not math.isfinite(v):
-            return None
-        return v
-
-    return [{k: clean(v) for k, v in row.items()} for row in frame.to_dict(orient="records")]
-
-
 def _print(frame: pd.DataFrame, args: argparse.Namespace, out=None) -> None:
     out = out or sys.stdout
     if args.json:
-        json.dump(strict_records(frame), out, allow_nan=False, indent=1)
-        out.write("\n")
+        out.write(console.dumps(frame.to_dict(orient="records"), indent=1) + "\n")
     else:
         out.write(frame.to_string(index=False, float_format=lambda v: f"{v:.4g}") + "\n")
 
@@ -48,7 +33,7 @@ def _out_dir(arg: str | None, default: str) -> Path:
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise InputError(f"--out {path}: cannot create the folder ({err.strerror})") from None
+        raise InputError(f"--output {path}: cannot create the folder ({err.strerror})") from None
     return path
 
 
@@ -78,7 +63,7 @@ def sensitivity_main(args: argparse.Namespace) -> int:
     table.to_csv(out / "sensitivity.csv", index=False)
     sensitivity_figure(table, out / "sensitivity.png", title=data.name)
     _print(table, args)
-    print(f"wrote {out / 'sensitivity.csv'} and {out / 'sensitivity.png'}", file=sys.stderr)
+    console.note(f"wrote {out / 'sensitivity.csv'} and {out / 'sensitivity.png'}")
     return 0
 
 
@@ -150,10 +135,9 @@ def compare_main(args: argparse.Namespace) -> int:
     compare_figure(table, axes, out / "compare_unstable.png", title=f"{b.name} - {a.name}")
     _print(table, args)
     n_sig = int(table["dp_excludes_0"].sum())
-    print(
+    console.note(
         f"{len(table)} shared cells, {n_sig} with a difference in P(unstable) whose 95 % "
-        f"interval excludes 0; wrote {out / 'compare.csv'}",
-        file=sys.stderr,
+        f"interval excludes 0; wrote {out / 'compare.csv'}"
     )
     return 0
 
@@ -244,7 +228,7 @@ def export_main(args: argparse.Namespace) -> int:
     if not out.parent.is_dir():
         raise InputError(f"--netcdf {out}: the folder {out.parent} does not exist")
     labelled.export_netcdf(args.dataset, out)
-    print(f"wrote {out}", file=sys.stderr)
+    console.note(f"wrote {out}")
     return 0
 
 
@@ -262,7 +246,14 @@ def add_parsers(sub) -> None:
     se.add_argument("--resamples", type=int, default=200, metavar="N", help="bootstrap (200)")
     se.add_argument("--seed", type=int, default=0, help="bootstrap seed (0)")
     se.add_argument("--json", action="store_true", help="print the table as strict JSON")
-    se.add_argument("--out", metavar="DIR", help="CSV and figure (reports/<dataset>-sensitivity)")
+    se.add_argument(
+        "-o",
+        "--output",
+        dest="out",
+        metavar="DIR",
+        help="CSV and figure (reports/<dataset>-sensitivity)",
+    )
+    se.add_argument("--out", dest="out", help=argparse.SUPPRESS)  # old spelling
     se.set_defaults(func=sensitivity_main)
     co = sub.add_parser(
         "compare",
@@ -275,7 +266,10 @@ def add_parsers(sub) -> None:
     co.add_argument("--of", metavar="STAT,...", help="statistics whose medians are compared")
     co.add_argument("--seed", type=int, default=0, help="bootstrap seed (0)")
     co.add_argument("--json", action="store_true", help="print the table as strict JSON")
-    co.add_argument("--out", metavar="DIR", help="CSV and figure (reports/<A>-vs-<B>)")
+    co.add_argument(
+        "-o", "--output", dest="out", metavar="DIR", help="CSV and figure (reports/<A>-vs-<B>)"
+    )
+    co.add_argument("--out", dest="out", help=argparse.SUPPRESS)  # old spelling
     co.set_defaults(func=compare_main)
     ex = sub.add_parser(
         "export",

@@ -8,14 +8,13 @@ single-sided impacts only, not chaotic) and, for one cell, the basin itself: the
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from gearsweep.errors import InputError
-from gearsweep.study import attractors, maps
+from gearsweep.study import attractors, console, maps
 from gearsweep.study.analysis_cmds import _out_dir, _print, cell_map
 
 
@@ -124,7 +123,7 @@ def basins_main(args: argparse.Namespace) -> int:
     where = ", ".join(f"{ax} = {summary.set_index('cell').loc[cell, ax]:g}" for ax in axes)
     basin_figure(frame, label, cell, out / f"basin_cell{cell}.png", f"{data.name}: {where}")
     _print(summary, args)
-    print(f"wrote {out}/attractors.csv, basins.csv and figures", file=sys.stderr)
+    console.note(f"wrote {out}/attractors.csv, basins.csv and figures")
     return 0
 
 
@@ -140,5 +139,12 @@ def add_parser(sub) -> None:
     ba.add_argument("--cell", type=int, help="cell whose basin is drawn (default: most attractors)")
     ba.add_argument("--tol", type=float, default=attractors.TOL, help="strobe tolerance (0.02)")
     ba.add_argument("--json", action="store_true", help="print the table as strict JSON")
-    ba.add_argument("--out", metavar="DIR", help="CSV and figures (reports/<dataset>-basins)")
+    ba.add_argument(
+        "-o",
+        "--output",
+        dest="out",
+        metavar="DIR",
+        help="CSV and figures (reports/<dataset>-basins)",
+    )
+    ba.add_argument("--out", dest="out", help=argparse.SUPPRESS)  # old spelling
     ba.set_defaults(func=basins_main)
