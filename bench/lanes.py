@@ -1,0 +1,176 @@
+"""Lane-kernel rows of ``gearsweep bench``: instance-steps/s of the lane kernel (K instances per
+Warp thread in SIMD lanes, kernels/lanes.py) against today's scalar kernel in the same run, at
+N = 1e4 and 1e5 on 1 and every core, both precisions, for the steady default model and the
+150 N rattling case, plus the lane-width comparison and the fraction of the vector peak.
+
+Also runnable alone (the full bench takes minutes more)::
+
+    python -m gearsweep.bench.lanes [--sizes 10000,100000] [--threads 1,2] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+from gearsweep.bench import flops
+from gearsweep.bench.run import WARP, Config, _cols, machine
+from gearsweep.kernels import lanes
+from gearsweep.kernels.inputs import build as build_inputs
+from gearsweep.study import engine
+
+PRECISIONS = ("float32", "float64")
+CASES = {"steady default": {}, "150 N rattling": {"load": 150.0, "wm_phases": "random"}}
+#: Lane widths compared per precision (the first is kernels.lanes.DEFAULT_LANES).
+WIDTHS = {"float64": (4, 8), "float32": (8, 16)}
+SCALAR = "Warp scalar"
+NOTE = (
+    "*Warp lanes K=k*: `kernel_variant = lanes` (k instances per Warp thread in SIMD lanes, "
+    "kernels/lanes.py); *Warp scalar*: `kernel_variant = scalar` (today's kernel, one instance "
+    "per thread), both through `engine.run_ensemble` with k chunks on k threads, interleaved in "
+    "the same rounds. GFLOP/s from the counted 781 flop per step of the default path "
+    "(bench/flops.py); vector peak = 2 x 256-bit FMA pipes x lanes x clock x cores (16 DP / "
+    "32 SP flop per cycle, at the reported clock). Results are bit-identical to the scalar "
+    "kernel (tests/test_lanes.py)."
+)
+LANES = "Warp lanes"
+
+
+def lane_config(precision, threads, n, spp, variant, width, case: str) -> Config:
+    """A Config of the scalar kernel (``width`` 0) or the lane kernel with ``width`` lanes."""
+    ids = np.arange(n)
+    extra = dict(CASES[case], kernel_variant="lanes" if width else "scalar")
+
+    def fn(periods):
+        saved = lanes.DEFAULT_LANES[precision]
+        lanes.DEFAULT_LANES[precision] = width or saved
+        try:
+            r = engine.run_ensemble(_cols(n, periods, precision, extra), ids, threads=threads)
+        finally:
+            lanes.DEFAULT_LANES[precision] = saved
+        return r.instance_steps, r.wall_time
+
+    impl = f"{LANES} K={width}" if width else SCALAR
+    return Config(impl, precision, threads, n, fn, spp, variant=case)
+
+
+def configs(sizes, threads_list, spp, widths: bool = True) -> list[Config]:
+    """Scalar and lane rows at every size, thread count, precision and case; with ``widths``
+    the other lane width at the largest thread count and the first size."""
+    out = []
+    for case in CASES:
+        for precision in PRECISIONS:
+            k0 = lanes.DEFAULT_LANES[precision]
+            for n in sizes:
+                for th in threads_list:
+                    out.append(lane_config(precision, th, n, spp, case, 0, case))
+                    out.append(lane_config(precision, th, n, spp, case, k0, case))
+            for k in WIDTHS[precision] if widths else ():
+                if k != k0:
+                    out.append(
+                        lane_config(precision, max(threads_list), sizes[0], spp, case, k, case)
+                    )
+    return out
+
+
+def measure(cfgs: list[Config], repeat: int, target: float, say=print) -> None:
+    """Warm up and size every configuration, then ``repeat`` interleaved rounds."""
+    for c in cfgs:
+        c.prepare(target)
+        say(f"  {c.label:<66s} {c.warmup_s:6.1f} s -> {c.amount} periods")
+    for r in range(repeat):
+        say(f"round {r + 1}/{repeat} (load average {os.getloadavg()[0]:.2f})")
+        for c in cfgs:
+            say(f"  {c.label:<66s} {c.run():11.4g} instance-steps/s")
+
+
+def rows(cfgs: list[Config]) -> list[dict]:
+    return [
+        {
+            "impl": c.impl,
+            "case": c.variant,
+            "precision": c.precision,
+            "threads": c.threads,
+            "n": c.n,
+            "best": c.best,
+            "median": c.median,
+        }
+        for c in cfgs
+    ]
+
+
+def table(res_rows: list[dict], spp: int, mhz: float) -> str:
+    """Markdown: lane rate, scalar rate, ratio and the fractions of the vector peak."""
+    per_step = flops.per_step(11, spp)["total"]
+    scalar = {
+        (r["case"], r["precision"], r["threads"], r["n"]): r
+        for r in res_rows
+        if r["impl"] == SCALAR
+    }
+    out = [
+        "| case | precision | K | cores | N | lanes (best) | scalar (best) | lanes / scalar "
+        "| medians' ratio | GFLOP/s | % of vector peak |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in res_rows:
+        if r["impl"] == SCALAR:
+            continue
+        s = scalar.get((r["case"], r["precision"], r["threads"], r["n"]))
+        k = r["impl"].split("K=")[1]
+        gf = r["best"] * per_step / 1e9
+        flop_per_cycle = 16 if r["precision"] == "float64" else 32  # 2 x 256-bit FMA pipes
+        peak = flop_per_cycle * mhz * 1e-3 * r["threads"]
+        ratio = r["best"] / s["best"] if s else float("nan")
+        mratio = r["median"] / s["median"] if s else float("nan")
+        out.append(
+            f"| {r['case']} | {r['precision']} | {k} | {r['threads']} | {r['n']} | "
+            f"{r['best']:.3e} | {s['best'] if s else float('nan'):.3e} | {ratio:.2f} | "
+            f"{mratio:.2f} | {gf:.2f} | {100 * gf / peak:.1f} |"
+        )
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="10000,100000")
+    ap.add_argument("--threads", default="")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--target", type=float, default=1.5)
+    ap.add_argument("--json", default="")
+    args = ap.parse_args(argv)
+    sizes = [int(s) for s in args.sizes.split(",")]
+    ncpu = os.cpu_count() or 1
+    threads = sorted({int(t) for t in args.threads.split(",")} if args.threads else {1, ncpu})
+    spp = int(
+        build_inputs(_cols(1, 1, "float64"), np.arange(1), precision="float64").derived[
+            "steps_per_period"
+        ][0]
+    )
+    info = machine()
+    load0 = os.getloadavg()[0]
+    started = time.strftime("%Y-%m-%d %H:%M")
+    cfgs = configs(sizes, threads, spp)
+    measure(cfgs, args.repeat, args.target)
+    res = {
+        "machine": info,
+        "started": started,
+        "load": [load0, os.getloadavg()[0]],
+        "spp": spp,
+        "rows": rows(cfgs),
+    }
+    print()
+    print(table(res["rows"], spp, float(info.get("mhz") or 2596.0)))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=1, default=str)
+    return 0
+
+
+__all__ = ["CASES", "LANES", "SCALAR", "WARP", "configs", "main", "measure", "rows", "table"]
+
+if __name__ == "__main__":
+    raise SystemExit(main())

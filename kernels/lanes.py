@@ -1,0 +1,713 @@
+"""Lane kernel: one Warp thread advances K instances held in Warp vector types (SIMD lanes).
+
+Same model and, per instance, the same floating-point operations in the same order as the
+scalar kernel of :mod:`~gearsweep.kernels.integrator`, so the results are bit-identical
+(``docs/model.md`` section 9). What differs is the layout: every per-instance quantity of the
+hot loop (state, excitation, forces) is a K-vector or a 6 x K matrix, the streaming
+accumulators K-vectors in a per-thread scratch array updated in place, and Warp's vector
+templates are small fixed-length loops that clang vectorises (``-march=native``).
+
+Scope: the steady phasor path (``wm_evaluation = phasor``, no start-up ramp), linear
+contact, no friction, no Lyapunov exponent -- the default model and most sweeps. Anything
+else (:func:`unsupported` says why) runs the scalar kernel. Inside that scope:
+
+- the contact law, dead zone and damping switch are branch-free per lane (min / max and
+  selects on 0/1 masks);
+- control flow is uniform per thread: lanes are grouped (:func:`plan`) by every integer that
+  steers the loop (steps per period, warm-up, length, W-M terms, substeps, history stride,
+  start step, contact-only damping), a short last group repeats its last instance;
+- the rare per-lane events run the scalar kernel's own device functions for that lane only
+  (a masked scalar fallback): the impact substeps of a lane whose contact state changed
+  inside the step, the exact re-evaluation of the excitation at a mesh or flank boundary, the
+  phasor re-anchoring (a cosine and sine per term), Poincare strobes and history samples;
+- a lane that runs away is written out at once (as the scalar kernel stops) and then carried
+  along masked (its arithmetic continues but is never stored).
+"""
+
+import functools
+import zlib
+from types import SimpleNamespace
+
+import numpy as np
+import warp as wp
+
+from gearsweep.kernels import contact, excitation, observers, outputs, stepping, structs
+from gearsweep.kernels.excitation import BOUNDARY_TOL
+from gearsweep.kernels.structs import CONTACT_LINEAR, FLAG_BACK, FLAG_DRIVE
+
+__all__ = ["DEFAULT_LANES", "build", "pack", "plan", "unsupported"]
+
+#: Lanes per thread by precision (measured on the AVX2 CPU of reports/benchmarks.md).
+DEFAULT_LANES = {"float32": 8, "float64": 4}
+
+#: Integer Params fields that steer the loop: equal within a lane group.
+GROUP_FIELDS = (
+    "spp",
+    "warmup",
+    "total",
+    "n_terms",
+    "substeps",
+    "hist_stride",
+    "damp_contact_only",
+)
+
+
+def unsupported(params: np.ndarray) -> str | None:
+    """Why the lane kernel cannot run these instances (Params rows), or None if it can."""
+    checks = (
+        (params["phasor"] == 0, "wm_evaluation = direct or a start-up ramp (phasor path only)"),
+        (params["contact"] != CONTACT_LINEAR, "contact = hertz (linear contact only)"),
+        (params["mu"] != 0, "friction (mu > 0)"),
+        (params["lle"] != 0, "lyapunov = on"),
+    )
+    for bad, why in checks:
+        if np.any(bad):
+            return why
+    return None
+
+
+def plan(params: np.ndarray, state: np.ndarray, lanes: int) -> np.ndarray:
+    """Lane groups [G, lanes] of row indices: rows with equal loop-steering integers (and start
+    step) together, in their order; a short last group repeats its last row."""
+    keys = np.stack([params[f] for f in GROUP_FIELDS] + [state["step"]], axis=1)
+    _, group = np.unique(keys, axis=0, return_inverse=True)
+    out = []
+    for g in range(int(group.max()) + 1 if len(group) else 0):
+        rows = np.flatnonzero(group.ravel() == g)
+        pad = -len(rows) % lanes
+        rows = np.concatenate([rows, np.full(pad, rows[-1])])
+        out.append(rows.reshape(-1, lanes))
+    if not out:
+        return np.zeros((0, lanes), dtype=np.int32)
+    return np.concatenate(out).astype(np.int32)
+
+
+def pack(lane_params_dtype: np.dtype, params: np.ndarray, table: np.ndarray, idx: np.ndarray):
+    """Lane-major copies: LaneParams rows [G] and the phasor table [G, T, 5, lanes]."""
+    lp = np.zeros(len(idx), dtype=lane_params_dtype)
+    for name in lane_params_dtype.names:
+        lp[name] = params[name][idx]
+    lt = np.ascontiguousarray(np.moveaxis(table[idx][..., :5], 1, -1))  # [G, T, 5, K]
+    return lp, lt
+
+
+@functools.cache
+def build(precision: str, lanes: int) -> SimpleNamespace:
+    """``LaneParams`` and the ``advance_lanes`` kernel for ``precision`` and K = ``lanes``."""
+    K = lanes
+    t = structs.build(precision)
+    real, f64, vec6, Params, State, Exc = t.real, t.f64, t.vec6, t.Params, t.State, t.Exc
+    vK = wp.types.vector(length=K, dtype=real)
+    vD = wp.types.vector(length=K, dtype=f64)
+    vI = wp.types.vector(length=K, dtype=wp.int32)
+    M6 = wp.types.matrix(shape=(6, K), dtype=real)
+    n_acc = len(outputs.ACCUMULATORS)
+    lane_of = {wp.float32: vK if real == wp.float32 else None, wp.float64: vD, wp.int32: vI}
+    fields = {name: lane_of[var.type] for name, var in Params.vars.items()}
+    LaneParams = wp.struct(
+        type("LaneParams", (), {"__annotations__": fields, "__module__": __name__})
+    )
+
+    evaluate = excitation.build(precision).excitation
+    boundary_frac = excitation.build(precision).boundary_frac
+    accel = contact.build(precision).accel
+    rk4_step = stepping.build(precision).rk4_step
+    s_acc, s_op, s_sig = observers._program("step", outputs.STEP_SIGNALS)
+    # wp.static values inside unrolled loops are not in Warp's cache key (see observers.py)
+    program = zlib.crc32(repr((K, s_acc, s_op, s_sig, GROUP_FIELDS)).encode())
+
+    @wp.struct
+    class LExc:
+        km: vK
+        e: vK
+        edot: vK
+        bm: vK
+        mzc: vK
+        mzs: vK
+
+    @wp.struct
+    class LConst:
+        gx: vK
+        gy: vK
+        arm1: vK
+        arm2: vK
+        rom: vK  # real(omega)
+        z1dphi: vK
+        h: vK  # real(dt)
+        half: vK
+        sixth: vK
+
+    @wp.func(inline=True)
+    def bc(h: vK) -> M6:
+        """A 6 x K matrix whose every row is ``h`` (per-lane scale of a state matrix)."""
+        one = real(1.0)
+        return wp.outer(vec6(one, one, one, one, one, one), h)
+
+    @wp.func(inline=True)
+    def gt(a: vK, b: vK) -> vK:
+        """1 per lane where a > b, else 0."""
+        r = vK()
+        for l in range(wp.static(K)):
+            r[l] = wp.where(a[l] > b[l], real(1.0), real(0.0))
+        return r
+
+    @wp.func(inline=True)
+    def sel(m: vK, a: vK, b: vK) -> vK:
+        """``a`` where the mask ``m`` is non-zero, else ``b``, per lane."""
+        r = vK()
+        for l in range(wp.static(K)):
+            r[l] = wp.where(m[l] != real(0.0), a[l], b[l])
+        return r
+
+    @wp.func(inline=True)
+    def put(u: vK, l: int, x: real) -> vK:
+        r = u
+        r[l] = x
+        return r
+
+    @wp.func(inline=True)
+    def put_d(u: vD, l: int, x: f64) -> vD:
+        r = u
+        r[l] = x
+        return r
+
+    @wp.func(inline=True)
+    def lane_exc(x: Exc, ex: LExc, l: int) -> LExc:
+        out = LExc()
+        out.km = put(ex.km, l, x.km)
+        out.e = put(ex.e, l, x.e)
+        out.edot = put(ex.edot, l, x.edot)
+        out.bm = put(ex.bm, l, x.bm)
+        out.mzc = put(ex.mzc, l, x.mzc)
+        out.mzs = put(ex.mzs, l, x.mzs)
+        return out
+
+    @wp.func(inline=True)
+    def apply_op(op: int, a: vD, x: vD) -> vD:
+        """:func:`observers.apply_op` per lane (``op`` a compile-time constant)."""
+        if op == 0:
+            return a + x
+        if op == 1:
+            return a + wp.cw_mul(x, x)
+        if op == 2:
+            return wp.min(a, x)
+        if op == 3:
+            return wp.max(a, x)
+        return wp.max(a, wp.abs(x))
+
+    @wp.func
+    def scalar_exc(ex: LExc, c: LConst, l: int) -> Exc:
+        """The scalar Exc of lane ``l`` (steady, no friction: ddphi = 0, lam = fr = 0)."""
+        x = Exc()
+        x.km = ex.km[l]
+        x.e = ex.e[l]
+        x.edot = ex.edot[l]
+        x.bm = ex.bm[l]
+        x.mzc = ex.mzc[l]
+        x.mzs = ex.mzs[l]
+        x.gx = c.gx[l]
+        x.gy = c.gy[l]
+        x.arm1 = c.arm1[l]
+        x.arm2 = c.arm2[l]
+        return x
+
+    @wp.func(inline=True)
+    def rotate(mzc: vK, mzs: vK, rc: vK, rs: vK, p: LaneParams, c: LConst, ex: LExc) -> LExc:
+        """Mesh harmonics of excitation() modes 1 / 2: the phasor rotated by (rc, rs)."""
+        x = ex
+        cm = wp.cw_mul(mzc, rc) - wp.cw_mul(mzs, rs)
+        sm = wp.cw_mul(mzc, rs) + wp.cw_mul(mzs, rc)
+        x.mzc = cm
+        x.mzs = sm
+        one = vK(real(1.0))
+        x.km = wp.cw_mul(
+            p.k_mean, one + wp.cw_mul(p.kappa, wp.cw_mul(cm, p.cpk) - wp.cw_mul(sm, p.spk))
+        )
+        x.e = wp.cw_mul(p.e1, wp.cw_mul(sm, p.cpe) + wp.cw_mul(cm, p.spe))
+        x.edot = wp.cw_mul(wp.cw_mul(p.e1, wp.cw_mul(cm, p.cpe) - wp.cw_mul(sm, p.spe)), c.z1dphi)
+        return x
+
+    @wp.func(inline=True)
+    def at_boundary(t: vD, p: LaneParams):
+        """1 in the lanes whose mesh or flank phase at ``t`` sits on a wrap (boundary_frac's
+        test |u - round(u)| < tol, as min(f, 1 - f) < tol with f = u - floor(u): the same
+        truth value, floor only)."""
+        hit = vI()
+        n = int(0)  # noqa: UP018
+        for l in range(wp.static(K)):
+            phi = p.omega[l] * t[l]
+            um = p.mesh_turns[l] * phi
+            uf = p.flank_turns[l] * phi
+            fm = um - wp.floor(um)
+            ff = uf - wp.floor(uf)
+            am = wp.min(fm, f64(1.0) - fm) < f64(BOUNDARY_TOL)
+            af = wp.min(ff, f64(1.0) - ff) < f64(BOUNDARY_TOL)
+            if am or af:
+                hit[l] = 1
+                n = n + 1
+        return hit, n
+
+    @wp.func(inline=True)
+    def accel_l(q: M6, v: M6, x: LExc, p: LaneParams, c: LConst):
+        """:func:`contact.accel` per lane (linear contact): accelerations, force, gear
+        torque, delta, its rate and the drive / back contact masks."""
+        d = (
+            wp.cw_mul(p.R1, q[2])
+            - wp.cw_mul(p.R2, q[5])
+            + wp.cw_mul(q[0] - q[3], p.spsi)
+            + wp.cw_mul(q[1] - q[4], p.cpsi)
+            - x.e
+        )
+        dd = (
+            wp.cw_mul(p.R1, v[2])
+            - wp.cw_mul(p.R2, v[5])
+            + wp.cw_mul(v[0] - v[3], p.spsi)
+            + wp.cw_mul(v[1] - v[4], p.cpsi)
+            - x.edot
+        )
+        drive = gt(d, x.bm)
+        back = gt(-d, x.bm)
+        zero = vK()
+        fp = wp.max(d - x.bm, zero) + wp.min(d + x.bm, zero)
+        fk = wp.cw_mul(x.km, fp)
+        force = fk + wp.cw_mul(p.c_m, dd)
+        if p.damp_contact_only[0] != 0:
+            force = sel(drive + back, force, fk)
+        torque2 = wp.cw_mul(wp.cw_mul(p.R2, force), c.arm2)
+        nf = -force
+        a = wp.matrix_from_rows(
+            wp.cw_mul(
+                wp.cw_mul(nf, c.gx) - wp.cw_mul(p.cx1, v[0]) - wp.cw_mul(p.kx1, q[0]), p.inv_m1
+            ),
+            wp.cw_mul(
+                wp.cw_mul(nf, c.gy) - wp.cw_mul(p.cy1, v[1]) - wp.cw_mul(p.ky1, q[1]), p.inv_m1
+            ),
+            wp.cw_mul(
+                p.T1
+                - wp.cw_mul(wp.cw_mul(p.R1, force), c.arm1)
+                - wp.cw_mul(p.k_in, q[2])
+                - wp.cw_mul(p.c_in, v[2]),
+                p.inv_I1,
+            ),
+            wp.cw_mul(
+                wp.cw_mul(force, c.gx) - wp.cw_mul(p.cx2, v[3]) - wp.cw_mul(p.kx2, q[3]), p.inv_m2
+            ),
+            wp.cw_mul(
+                wp.cw_mul(force, c.gy) - wp.cw_mul(p.cy2, v[4]) - wp.cw_mul(p.ky2, q[4]), p.inv_m2
+            ),
+            wp.cw_mul(torque2 - p.T2, p.inv_I2),
+        )
+        # (the scalar code subtracts ddphi1 = ddphi2 = +0 here: x - 0 is x, bit for bit)
+        return a, force, torque2, d, dd, drive, back
+
+    @wp.func(inline=True)
+    def rk4_l(
+        q: M6,
+        v: M6,
+        a1: M6,
+        drive: vK,
+        back: vK,
+        exh: LExc,
+        ex1: LExc,
+        p: LaneParams,
+        c: LConst,
+    ):
+        """:func:`stepping.rk4_step` per lane (no tangent vector); ``crossed`` is 1 in the
+        lanes where a stage saw another contact state than (drive, back)."""
+        hh = bc(c.half)
+        q2 = q + wp.cw_mul(hh, v)
+        v2 = v + wp.cw_mul(hh, a1)
+        a2, f2, t2, d2, e2, dr2, bk2 = accel_l(q2, v2, exh, p, c)
+        q3 = q + wp.cw_mul(hh, v2)
+        v3 = v + wp.cw_mul(hh, a2)
+        a3, f3, t3, d3, e3, dr3, bk3 = accel_l(q3, v3, exh, p, c)
+        hf = bc(c.h)
+        q4 = q + wp.cw_mul(hf, v3)
+        v4 = v + wp.cw_mul(hf, a3)
+        a4, f4, t4, d4, e4, dr4, bk4 = accel_l(q4, v4, ex1, p, c)
+        hs = bc(c.sixth)
+        qn = q + wp.cw_mul(hs, v + real(2.0) * (v2 + v3) + v4)
+        vn = v + wp.cw_mul(hs, a1 + real(2.0) * (a2 + a3) + a4)
+        change = (
+            wp.abs(dr2 - drive)
+            + wp.abs(bk2 - back)
+            + wp.abs(dr3 - drive)
+            + wp.abs(bk3 - back)
+            + wp.abs(dr4 - drive)
+            + wp.abs(bk4 - back)
+        )
+        return qn, vn, change
+
+    @wp.func
+    def substeps(
+        q: vec6,
+        v: vec6,
+        ex0: Exc,
+        t: f64,
+        p: Params,
+        i: int,
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+    ):  # noqa: E501
+        """The substep branch of :func:`stepping.impact_step` for one lane (scalar)."""
+        h = p.dt
+        hs = h / f64(p.substeps)
+        qn = q
+        vn = v
+        dqn = vec6()
+        dvn = vec6()
+        exs = ex0
+        for j in range(p.substeps):
+            ts = t + f64(j) * hs
+            exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 0, real(1.0), real(0.0))
+            exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 0, real(1.0), real(0.0))
+            a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
+            qn, vn, dqn, dvn, c_s = rk4_step(qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p)
+            exs = exe
+        return qn, vn
+
+    @wp.func
+    def write_lane(
+        states: wp.array(dtype=State),
+        i: int,
+        l: int,
+        q: M6,
+        v: M6,
+        step: int,
+        strobes: vI,
+        drive: vK,
+        back: vK,
+        diverged: int,
+        hp0: vD,
+        hp1: vD,
+        hp2: vD,
+        hp3: vD,
+        lacc: wp.array2d(dtype=vD),
+        g: int,
+    ):
+        st = states[i]
+        st.q = vec6(q[0, l], q[1, l], q[2, l], q[3, l], q[4, l], q[5, l])
+        st.v = vec6(v[0, l], v[1, l], v[2, l], v[3, l], v[4, l], v[5, l])
+        st.step = step
+        st.strobes = strobes[l]
+        fl = 0
+        if drive[l] != real(0.0):
+            fl = fl | FLAG_DRIVE
+        if back[l] != real(0.0):
+            fl = fl | FLAG_BACK
+        st.flags = fl
+        st.diverged = diverged
+        st.hp = wp.vec4d(hp0[l], hp1[l], hp2[l], hp3[l])
+        for a in range(wp.static(n_acc)):
+            st.acc[a] = lacc[g, a][l]
+        states[i] = st
+
+    @wp.kernel(enable_backward=False, module="unique")
+    def advance_lanes(
+        lanes_idx: wp.array(dtype=vI),
+        lparams: wp.array(dtype=LaneParams),
+        params: wp.array(dtype=Params),
+        states: wp.array(dtype=State),
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+        lwm_t: wp.array3d(dtype=vK),
+        lwm_z: wp.array3d(dtype=vK),
+        lacc: wp.array2d(dtype=vD),
+        history: wp.array3d(dtype=real),
+        hist_row: wp.array(dtype=int),
+        strobe: wp.array3d(dtype=f64),
+        n_periods: int,
+    ):
+        g = wp.tid()
+        _digest = wp.static(program)  # noqa: F841 (cache key, see above)
+        idx = lanes_idx[g]
+        p = lparams[g]
+        # a dynamic lane count for the scalar per-lane fallbacks: a loop over lanes, not K
+        # inlined copies of the scalar excitation and substep code (compile time, code size)
+        nl = int(K)  # noqa: UP018
+        # gather the lanes' state; lanes that ran away before stay as they are
+        q = M6()
+        v = M6()
+        hp0 = vD()
+        hp1 = vD()
+        hp2 = vD()
+        hp3 = vD()
+        strobes = vI()
+        rows = vI()
+        drive_p = vK()
+        back_p = vK()
+        alive = vI()
+        k = int(-1)  # noqa: UP018 (a dynamic Warp variable)
+        any_row = int(0)  # noqa: UP018
+        for l in range(nl):
+            st = states[idx[l]]
+            for c6 in range(6):
+                q[c6, l] = st.q[c6]
+                v[c6, l] = st.v[c6]
+            for a in range(wp.static(n_acc)):
+                lacc[g, a] = put_d(lacc[g, a], l, st.acc[a])
+            hp0[l] = st.hp[0]
+            hp1[l] = st.hp[1]
+            hp2[l] = st.hp[2]
+            hp3[l] = st.hp[3]
+            strobes[l] = st.strobes
+            drive_p[l] = wp.where((st.flags & FLAG_DRIVE) != 0, real(1.0), real(0.0))
+            back_p[l] = wp.where((st.flags & FLAG_BACK) != 0, real(1.0), real(0.0))
+            rows[l] = hist_row[idx[l]]
+            if rows[l] >= 0:
+                any_row = 1
+            if st.diverged == 0:
+                alive[l] = 1
+                k = st.step
+        if k < 0:
+            return
+        spp = p.spp[0]
+        warmup = p.warmup[0]
+        n_terms = p.n_terms[0]
+        n_do = wp.min(n_periods * spp, p.total[0] - k)
+        n_strobe = strobe.shape[1]
+        hist_stride = p.hist_stride[0]
+        # per-lane constants of the steady, friction-free excitation (the scalar formulas)
+        c = LConst()
+        lam = vK()
+        c.gx = wp.cw_mul(p.cb, p.spsi) - wp.cw_mul(
+            p.mu, wp.cw_mul(p.sb, p.cpsi) + wp.cw_mul(lam, p.spsi)
+        )
+        c.gy = wp.cw_mul(p.cb, p.cpsi) + wp.cw_mul(
+            p.mu, wp.cw_mul(p.sb, p.spsi) - wp.cw_mul(lam, p.cpsi)
+        )
+        c.arm1 = p.cb - wp.cw_mul(p.mu, p.sb + lam)
+        c.arm2 = p.cb + wp.cw_mul(p.mu, p.sb + lam)
+        c.rom = vK(p.omega)
+        c.z1dphi = vK(wp.cw_mul(f64(6.283185307179586) * p.mesh_turns, p.omega))
+        c.h = vK(p.dt)
+        c.half = real(0.5) * c.h
+        c.sixth = c.h / real(6.0)
+        # step-start excitation, exactly (the scalar evaluate() per lane)
+        ex0 = LExc()
+        for l in range(nl):
+            x = evaluate(
+                f64(k) * p.dt[l],
+                params[idx[l]],
+                idx[l],
+                wm_w,
+                wm_c,
+                wm_s,
+                1,
+                0,
+                real(1.0),
+                real(0.0),
+            )
+            ex0 = lane_exc(x, ex0, l)
+        kp = k % spp
+        mzc = ex0.mzc
+        mzs = ex0.mzs
+        exh = LExc()
+        ex1 = LExc()
+        for _it in range(n_do):
+            tk = wp.cw_mul(vD(f64(k)), p.dt)
+            if kp == 0 or _it == 0:
+                # re-anchor the W-M amplitude phasors exactly (anchor_phasors, per lane)
+                mzc = ex0.mzc
+                mzs = ex0.mzs
+                ffl = vK()
+                for l in range(wp.static(K)):
+                    fu, at = boundary_frac(p.flank_turns[l] * p.omega[l] * tk[l], 1)
+                    ffl[l] = real(fu)
+                for n in range(n_terms):
+                    zc = vK()
+                    zs = vK()
+                    for l in range(nl):
+                        i = idx[l]
+                        ang = wm_w[i, n] * ffl[l]
+                        ca = wp.cos(ang)
+                        sa = wp.sin(ang)
+                        cc = wm_c[i, n]
+                        ss = wm_s[i, n]
+                        zc[l] = cc * ca - ss * sa
+                        zs[l] = cc * sa + ss * ca
+                    lwm_z[g, n, 0] = zc
+                    lwm_z[g, n, 1] = zs
+            exh = rotate(mzc, mzs, p.mrh_c, p.mrh_s, p, c, exh)
+            ex1 = rotate(mzc, mzs, p.mrf_c, p.mrf_s, p, c, ex1)
+            # both W-M sums of the step in one pass (backlash_pair, per lane)
+            zh = vK()
+            zdh = vK()
+            z1 = vK()
+            zd1 = vK()
+            for n in range(n_terms):
+                qc = lwm_z[g, n, 0]
+                qs = lwm_z[g, n, 1]
+                w = lwm_t[g, n, 0]
+                hc = lwm_t[g, n, 1]
+                hs = lwm_t[g, n, 2]
+                fc = lwm_t[g, n, 3]
+                fs = lwm_t[g, n, 4]
+                zh = zh + (wp.cw_mul(qc, hc) - wp.cw_mul(qs, hs))
+                zdh = zdh - wp.cw_mul(w, wp.cw_mul(qc, hs) + wp.cw_mul(qs, hc))
+                c1 = wp.cw_mul(qc, fc) - wp.cw_mul(qs, fs)
+                s1 = wp.cw_mul(qc, fs) + wp.cw_mul(qs, fc)
+                lwm_z[g, n, 0] = c1
+                lwm_z[g, n, 1] = s1
+                z1 = z1 + c1
+                zd1 = zd1 - wp.cw_mul(w, s1)
+            exh.bm = p.b0 - zh
+            ex1.bm = p.b0 - z1
+            # (bmdot = -zd * flank_rate * real(dphi) enters the Hertz law only)
+            mzc = ex1.mzc
+            mzs = ex1.mzs
+            a1, force, torque2, d, dd, drive, back = accel_l(q, v, ex0, p, c)
+            if k == 0:
+                drive_p = drive
+                back_p = back
+            if k >= warmup and kp == 0:
+                for l in range(wp.static(K)):
+                    if alive[l] != 0:
+                        slot = strobes[l] % n_strobe
+                        strobe[idx[l], slot, 0] = f64(d[l])
+                        strobe[idx[l], slot, 1] = f64(dd[l])
+                        strobes[l] = strobes[l] + 1
+            # high-pass filter (float64)
+            fx = vD(force)
+            y1 = wp.cw_mul(p.h_b0, fx) + hp0
+            z0n = wp.cw_mul(p.h_b1, fx) - wp.cw_mul(p.h_a1, y1) + hp1
+            z1n = wp.cw_mul(p.h_b2, fx) - wp.cw_mul(p.h_a2, y1)
+            y2 = wp.cw_mul(p.h_c0, y1) + hp2
+            z2n = wp.cw_mul(p.h_c1, y1) - wp.cw_mul(p.h_d1, y2) + hp3
+            z3n = wp.cw_mul(p.h_c2, y1) - wp.cw_mul(p.h_d2, y2)
+            hp0 = z0n
+            hp1 = z1n
+            hp2 = z2n
+            hp3 = z3n
+            if k >= warmup:
+                one = vK(real(1.0))
+                sig = wp.matrix_from_rows(
+                    vD(f64(1.0)),
+                    vD(d),
+                    fx,
+                    vD(drive),
+                    vD(back),
+                    vD(wp.cw_mul(one - drive, one - back)),
+                    vD(gt(vK(), ex0.bm)),
+                    vD(wp.cw_mul(drive, one - drive_p)),
+                    vD(wp.cw_mul(back, one - back_p)),
+                    vD(v[2]),
+                    vD(v[5]),
+                    vD(a1[2]),
+                    vD(a1[5]),
+                    vD(torque2),
+                    vD(wp.cw_mul(q[0], q[0]) + wp.cw_mul(q[1], q[1])),
+                    vD(wp.cw_mul(q[3], q[3]) + wp.cw_mul(q[4], q[4])),
+                    y2,
+                )
+                for j in range(wp.static(len(s_acc))):
+                    ka = wp.static(s_acc[j])
+                    lacc[g, ka] = apply_op(
+                        wp.static(s_op[j]), lacc[g, ka], sig[wp.static(s_sig[j])]
+                    )
+                if any_row != 0:
+                    r = k - warmup
+                    if r % hist_stride == 0:
+                        jh = r // hist_stride
+                        if jh < history.shape[1]:
+                            for l in range(wp.static(K)):
+                                s = rows[l]
+                                if s >= 0 and alive[l] != 0:
+                                    zr = real(p.z_ratio[l])
+                                    history[s, jh, 0] = real(tk[l])
+                                    history[s, jh, 1] = c.rom[l] + v[2, l]
+                                    history[s, jh, 2] = real(p.omega[l] * p.z_ratio[l]) + v[5, l]
+                                    history[s, jh, 3] = real(0.0) + a1[2, l]
+                                    history[s, jh, 4] = real(0.0) * zr + a1[5, l]
+                                    history[s, jh, 5] = force[l]
+                                    history[s, jh, 6] = torque2[l]
+                                    history[s, jh, 7] = d[l]
+                                    history[s, jh, 8] = ex0.bm[l]
+            drive_p = drive
+            back_p = back
+            qn, vn, change = rk4_l(q, v, a1, drive, back, exh, ex1, p, c)
+            if p.substeps[0] > 1:
+                # a flank opened or closed inside the step: redo it in substeps, that lane only
+                for l in range(nl):
+                    if change[l] != real(0.0) and alive[l] != 0:
+                        i = idx[l]
+                        qs_, vs_ = substeps(
+                            vec6(q[0, l], q[1, l], q[2, l], q[3, l], q[4, l], q[5, l]),
+                            vec6(v[0, l], v[1, l], v[2, l], v[3, l], v[4, l], v[5, l]),
+                            scalar_exc(ex0, c, l),
+                            tk[l],
+                            params[i],
+                            i,
+                            wm_w,
+                            wm_c,
+                            wm_s,
+                        )
+                        for c6 in range(6):
+                            qn[c6, l] = qs_[c6]
+                            vn[c6, l] = vs_[c6]
+            q = qn
+            v = vn
+            k += 1
+            kp += 1
+            if kp == spp:
+                kp = 0
+            ex0 = ex1
+            hit, n_hit = at_boundary(wp.cw_mul(vD(f64(k)), p.dt), p)
+            if n_hit != 0:
+                # b_m or the pairs in contact jump here: the next step starts from the exact
+                # right limit, in the lanes at a boundary (the scalar evaluate() per lane)
+                for l in range(nl):
+                    if hit[l] != 0:
+                        i = idx[l]
+                        x = evaluate(
+                            f64(k) * p.dt[l],
+                            params[i],
+                            i,
+                            wm_w,
+                            wm_c,
+                            wm_s,
+                            1,
+                            0,
+                            real(1.0),
+                            real(0.0),
+                        )
+                        ex0 = lane_exc(x, ex0, l)
+            # runaway test (stepping.runaway) per lane
+            dn = (
+                wp.cw_mul(p.R1, q[2])
+                - wp.cw_mul(p.R2, q[5])
+                + wp.cw_mul(q[0] - q[3], p.spsi)
+                + wp.cw_mul(q[1] - q[4], p.cpsi)
+                - ex0.e
+            )
+            size = wp.max(wp.max(wp.abs(q[0]), wp.abs(q[1])), wp.max(wp.abs(q[3]), wp.abs(q[4])))
+            # 0 |x| is NaN exactly where x is not finite (the scalar test |x| < inf)
+            fin = vK()
+            for c6 in range(6):
+                fin = fin + real(0.0) * wp.abs(q[c6]) + real(0.0) * wp.abs(v[c6])
+            n_alive = int(0)  # noqa: UP018
+            for l in range(nl):
+                if alive[l] != 0:
+                    lim = p.div_limit[l]
+                    if fin[l] != real(0.0) or wp.abs(dn[l]) > lim or size[l] > lim:
+                        write_lane(
+                            states, idx[l], l, q, v, k, strobes, drive_p, back_p, 1,
+                            hp0, hp1, hp2, hp3, lacc, g,
+                        )  # fmt: skip
+                        alive[l] = 0
+                    else:
+                        n_alive += 1
+            if n_alive == 0:
+                break
+        for l in range(nl):
+            if alive[l] != 0:
+                write_lane(
+                    states, idx[l], l, q, v, k, strobes, drive_p, back_p, 0,
+                    hp0, hp1, hp2, hp3, lacc, g,
+                )  # fmt: skip
+
+    return SimpleNamespace(
+        lanes=K, LaneParams=LaneParams, advance=advance_lanes, vI=vI, vK=vK, vD=vD, real=real
+    )

@@ -1,0 +1,124 @@
+"""The lane kernel (kernels/lanes.py, K instances per thread in SIMD lanes) gives every instance
+the scalar kernel's results bit for bit: final state, statistics, Poincare points and time
+histories, whatever the lane grouping, chunking, threads or segments; the engine picks it per
+device and the ``kernel_variant`` key forces either kernel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import run
+
+from gearsweep.errors import InputError
+from gearsweep.kernels import lanes, rng
+from gearsweep.kernels.inputs import build
+from gearsweep.study import engine, keys
+
+#: Rattling at the seed's load, random phases, per-instance D, speed (time step) and damping
+#: mode (several lane groups: contact-only damping steers the loop).
+N = 23
+
+
+def _mixed(precision: str) -> dict:
+    u = rng.uniform(5, np.arange(N), 99, 0)
+    return {
+        "load": 150.0,
+        "wm_phases": "random",
+        "seed": 3,
+        "n_max": 6,
+        "warmup_periods": 2,
+        "record_periods": 4,
+        "precision": precision,
+        "D": 1.1 + 0.8 * u,
+        "speed_rph": np.where(np.arange(N) % 3 == 0, 9000.0, 12000.0),
+        "mesh_damping_mode": np.where(np.arange(N) % 4 == 0, "contact", "always"),
+    }
+
+
+def _same(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    if a.dtype == object:
+        return a.tolist() == b.tolist()
+    return a.tobytes() == b.tobytes()
+
+
+def _assert_identical(a: engine.EnsembleResult, b: engine.EnsembleResult) -> None:
+    for name in a.state.dtype.names:
+        assert _same(a.state[name], b.state[name]), f"state field {name} differs"
+    for name in a.stats:
+        assert _same(a.stats[name], b.stats[name]), f"statistic {name} differs"
+    assert _same(a.strobes, b.strobes)
+    assert a.histories.keys() == b.histories.keys()
+    for i, h in a.histories.items():
+        for ch, values in h.items():
+            assert _same(values, b.histories[i][ch]), f"history {i} {ch} differs"
+
+
+def _pair(settings: dict, **kw):
+    scalar = run({**settings, "kernel_variant": "scalar"}, n=N, **kw)
+    lane = run({**settings, "kernel_variant": "lanes"}, n=N, **kw)
+    return scalar, lane
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_lanes_bit_identical_to_scalar(precision):
+    settings = _mixed(precision)
+    scalar, lane = _pair(settings, history_ids=[0, 5, 22], threads=1)
+    # the case is what it claims: impacts (substeps), both flanks, several lane groups
+    assert np.nanmax(scalar.stats["impacts_drive"]) > 0
+    assert np.nanmax(scalar.stats["frac_back"]) > 0
+    cols = keys.resolve({**settings, "kernel_variant": "lanes"}, N)
+    p = build(cols, np.arange(N), precision=precision).params
+    assert len(np.unique(p["dt"])) == 2 and len(np.unique(p["damp_contact_only"])) == 2
+    _assert_identical(scalar, lane)
+    # chunking, threads and segments change nothing either (other lane groupings)
+    again = run(
+        {**settings, "kernel_variant": "lanes"},
+        n=N,
+        history_ids=[0, 5, 22],
+        threads=2,
+        chunks=3,
+        segment_periods=1,
+    )
+    _assert_identical(scalar, again)
+
+
+def test_lanes_runaway_lanes_stop_like_the_scalar_kernel():
+    # a tight divergence limit: some instances run away at different steps, the others go on
+    settings = {**_mixed("float64"), "divergence_limit": 6.86e-6}
+    scalar, lane = _pair(settings, threads=1, segment_periods=2)
+    diverged = scalar.state["diverged"] != 0
+    assert 0 < diverged.sum() < N
+    assert len(np.unique(scalar.state["step"][diverged])) > 1
+    _assert_identical(scalar, lane)
+
+
+def test_variant_selection():
+    cols = keys.resolve({}, 4)
+    inputs = build(cols, np.arange(4), precision="float64")
+    assert engine.kernel_variant(cols, inputs, cpu=True) == "lanes"
+    assert engine.kernel_variant(cols, inputs, cpu=False) == "scalar"
+    scalar = keys.resolve({"kernel_variant": "scalar"}, 4)
+    assert engine.kernel_variant(scalar, inputs, cpu=True) == "scalar"
+    hertz = keys.resolve({"contact": "hertz"}, 4)
+    h_inputs = build(hertz, np.arange(4), precision="float64")
+    assert lanes.unsupported(h_inputs.params) is not None
+    assert engine.kernel_variant(hertz, h_inputs, cpu=True) == "scalar"
+    forced = keys.resolve({"contact": "hertz", "kernel_variant": "lanes"}, 4)
+    with pytest.raises(InputError, match="kernel_variant = lanes"):
+        engine.kernel_variant(forced, h_inputs, cpu=True)
+    with pytest.raises(InputError, match="CPU only"):
+        engine.kernel_variant(keys.resolve({"kernel_variant": "lanes"}, 4), inputs, cpu=False)
+
+
+def test_plan_groups_equal_loop_integers_and_pads():
+    cols = keys.resolve({"warmup_periods": [2, 3, 3, 2, 3]}, 5)
+    inputs = build(cols, np.arange(5), precision="float64")
+    idx = lanes.plan(inputs.params, inputs.state, 4)
+    assert idx.shape == (2, 4)
+    warmup = inputs.params["warmup"]
+    for row in idx:
+        assert len(np.unique(warmup[row])) == 1
+    assert sorted(set(idx.ravel().tolist())) == [0, 1, 2, 3, 4]
+    # the short groups repeat their last row
+    assert sorted(idx.tolist()) == [[0, 3, 3, 3], [1, 2, 4, 4]]
