@@ -20,7 +20,7 @@ import numpy as np
 import warp as wp
 
 from gearsweep.errors import InputError
-from gearsweep.kernels import integrator, outputs, regime
+from gearsweep.kernels import integrator, lanes, outputs, regime
 from gearsweep.kernels.inputs import (
     HISTORY_SAMPLES_PER_PERIOD,
     STEPS_PER_WM,
@@ -148,6 +148,9 @@ def run_ensemble(
     parts = _chunks(len(instance), chunks or (threads if cpu else 1))
     n_strobe = int(cols["poincare_points"][0])
     arrays = [_device_chunk(inputs, part, kept, n_strobe, device) for part in parts]
+    if kernel_variant(cols, inputs, cpu) == "lanes":
+        for a, part in zip(arrays, parts, strict=True):
+            _lane_arrays(inputs, a, part, device)
     start = time.perf_counter()
     completed = _advance(inputs, arrays, device, segment_periods, progress, should_stop)
     wall = time.perf_counter() - start
@@ -289,9 +292,42 @@ def _device_chunk(
     }
 
 
+def kernel_variant(cols: dict[str, np.ndarray], inputs: ModelInputs, cpu: bool) -> str:
+    """``scalar`` or ``lanes`` for this run, from the ``kernel_variant`` key: ``auto`` takes the
+    lane kernel on the CPU wherever it covers the model (:func:`lanes.unsupported`), the
+    scalar kernel on CUDA (SIMT already runs instances side by side) and elsewhere."""
+    asked = str(cols["kernel_variant"][0]) if "kernel_variant" in cols else "auto"
+    why = lanes.unsupported(inputs.params)
+    if asked == "lanes":
+        if not cpu:
+            raise InputError("kernel_variant = lanes runs on the CPU only: allowed auto, scalar")
+        if why is not None:
+            raise InputError(f"kernel_variant = lanes does not cover {why}: allowed auto, scalar")
+        return "lanes"
+    return "lanes" if asked == "auto" and cpu and why is None else "scalar"
+
+
+def _lane_arrays(inputs: ModelInputs, a: dict, part: slice, device: str) -> None:
+    """Lane groups of the chunk ``a`` and their lane-major inputs (kernels/lanes.py)."""
+    L = lanes.build(inputs.precision, lanes.DEFAULT_LANES[inputs.precision])
+    params = inputs.params[part]
+    idx = lanes.plan(params, inputs.state[part], L.lanes)
+    lp, lt = lanes.pack(np.dtype(L.LaneParams.numpy_dtype()), params, inputs.wm_table[part], idx)
+    a["lanes"] = [
+        wp.array(idx, dtype=L.vI, device=device),
+        wp.array(lp, dtype=L.LaneParams, device=device),
+        wp.array(lt, dtype=L.vK, device=device),
+        wp.zeros((len(idx), lt.shape[1], 2), dtype=L.vK, device=device),
+        wp.zeros((len(idx), len(outputs.ACCUMULATORS)), dtype=L.vD, device=device),
+    ]
+    a["lane_kernel"] = L.advance
+
+
 def _advance(inputs, arrays, device, segment_periods, progress, should_stop) -> bool:
     """Launch every chunk segment by segment until done; False if ``should_stop`` said so."""
     _, _, kernel = integrator.build(inputs.precision)
+    if arrays and "lanes" in arrays[0]:
+        kernel = arrays[0]["lane_kernel"]
     wp.load_module(kernel.module, device=device)
     p = inputs.params
     periods = int((p["total"] // p["spp"]).max())
@@ -300,7 +336,12 @@ def _advance(inputs, arrays, device, segment_periods, progress, should_stop) -> 
 
     def launch(a: dict, n_periods: int) -> None:
         dim = a["inputs"][0].shape[0]
-        wp.launch(kernel, dim=dim, inputs=[*a["inputs"], n_periods], device=device)
+        args = [*a["inputs"], n_periods]
+        if "lanes" in a:  # (lane groups, LaneParams, Params, State, W-M, table, phasors, ...)
+            idx, lp, lt, lz, lacc = a["lanes"]
+            dim = idx.shape[0]
+            args = [idx, lp, *a["inputs"][0:5], lt, lz, lacc, *a["inputs"][7:10], n_periods]
+        wp.launch(kernel, dim=dim, inputs=args, device=device)
         wp.synchronize_device(device)
 
     done_periods = 0
