@@ -210,6 +210,8 @@ def _cols(n: int, periods: int, precision: str, extra: dict | None = None) -> di
 
 def warp_config(precision, threads, n, spp, device, variant="", extra=None) -> Config:
     ids = np.arange(n)
+    # the Warp rows are the scalar kernel (one instance per thread); the lane rows: bench/lanes.py
+    extra = {"kernel_variant": "scalar", **(extra or {})}
 
     def fn(periods):
         r = engine.run_ensemble(
@@ -602,6 +604,13 @@ def run(args: argparse.Namespace) -> dict:
             ("150 N rattling", {"load": 150.0, "wm_phases": "random"}),
         ):
             configs.append(warp_config(precision, wt, plan.main_n, spp, device, variant, extra))
+    lane_cfgs = []
+    if not cuda:  # lane kernel (CPU only) against the scalar kernel, the same rounds
+        from gearsweep.bench import lanes as lane_bench
+
+        big = [n for n in plan.sizes if n >= 10000] or [plan.main_n]
+        lane_cfgs = lane_bench.configs(big, plan.threads, spp, widths=not plan.quick)
+        configs.extend(lane_cfgs)
 
     try:
         _say(
@@ -644,7 +653,9 @@ def run(args: argparse.Namespace) -> dict:
             "warmup_s": c.warmup_s,
         }
         for c in configs
+        if all(c is not x for x in lane_cfgs)
     ]
+    res["lanes"] = lane_bench.rows(lane_cfgs) if lane_cfgs else []
 
     _say("\nstatistics agreement (load = 5000 N)", flush=True)
     res["agreement"] = agreement(
@@ -855,6 +866,13 @@ def report(res: dict) -> str:
         "load with random phases: impacts trigger the 8 RK4 substeps of `impact_substeps`, so "
         "its rate depends on the regime.\n"
     )
+    if res.get("lanes"):
+        from gearsweep.bench import lanes as lane_bench
+
+        w("## Lane kernel against the scalar kernel (same rounds)\n")
+        w(lane_bench.table(res["lanes"], res["spp"], float(res["machine"].get("mhz") or 2596.0)))
+        w("")
+        w(lane_bench.NOTE + "\n")
 
     w("## Statistics agreement\n")
     w(
