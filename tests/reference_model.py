@@ -13,6 +13,19 @@ Input is one instance: a plain ``dict`` of resolved SI scalars / arrays (see
 * ``rhs(t, y, inst)`` / ``make_rhs(inst)``  the right-hand side as a plain function.
 * ``energy(inst, q, v)``  total mechanical energy for the conservative special case.
 * ``static_equilibrium(inst)``  static state of the mean system under the load.
+* ``instance_from_keys(cols, row, instance) -> dict``  the instance dict of one row of resolved
+  key columns (``gearsweep.study.keys.resolve`` or a study design), every derived input computed
+  here and nothing imported from ``gearsweep.kernels``: geometry (``gear_geometry``: base radii,
+  transverse / operating pressure angles, base helix angle, contact ratios, path of contact,
+  base pitch), ISO 6336-1 method B mean mesh stiffness (``iso6336_stiffness``), the stiffness
+  harmonic from the contact-line length (``stiffness_harmonic``, exact integration of the
+  piecewise-linear contact length, not the sinc series), the Hertz constant
+  (``hertz_constant``), the W-M amplitudes of the ``seed`` / ``mb`` / ``rms`` conventions
+  (``wm_amplitudes``), the random W-M phases by the documented counter-based SplitMix64 keying
+  re-implemented in pure Python integers (``keyed_uniform``, ``wm_phase_draws``), the exact
+  mean backlash, the automatic time step (``natural_frequency_max``) and the initial state
+  (``equilibrium_state``: static equilibrium of a steady run; rest for a start-up ramp).
+  ``derived`` in the result names them as the kernel's ``inputs.build(...).derived`` does.
 
 Integration detail: every discontinuity of the right-hand side that is known in advance from
 the nominal motion alone (the wrap ``x = s mod L`` of the W-M profile, the changes of the set of
@@ -266,8 +279,11 @@ class ReferenceModel:
             return w * t, w, 0.0
         u = t / tr
         if u < 1.0:
-            return (w * tr * (u**3 - 0.5 * u**4), w * (3.0 * u * u - 2.0 * u**3),
-                    w / tr * (6.0 * u - 6.0 * u * u))
+            return (
+                w * tr * (u**3 - 0.5 * u**4),
+                w * (3.0 * u * u - 2.0 * u**3),
+                w / tr * (6.0 * u - 6.0 * u * u),
+            )
         return w * tr * 0.5 + w * (t - tr), w, 0.0
 
     def rolling(self, t: float) -> float:
@@ -330,8 +346,9 @@ class ReferenceModel:
 
     # ---- mesh quantities ------------------------------------------------------------------
 
-    def _gaps(self, t: float, y, seg: tuple | None) -> tuple[float, float, tuple, float, float,
-                                                         float, float, float, float, float]:
+    def _gaps(
+        self, t: float, y, seg: tuple | None
+    ) -> tuple[float, float, tuple, float, float, float, float, float, float, float]:
         """Flank penetrations and the quantities they are built from.
 
         Returns (p_drive, p_back, seg, delta, delta_dot, b_m, b_m_dot, e, e_dot, s).
@@ -383,12 +400,14 @@ class ReferenceModel:
             Fd = Fb = 0.0
             if on_d:
                 p = max(pd, 0.0)
-                Fd = max(self.hK * p**self.hexp
-                         + self.hC * _step(p, self.hdmax) * (deltad - bmd), 0.0)
+                Fd = max(
+                    self.hK * p**self.hexp + self.hC * _step(p, self.hdmax) * (deltad - bmd), 0.0
+                )
             if on_b:
                 p = max(pb, 0.0)
-                Fb = max(self.hK * p**self.hexp
-                         + self.hC * _step(p, self.hdmax) * (-deltad - bmd), 0.0)
+                Fb = max(
+                    self.hK * p**self.hexp + self.hC * _step(p, self.hdmax) * (-deltad - bmd), 0.0
+                )
             F = Fd - Fb
 
         # friction: pairs in contact, sliding directions and arms
@@ -427,8 +446,25 @@ class ReferenceModel:
         mesh = (F, delta, deltad, bm, bmd, pd, pb, km, e, ed, xw, s, lb, s1, s2, nc, torque2)
         return acc, mesh
 
-    _MESH_KEYS = ("F", "delta", "delta_dot", "b_m", "b_m_dot", "p_drive", "p_back", "k_m",
-                  "e", "e_dot", "x_wm", "s", "lam_bar", "S1", "S2", "n_c", "torque2")
+    _MESH_KEYS = (
+        "F",
+        "delta",
+        "delta_dot",
+        "b_m",
+        "b_m_dot",
+        "p_drive",
+        "p_back",
+        "k_m",
+        "e",
+        "e_dot",
+        "x_wm",
+        "s",
+        "lam_bar",
+        "S1",
+        "S2",
+        "n_c",
+        "torque2",
+    )
 
     def evaluate(self, t: float, q, v, seg: tuple | None = None) -> dict:
         """Mesh quantities at time t for positions q and velocities v (6 each).
@@ -537,12 +573,19 @@ def _atol(model: ReferenceModel, scale: float) -> np.ndarray:
     return np.concatenate([pos, pos * w_ref])
 
 
-def _max_step(model: ReferenceModel, fraction_mesh: float, fraction_wm: float) -> float:
-    """max_step = min(fraction_mesh * T_mesh, fraction_wm * shortest W-M wavelength time)."""
+def _max_step(
+    model: ReferenceModel, fraction_mesh: float, fraction_wm: float, speed: float | None = None
+) -> float:
+    """max_step = min(fraction_mesh * T_mesh, fraction_wm * shortest W-M wavelength time).
+
+    T_mesh is the steady mesh period; the W-M wavelength time is taken at the pinion speed
+    ``speed`` [rad/s] (default: the steady speed; during a start-up ramp the segment's highest
+    speed, so the guard still spans the same fraction of the shortest wavelength rolled)."""
     t_mesh = 2.0 * math.pi / (model.z1 * model.omega1)
     h = fraction_mesh * t_mesh
     if model.wm_on:
-        t_wm = 2.0 * math.pi / (model.wm_kmax * model.R1 * model.omega1)
+        w = model.omega1 if speed is None else min(max(speed, 1e-3 * model.omega1), model.omega1)
+        t_wm = 2.0 * math.pi / (model.wm_kmax * model.R1 * w)
         h = min(h, fraction_wm * t_wm)
     return h
 
@@ -591,7 +634,8 @@ def simulate_reference(
     if y.shape != (12,):
         raise ValueError("q0 and v0 must have 6 entries each")
     atol = _atol(model, 1e-8 * rtol if atol_scale is None else atol_scale)
-    h_max = max_step if max_step is not None else _max_step(model, fraction_mesh, fraction_wm)
+    h_steady = max_step if max_step is not None else _max_step(model, fraction_mesh, fraction_wm)
+    h_max = h_steady
     edges = np.concatenate([[0.0], model.break_times(t_end), [t_end]])
     Y = np.empty((nr, 12))
     filled = np.zeros(nr, dtype=bool)
@@ -607,8 +651,16 @@ def simulate_reference(
 
     def ivp(ta, tb, y0, seg, mode, events):
         sol = solve_ivp(
-            model.rhs, (ta, tb), y0, method="DOP853", rtol=rtol, atol=atol,
-            max_step=h_max, dense_output=True, args=(seg, mode), events=events,
+            model.rhs,
+            (ta, tb),
+            y0,
+            method="DOP853",
+            rtol=rtol,
+            atol=atol,
+            max_step=h_max,
+            dense_output=True,
+            args=(seg, mode),
+            events=events,
         )
         if sol.status < 0:
             raise RuntimeError(f"solve_ivp failed on [{ta}, {tb}]: {sol.message}")
@@ -628,13 +680,17 @@ def simulate_reference(
         offs = [g_tol if mode[j] else -g_tol for j in range(2)]
         events = []
         for j in range(2):  # switch when p leaves the hysteresis band of the current mode
+
             def ev(t, yy, _s, _m, j=j):
                 return gap(t, yy, _s, j) + offs[j]
+
             ev.terminal, ev.direction = True, (-1.0 if mode[j] else 1.0)
             events.append(ev)
         for j in range(2):  # extrema of p: catch excursions that start and end inside a step
+
             def ex(t, yy, _s, _m, j=j):
                 return gap_rate(t, yy, _s, j)
+
             ex.terminal, ex.direction = False, (1.0 if mode[j] else -1.0)
             events.append(ex)
         sol = ivp(t0, t1, y0, seg, tuple(mode), events)
@@ -654,8 +710,12 @@ def simulate_reference(
 
             def f(t):
                 return gap(t, sol.sol(t), seg, j_miss) + offs[j_miss]
-            t_stop = brentq(f, t_lo, t_miss, xtol=1e-15, rtol=4.0 * np.finfo(float).eps) \
-                if f(t_lo) * f(t_miss) < 0.0 else t_lo
+
+            t_stop = (
+                brentq(f, t_lo, t_miss, xtol=1e-15, rtol=4.0 * np.finfo(float).eps)
+                if f(t_lo) * f(t_miss) < 0.0
+                else t_lo
+            )
             y_stop = sol.sol(t_stop)
             new_mode[j_miss] = not mode[j_miss]
         elif sol.status == 1:
@@ -669,6 +729,10 @@ def simulate_reference(
         ta, tb = float(edges[i]), float(edges[i + 1])
         final = i == edges.size - 2
         seg = model.discrete_state(model.rolling(0.5 * (ta + tb)))
+        if max_step is None and ta < model.t_r:  # ramp: the speed rises monotonically
+            h_max = _max_step(model, fraction_mesh, fraction_wm, model.kinematics(tb)[1])
+        else:
+            h_max = h_steady
         if not use_events:
             sol = ivp(ta, tb, y, seg, None, None)
             store(sol, ta, tb, final)
@@ -744,7 +808,476 @@ def simulate_reference(
     out["n_grazes"] = int(counters["n_grazes"])
     if return_series:
         out["series"] = {
-            "t": t_s, "q": Y[:, :6], "v": Y[:, 6:], "a": acc, "delta": delta, "F": F,
-            "b_m": bm, "torque2": tq2,
+            "t": t_s,
+            "q": Y[:, :6],
+            "v": Y[:, 6:],
+            "a": acc,
+            "delta": delta,
+            "F": F,
+            "b_m": bm,
+            "torque2": tq2,
         }
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# From the resolved keys (MODEL.md sections 1-6; docs/model.md sections 2-4 and 8)
+# ---------------------------------------------------------------------------------------------
+# Everything below is computed here from the key columns of ``gearsweep.study.keys.resolve``;
+# nothing is taken from ``gearsweep.kernels``. The random W-M phases are re-derived with the
+# documented counter-based SplitMix64 keying (docs/model.md section 4).
+
+_MASK64 = (1 << 64) - 1
+_SM_GOLDEN = 0x9E3779B97F4A7C15
+_SM_M1 = 0xBF58476D1CE4E5B9
+_SM_M2 = 0x94D049BB133111EB
+_SM_SEED_OFFSET = 0x632BE59BD9B4E019
+_SM_INDEX_OFFSET = 0x2545F4914F6CDD1D
+#: W-M phase streams: 1 for the pinion, 2 for the gear (docs/model.md section 4).
+PHASE_STREAMS = {"pinion": 1, "gear": 2}
+
+#: ISO 6336-1:2006 method B flexibility coefficients C1..C9 [mm um / N] (docs/model.md section 2).
+_ISO_C = (0.04723, 0.15551, 0.25791, -0.00635, -0.11654, -0.00193, -0.24188, 0.00529, 0.00182)
+
+
+def involute(a: float) -> float:
+    """inv(a) = tan(a) - a, with its Taylor series near 0 (no cancellation)."""
+    if abs(a) < 1e-3:
+        a2 = a * a
+        return a * a2 * (1.0 / 3.0 + a2 * (2.0 / 15.0 + a2 * 17.0 / 315.0))
+    return math.tan(a) - a
+
+
+def involute_inverse(v: float) -> float:
+    """The angle a in [0, pi/2) with inv(a) = v >= 0 (bracketed root, full precision)."""
+    if v == 0.0:
+        return 0.0
+    hi = min(math.pi / 2.0 - 1e-12, (3.0 * v) ** (1.0 / 3.0) * 1.01 + 1e-9)
+    return brentq(lambda a: involute(a) - v, 0.0, hi, xtol=1e-17, rtol=4.0 * np.finfo(float).eps)
+
+
+def gear_geometry(
+    *,
+    z1: float,
+    z2: float,
+    m_n: float,
+    alpha_n_deg: float,
+    beta_deg: float,
+    b: float,
+    x1: float = 0.0,
+    x2: float = 0.0,
+) -> dict:
+    """Involute helical pair geometry (MODEL.md section 2, docs/model.md section 2) [SI].
+
+    Keys: alpha_t, alpha_wt, beta_b, r1, r2, R1, R2, ra1, ra2, a, a_w, p_bt, eps_alpha,
+    eps_beta, line_of_action (T1T2), rho_start (A), rho_end (E), rho_pitch (C), all measured
+    from the pinion's tangency point T1 along the line of action.
+    """
+    an, beta = math.radians(alpha_n_deg), math.radians(beta_deg)
+    alpha_t = math.atan(math.tan(an) / math.cos(beta))
+    beta_b = math.atan(math.tan(beta) * math.cos(alpha_t))
+    r1 = m_n * z1 / (2.0 * math.cos(beta))
+    r2 = m_n * z2 / (2.0 * math.cos(beta))
+    R1, R2 = r1 * math.cos(alpha_t), r2 * math.cos(alpha_t)
+    ra1, ra2 = r1 + m_n * (1.0 + x1), r2 + m_n * (1.0 + x2)
+    a = r1 + r2
+    if x1 + x2 == 0.0:
+        alpha_wt = alpha_t
+    else:
+        alpha_wt = involute_inverse(involute(alpha_t) + 2.0 * (x1 + x2) * math.tan(an) / (z1 + z2))
+    a_w = a * math.cos(alpha_t) / math.cos(alpha_wt)
+    p_bt = math.pi * m_n * math.cos(alpha_t) / math.cos(beta)
+    t1t2 = a_w * math.sin(alpha_wt)
+    g1 = math.sqrt(ra1 * ra1 - R1 * R1)  # T1 -> E (pinion tip)
+    g2 = math.sqrt(ra2 * ra2 - R2 * R2)  # T2 -> A (gear tip)
+    return {
+        "alpha_t": alpha_t,
+        "alpha_wt": alpha_wt,
+        "beta_b": beta_b,
+        "r1": r1,
+        "r2": r2,
+        "R1": R1,
+        "R2": R2,
+        "ra1": ra1,
+        "ra2": ra2,
+        "a": a,
+        "a_w": a_w,
+        "p_bt": p_bt,
+        "eps_alpha": (g1 + g2 - t1t2) / p_bt,
+        "eps_beta": b * math.sin(beta) / (math.pi * m_n),
+        "line_of_action": t1t2,
+        "rho_start": t1t2 - g2,
+        "rho_end": g1,
+        "rho_pitch": R1 * math.tan(alpha_wt),
+    }
+
+
+def iso6336_stiffness(
+    *,
+    z1: float,
+    z2: float,
+    alpha_n_deg: float,
+    beta_deg: float,
+    b: float,
+    eps_alpha: float,
+    x1: float = 0.0,
+    x2: float = 0.0,
+) -> float:
+    """Mean mesh stiffness k = c_gamma_alpha b [N/m], ISO 6336-1:2006 method B."""
+    beta = math.radians(beta_deg)
+    alpha_t = math.atan(math.tan(math.radians(alpha_n_deg)) / math.cos(beta))
+    beta_b = math.atan(math.tan(beta) * math.cos(alpha_t))
+    zn1 = z1 / (math.cos(beta_b) ** 2 * math.cos(beta))
+    zn2 = z2 / (math.cos(beta_b) ** 2 * math.cos(beta))
+    c = _ISO_C
+    q = (
+        c[0]
+        + c[1] / zn1
+        + c[2] / zn2
+        + c[3] * x1
+        + c[4] * x1 / zn1
+        + c[5] * x2
+        + c[6] * x2 / zn2
+        + c[7] * x1 * x1
+        + c[8] * x2 * x2
+    )
+    c_b = (1.0 + 0.5 * (1.2 - 1.25)) * (1.0 - 0.02 * (20.0 - alpha_n_deg))
+    c_single = (1.0 / q) * 0.8 * 1.0 * c_b * math.cos(beta)  # C_M = 0.8, C_R = 1
+    return c_single * (0.75 * eps_alpha + 0.25) * (b * 1e3) * 1e6
+
+
+def contact_length(u: float, eps_alpha: float, eps_beta: float) -> float:
+    """Contact-line length of one tooth pair [face widths * eps_beta] against the rolling
+    position u [base pitches] of its mid-face point (u = 0: mid-face point at A): the part of
+    the transverse span [u - eps_beta/2, u + eps_beta/2] inside the path of contact [0, eps_a]."""
+    if eps_beta <= 0.0:
+        return 1.0 if 0.0 <= u <= eps_alpha else 0.0
+    return max(0.0, min(u + 0.5 * eps_beta, eps_alpha) - max(u - 0.5 * eps_beta, 0.0))
+
+
+def stiffness_harmonic(eps_alpha: float, eps_beta: float, h: int = 1) -> tuple[float, float]:
+    """(kappa_h, phase_h) with k_m / k_mean = 1 + kappa_h cos(h phi_m + phase_h) + ..., the mesh
+    stiffness taken proportional to the total contact-line length of all pairs in mesh.
+
+    The pair sum is 1-periodic in u = phi_m / 2 pi, so its Fourier coefficients are integrals of
+    one pair's contact length over the whole line. That length is piecewise linear in u
+    (``contact_length``), and each linear piece is integrated against exp(-2 pi i h u) in closed
+    form; this does not use the sinc series of docs/model.md section 2."""
+    eb = max(eps_beta, 0.0)
+    knots = sorted({-0.5 * eb, 0.5 * eb, eps_alpha - 0.5 * eb, eps_alpha + 0.5 * eb})
+    w = 2.0 * math.pi * h
+    total = 0.0 + 0.0j  # int l(u) exp(-i w u) du
+
+    def prim(u: float, c0: float, c1: float) -> complex:
+        # antiderivative of (c0 + c1 u) exp(-i w u)
+        e = complex(math.cos(w * u), -math.sin(w * u))
+        return e * ((c0 + c1 * u) * 1j / w + c1 / (w * w))
+
+    if eb == 0.0:  # spur limit: a box of height 1 on [0, eps_alpha]
+        total = prim(eps_alpha, 1.0, 0.0) - prim(0.0, 1.0, 0.0)
+        mean = eps_alpha
+    else:
+        for lo, hi in zip(knots[:-1], knots[1:], strict=True):
+            if hi <= lo:
+                continue
+            f_lo = contact_length(lo, eps_alpha, eb)
+            f_hi = contact_length(hi, eps_alpha, eb)
+            c1 = (f_hi - f_lo) / (hi - lo)
+            c0 = f_lo - c1 * lo
+            total += prim(hi, c0, c1) - prim(lo, c0, c1)
+        mean = eps_alpha * eb  # integral of one pair = mean of the periodic sum
+    # l(u)/mean = 1 + a cos(w u) + b sin(w u) + ...: a - i b = 2 total / mean
+    a_h, b_h = 2.0 * total.real / mean, -2.0 * total.imag / mean
+    # a cos(x) + b sin(x) = kappa cos(x + phase), kappa >= 0, phase in (-pi, pi]
+    return math.hypot(a_h, b_h), math.atan2(-b_h, a_h)
+
+
+def hertz_constant(
+    *,
+    r1: float,
+    r2: float,
+    alpha_wt: float,
+    beta_b: float,
+    E1: float,
+    E2: float,
+    nu1: float,
+    nu2: float,
+) -> float:
+    """K = (4/3) E* sqrt(R*) [N/m^1.5], rho_i = r_i sin(alpha_wt) / cos(beta_b) (MODEL.md 5)."""
+    e_star = 1.0 / ((1.0 - nu1 * nu1) / E1 + (1.0 - nu2 * nu2) / E2)
+    rho1 = r1 * math.sin(alpha_wt) / math.cos(beta_b)
+    rho2 = r2 * math.sin(alpha_wt) / math.cos(beta_b)
+    return 4.0 / 3.0 * e_star * math.sqrt(1.0 / (1.0 / rho1 + 1.0 / rho2))
+
+
+def _splitmix_finalise(x: int) -> int:
+    x &= _MASK64
+    x = ((x ^ (x >> 30)) * _SM_M1) & _MASK64
+    x = ((x ^ (x >> 27)) * _SM_M2) & _MASK64
+    return x ^ (x >> 31)
+
+
+def keyed_uniform(seed: int, instance: int, stream: int, index: int) -> float:
+    """Counter-based uniform in [0, 1): three SplitMix64 finaliser rounds over (seed),
+    (instance, stream) and (index), 53-bit mantissa; pure Python integers modulo 2**64."""
+    x = _splitmix_finalise(int(seed) * _SM_GOLDEN + _SM_SEED_OFFSET)
+    x = _splitmix_finalise(x ^ ((int(instance) * _SM_GOLDEN + int(stream)) & _MASK64))
+    x = _splitmix_finalise(x ^ (((int(index) & _MASK64) * _SM_M1 + _SM_INDEX_OFFSET) & _MASK64))
+    return (x >> 11) * (1.0 / 9007199254740992.0)
+
+
+def wm_phase_draws(
+    mode: str, seed: int, instance: int, gear: str, n_min: int, n_max: int
+) -> np.ndarray:
+    """W-M phases phi_{i,n} [rad], n = n_min..n_max: 0 (``zero``) or 2 pi U(seed, instance,
+    stream_i, n) (``random``)."""
+    n = range(int(n_min), int(n_max) + 1)
+    if mode == "zero":
+        return np.zeros(len(n))
+    if mode != "random":
+        raise ValueError(f"unknown wm_phases {mode!r}")
+    return np.array(
+        [2.0 * math.pi * keyed_uniform(seed, instance, PHASE_STREAMS[gear], k) for k in n]
+    )
+
+
+def wm_mean(inst: dict) -> float:
+    """Exact mean of Z_1 + Z_2 over one sample length [m] (x in [0, L))."""
+    gamma = float(inst["gamma"])
+    n = np.arange(int(inst["n_min"]), int(inst["n_max"]) + 1, dtype=float)
+    total = 0.0
+    for name, A in zip(("pinion", "gear"), wm_amplitudes(inst), strict=True):
+        a = A * gamma ** (-(2.0 - float(inst[f"D_{name}"])) * n)
+        ph = np.asarray(inst[f"phases_{name}"], dtype=float)
+        w = 2.0 * math.pi * gamma**n  # per unit x / L
+        # (1/L) int_0^L cos(w x / L + ph) dx = (sin(w + ph) - sin(ph)) / w
+        total += float(np.sum(a * (np.sin(w + ph) - np.sin(ph)) / w))
+    return total
+
+
+def natural_frequency_max(inst: dict, k_contact: float) -> float:
+    """Highest natural angular frequency [rad/s] of the linearised undamped 6-DOF system with
+    the mesh spring cos(beta) k_contact along g (and the drive spring k_in on theta_1)."""
+    from scipy.linalg import eigh
+
+    sp, cp = math.sin(inst["psi"]), math.cos(inst["psi"])
+    g = np.array([sp, cp, inst["R1"], -sp, -cp, -inst["R2"]])
+    K = math.cos(inst["beta"]) * k_contact * np.outer(g, g)
+    K += np.diag([inst["kx1"], inst["ky1"], inst["k_in"], inst["kx2"], inst["ky2"], 0.0])
+    M = np.diag([inst["m1"], inst["m1"], inst["I1"], inst["m2"], inst["m2"], inst["I2"]])
+    return float(math.sqrt(max(eigh(K, M, eigvals_only=True)[-1], 0.0)))
+
+
+def static_delta(force: float, b: float, inst: dict) -> float:
+    """DTE delta_0 at which the mean contact force (no damping) equals ``force`` [m]."""
+    if force == 0.0 and b >= 0.0:
+        return 0.0
+    if str(inst["contact"]) == "hertz":
+        K, ex = float(inst["hertz_K"]), float(inst["hertz_exponent"])
+        if b >= 0.0:
+            return b + (force / K) ** (1.0 / ex)
+
+        def fc(d):
+            return K * (max(d - b, 0.0) ** ex - max(-d - b, 0.0) ** ex) - force
+
+        span = abs(b) + (abs(force) / K) ** (1.0 / ex) + 1e-12
+        return brentq(fc, -span, span, xtol=1e-22, rtol=4.0 * np.finfo(float).eps)
+    k = float(inst["k_mean"])
+    if b >= 0.0:
+        return b + force / k
+    # b < 0: both flanks compressed for |delta| < -b, where f' = 2 delta
+    return force / (2.0 * k) if force <= -2.0 * k * b else force / k + b
+
+
+def equilibrium_state(inst: dict) -> np.ndarray:
+    """Initial q of a steady run (docs/model.md section 8): static equilibrium of the mean
+    frictionless system, theta_1 = 0, theta_2 such that delta(0) = delta_0 with e(0) =
+    e_1 sin(phase_e1); b_m replaced by its mean over one sample length."""
+    cb, sp, cp = math.cos(inst["beta"]), math.sin(inst["psi"]), math.cos(inst["psi"])
+    F0 = float(inst["load"]) / cb
+    b_mean = float(inst["b0"]) - wm_mean(inst)
+    d0 = static_delta(F0, b_mean, inst)
+    x1 = -F0 * cb * sp / inst["kx1"]
+    y1 = -F0 * cb * cp / inst["ky1"]
+    x2 = F0 * cb * sp / inst["kx2"]
+    y2 = F0 * cb * cp / inst["ky2"]
+    e0 = inst["e1"] * math.sin(inst["phase_e1"])
+    th2 = ((x1 - x2) * sp + (y1 - y2) * cp - e0 - d0) / inst["R2"]
+    return np.array([x1, y1, 0.0, x2, y2, th2])
+
+
+def instance_from_keys(cols: dict, row: int = 0, instance: int | None = None) -> dict:
+    """The reference's instance dict for row ``row`` of resolved key columns (the dict of
+    ``gearsweep.study.keys.resolve`` or a study design's ``columns``), everything derived here.
+
+    ``instance`` is the instance id that keys the random W-M phases (default: ``row``). The
+    result has the keys ``simulate_reference`` needs plus ``derived``: a dict of the derived
+    quantities under the names of the kernel's ``inputs.build(...).derived`` where one exists
+    (``dt``, ``steps_per_period``, ``mesh_stiffness_used``, ...), and the geometry.
+    """
+
+    def val(key):
+        v = np.asarray(cols[key])[row]
+        return v.item() if hasattr(v, "item") else v
+
+    def num(key):
+        return float(val(key))
+
+    def auto(key, default):
+        v = num(key)
+        return default if math.isnan(v) else v
+
+    if "initial" in cols and str(val("initial")) != "equilibrium":
+        raise NotImplementedError(
+            f"initial = {val('initial')!r}: the reference starts from the "
+            "static equilibrium (steady) or from rest (ramp) only"
+        )
+    inst_id = row if instance is None else int(instance)
+    z1, z2 = int(val("teeth_pinion")), int(val("teeth_gear"))
+    x1, x2 = num("profile_shift_pinion"), num("profile_shift_gear")
+    gear = dict(
+        z1=z1,
+        z2=z2,
+        alpha_n_deg=num("pressure_angle_deg"),
+        beta_deg=num("helix_angle_deg"),
+        b=num("face_width"),
+        x1=x1,
+        x2=x2,
+    )
+    geo = gear_geometry(m_n=num("normal_module"), **gear)
+    if not 1.0 <= geo["eps_alpha"] < ReferenceModel.N_PAIRS:
+        raise ValueError(f"eps_alpha = {geo['eps_alpha']}: outside [1, 4)")
+    k_iso = iso6336_stiffness(eps_alpha=geo["eps_alpha"], **gear)
+    kappa, phase_k = stiffness_harmonic(geo["eps_alpha"], geo["eps_beta"])
+    K_h = hertz_constant(
+        r1=geo["r1"],
+        r2=geo["r2"],
+        alpha_wt=geo["alpha_wt"],
+        beta_b=geo["beta_b"],
+        E1=num("youngs_modulus_pinion"),
+        E2=num("youngs_modulus_gear"),
+        nu1=num("poisson_ratio_pinion"),
+        nu2=num("poisson_ratio_gear"),
+    )
+    omega1 = 2.0 * math.pi * num("speed_rph") / 3600.0
+    t_mesh = 2.0 * math.pi / (z1 * omega1)
+    psi = auto("loa_angle_deg", math.degrees(geo["alpha_wt"]))
+    beta = auto("force_helix_angle_deg", math.degrees(geo["beta_b"]))
+    n_min, n_max = int(val("n_min")), int(val("n_max"))
+    mode, seed = str(val("wm_phases")), int(val("seed"))
+    inst: dict[str, Any] = {
+        "omega1": omega1,
+        "ramp_time": num("ramp_time"),
+        "z1": z1,
+        "z2": z2,
+        "R1": geo["R1"],
+        "R2": geo["R2"],
+        "psi": math.radians(psi),
+        "beta": math.radians(beta),
+        "m1": num("mass_pinion"),
+        "m2": num("mass_gear"),
+        "I1": num("inertia_pinion"),
+        "I2": num("inertia_gear"),
+        "kx1": num("bearing_stiffness_pinion"),
+        "ky1": num("bearing_stiffness_pinion"),
+        "kx2": num("bearing_stiffness_gear"),
+        "ky2": num("bearing_stiffness_gear"),
+        "cx1": num("bearing_damping_pinion"),
+        "cy1": num("bearing_damping_pinion"),
+        "cx2": num("bearing_damping_gear"),
+        "cy2": num("bearing_damping_gear"),
+        "k_mean": auto("mesh_stiffness", k_iso),
+        "kappa1": auto("stiffness_variation", kappa),
+        "phase_k1": auto("stiffness_phase", phase_k),
+        "e1": num("te_amplitude"),
+        "phase_e1": num("te_phase"),
+        "c_m": num("mesh_damping"),
+        "damping_contact_only": str(val("mesh_damping_mode")) == "contact",
+        "b0": num("backlash"),
+        "gamma": num("gamma"),
+        "n_min": n_min,
+        "n_max": n_max,
+        "D_pinion": num("D_pinion"),
+        "D_gear": num("D_gear"),
+        "wm_amplitude": str(val("wm_amplitude")),
+        "G_pinion": num("G_pinion"),
+        "G_gear": num("G_gear"),
+        "roughness_rms_pinion": num("roughness_rms_pinion"),
+        "roughness_rms_gear": num("roughness_rms_gear"),
+        "sample_length": auto("sample_length", geo["p_bt"]),
+        "phases_pinion": wm_phase_draws(mode, seed, inst_id, "pinion", n_min, n_max),
+        "phases_gear": wm_phase_draws(mode, seed, inst_id, "gear", n_min, n_max),
+        "contact": str(val("contact")),
+        "hertz_K": auto("hertz_stiffness", K_h),
+        "hertz_exponent": num("hertz_exponent"),
+        "hertz_cmax": num("hertz_cmax"),
+        "hertz_dmax": num("hertz_dmax"),
+        "mu": num("mu"),
+        "rho_start": geo["rho_start"],
+        "rho_end": geo["rho_end"],
+        "rho_pitch": geo["rho_pitch"],
+        "p_bt": geo["p_bt"],
+        "line_of_action": geo["line_of_action"],
+        "load": num("load"),
+        "k_in": num("drive_stiffness"),
+        "c_in": num("drive_damping"),
+    }
+    # W-M amplitudes and the highest W-M frequency
+    A1, A2 = wm_amplitudes(inst)
+    active = A1 != 0.0 or A2 != 0.0
+    f_wm = geo["R1"] * omega1 * inst["gamma"] ** n_max / inst["sample_length"] if active else 0.0
+    # contact stiffness of the time-step estimate (docs/model.md section 8)
+    if inst["contact"] == "hertz":
+        n = np.arange(n_min, n_max + 1, dtype=float)
+        c_sum = np.zeros(n.size)
+        s_sum = np.zeros(n.size)
+        for name, A in (("pinion", A1), ("gear", A2)):
+            a = A * inst["gamma"] ** (-(2.0 - inst[f"D_{name}"]) * n)
+            c_sum += a * np.cos(inst[f"phases_{name}"])
+            s_sum += a * np.sin(inst[f"phases_{name}"])
+        amp_sum = float(np.sum(np.abs(c_sum)) + np.sum(np.abs(s_sum)))
+        ex, K = inst["hertz_exponent"], inst["hertz_K"]
+        load_mesh = inst["load"] / math.cos(inst["beta"])
+        p_ref = max((load_mesh / K) ** (1.0 / ex), inst["e1"] + amp_sum, 1e-6)
+        k_c = ex * K * p_ref ** (ex - 1.0)
+    else:
+        k_c = inst["k_mean"] * (1.0 + inst["kappa1"])
+    w_max = natural_frequency_max(inst, k_c)
+    dt_key = num("dt")
+    if math.isnan(dt_key):
+        spp = math.ceil(max(64.0, 20.0 * w_max * t_mesh / (2.0 * math.pi), 8.0 * f_wm * t_mesh))
+    else:
+        spp = max(round(t_mesh / dt_key), 1)
+    inst["dt"] = t_mesh / spp
+    inst["warmup_steps"] = spp * int(val("warmup_periods"))
+    inst["record_steps"] = spp * int(val("record_periods"))
+    steady = inst["ramp_time"] <= 0.0
+    inst["q0"] = equilibrium_state(inst) if steady else np.zeros(6)
+    inst["v0"] = np.zeros(6)
+    inst["derived"] = {
+        **{f"geometry_{k}": v for k, v in geo.items()},
+        "dt": inst["dt"],
+        "steps_per_period": spp,
+        "mesh_frequency": 1.0 / t_mesh,
+        "mesh_stiffness_iso": k_iso,
+        "stiffness_variation_contact_length": kappa,
+        "stiffness_phase_contact_length": phase_k,
+        "hertz_stiffness_formula": K_h,
+        "mesh_stiffness_used": inst["k_mean"],
+        "stiffness_variation_used": inst["kappa1"],
+        "stiffness_phase_used": inst["phase_k1"],
+        "hertz_stiffness_used": inst["hertz_K"],
+        "sample_length_used": inst["sample_length"],
+        "wm_amplitude_pinion": A1,
+        "wm_amplitude_gear": A2,
+        "wm_top_frequency": f_wm,
+        "backlash_mean": inst["b0"] - wm_mean(inst),
+        "natural_frequency_max": w_max / (2.0 * math.pi),
+        "eps_alpha": geo["eps_alpha"],
+        "eps_beta": geo["eps_beta"],
+        "base_radius_pinion": geo["R1"],
+        "base_radius_gear": geo["R2"],
+        "omega_pinion": omega1,
+        "omega_gear": omega1 * z1 / z2,
+    }
+    return inst

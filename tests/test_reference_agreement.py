@@ -1,16 +1,14 @@
 """MODEL.md section 7: the Warp kernel against an independent float64 reference (SciPy DOP853,
-rtol 1e-10, contact switches located as events, right-hand side written separately in
-tests/reference_model.py) on the statistics of full 6-DOF cases; float32 against float64."""
+rtol 1e-10, contact switches located as events, right-hand side and every derived input written
+separately in tests/reference_model.py) on the statistics of full 6-DOF cases; float32 against
+float64. The paper-case configurations: tests/test_reference_paper_cases.py."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 from conftest import run
-from reference_model import simulate_reference
+from reference_model import instance_from_keys, simulate_reference
 
-from gearsweep.kernels import geometry, rng, wm
-from gearsweep.kernels.inputs import build
 from gearsweep.study import keys
 
 COMPARED = {  # kernel statistic -> reference statistic
@@ -35,97 +33,12 @@ FRACTIONS = ("frac_drive", "frac_back", "frac_gap", "frac_interference")
 
 
 def reference_instance(settings: dict, instance: int = 0) -> dict:
-    """The reference's input dict from the same settings: geometry from kernels.geometry, the
-    resolved defaults (ISO stiffness, harmonics, Hertz constant), the drawn phases and the
-    kernel's initial state and time grid. The model itself is evaluated by the reference."""
-    c = keys.resolve(settings, 1)
-    inp = build(c, np.array([instance]), precision="float64")
-    f = {k: v[0] for k, v in c.items()}
-    g = geometry.helical_geometry(
-        teeth_pinion=f["teeth_pinion"],
-        teeth_gear=f["teeth_gear"],
-        normal_module=f["normal_module"],
-        pressure_angle_deg=f["pressure_angle_deg"],
-        helix_angle_deg=f["helix_angle_deg"],
-        face_width=f["face_width"],
-    )
-    d = {k: float(v[0]) for k, v in inp.derived.items()}
-    warmup = int(inp.params["warmup"][0])
-    n = np.arange(f["n_min"], f["n_max"] + 1)
-    phases = {}
-    for gear, stream in (
-        ("pinion", rng.STREAM_WM_PHASE_PINION),
-        ("gear", rng.STREAM_WM_PHASE_GEAR),
-    ):
-        phases[gear] = wm.phases(
-            c["wm_phases"],
-            seed=c["seed"],
-            instance=np.array([instance]),
-            stream=stream,
-            n=n[None, :],
-        )[0]
-    return {
-        "omega1": d["omega_pinion"],
-        "ramp_time": f["ramp_time"],
-        "z1": f["teeth_pinion"],
-        "z2": f["teeth_gear"],
-        "R1": float(g.rb1),
-        "R2": float(g.rb2),
-        "psi": float(g.alpha_wt),
-        "beta": float(g.beta_b),
-        "m1": f["mass_pinion"],
-        "m2": f["mass_gear"],
-        "I1": f["inertia_pinion"],
-        "I2": f["inertia_gear"],
-        "kx1": f["bearing_stiffness_pinion"],
-        "ky1": f["bearing_stiffness_pinion"],
-        "kx2": f["bearing_stiffness_gear"],
-        "ky2": f["bearing_stiffness_gear"],
-        "cx1": f["bearing_damping_pinion"],
-        "cy1": f["bearing_damping_pinion"],
-        "cx2": f["bearing_damping_gear"],
-        "cy2": f["bearing_damping_gear"],
-        "k_mean": d["mesh_stiffness_used"],
-        "kappa1": d["stiffness_variation_used"],
-        "phase_k1": d["stiffness_phase_used"],
-        "e1": f["te_amplitude"],
-        "phase_e1": f["te_phase"],
-        "c_m": f["mesh_damping"],
-        "damping_contact_only": f["mesh_damping_mode"] == "contact",
-        "b0": f["backlash"],
-        "gamma": f["gamma"],
-        "n_min": f["n_min"],
-        "n_max": f["n_max"],
-        "D_pinion": f["D_pinion"],
-        "D_gear": f["D_gear"],
-        "wm_amplitude": f["wm_amplitude"],
-        "G_pinion": f["G_pinion"],
-        "G_gear": f["G_gear"],
-        "roughness_rms_pinion": f["roughness_rms_pinion"],
-        "roughness_rms_gear": f["roughness_rms_gear"],
-        "sample_length": d["sample_length_used"],
-        "phases_pinion": phases["pinion"],
-        "phases_gear": phases["gear"],
-        "contact": f["contact"],
-        "hertz_K": d["hertz_stiffness_used"],
-        "hertz_exponent": f["hertz_exponent"],
-        "hertz_cmax": f["hertz_cmax"],
-        "hertz_dmax": f["hertz_dmax"],
-        "mu": f["mu"],
-        "rho_start": float(g.rho_start),
-        "rho_end": float(g.rho_end),
-        "rho_pitch": float(g.rho_pitch),
-        "p_bt": float(g.p_bt),
-        "line_of_action": float(g.line_of_action),
-        "load": f["load"],
-        "k_in": f["drive_stiffness"],
-        "c_in": f["drive_damping"],
-        "q0": inp.state["q"][0].astype(float),
-        "v0": inp.state["v"][0].astype(float),
-        "dt": d["dt"],
-        "warmup_steps": warmup,
-        "record_steps": int(inp.params["total"][0]) - warmup,
-    }
+    """The reference's input dict from the same settings, derived by the reference itself
+    (``reference_model.instance_from_keys``: geometry, ISO stiffness, stiffness harmonic,
+    Hertz constant, W-M amplitudes and keyed phases, dt, initial state) from the resolved keys;
+    nothing comes from ``gearsweep.kernels``. tests/test_reference_paper_cases.py checks that
+    these derivations equal the kernel's to 1e-12."""
+    return instance_from_keys(keys.resolve(settings, 1), 0, instance=instance)
 
 
 SHORT = {"n_max": 6, "warmup_periods": 40, "record_periods": 20}

@@ -55,20 +55,32 @@ def test_energy_conserved_over_200_mesh_periods_with_impacts():
     T = mesh_period(seed_instance())
     R = 0.155858
     inst = seed_instance(
-        cx1=0.0, cy1=0.0, cx2=0.0, cy2=0.0, c_m=0.0, mu=0.0, e1=0.0, load=0.0,
-        b0=5e-6, **SMOOTH,
+        cx1=0.0,
+        cy1=0.0,
+        cx2=0.0,
+        cy2=0.0,
+        c_m=0.0,
+        mu=0.0,
+        e1=0.0,
+        load=0.0,
+        b0=5e-6,
+        **SMOOTH,
         q0=np.array([1e-6, -2e-6, 0.0, 0.5e-6, 1e-6, 0.0]),
         # relative rolling velocity 0.05 m/s, no rigid-body rotation (zero net momentum)
         v0=np.array([0.0, 0.0, 0.025 / R, 0.0, 0.0, -0.025 / R]),
-        dt=T / 32, warmup_steps=0, record_steps=200 * 32,
+        dt=T / 32,
+        warmup_steps=0,
+        record_steps=200 * 32,
     )
     r = simulate_reference(inst, rtol=1e-12, return_series=True)
     s = r["series"]
     E = np.array([energy(inst, q, v) for q, v in zip(s["q"], s["v"], strict=True)])
     E0 = energy(inst, inst["q0"], inst["v0"])
     drift = np.max(np.abs(E / E0 - 1.0))
-    print(f"energy: max relative drift {drift:.2e} over 200 mesh periods, "
-          f"{r['n_contact_events']} contact switches")
+    print(
+        f"energy: max relative drift {drift:.2e} over 200 mesh periods, "
+        f"{r['n_contact_events']} contact switches"
+    )
     # the run really rattles between both flanks
     assert r["frac_drive"] > 0.05 and r["frac_back"] > 0.05 and r["frac_gap"] > 0.05
     assert r["n_contact_events"] > 1000
@@ -105,8 +117,16 @@ def test_linear_dte_matches_closed_form_frequency_response(speed_rph):
     T = mesh_period(base)
     n_warm = int(math.ceil(0.08 / T))  # 80 ms: the slowest damped mode decays by > e^-10
     inst = seed_instance(
-        omega1=omega1, b0=0.0, e1=0.2e-6, phase_e1=0.4, load=5000.0, mu=0.0, **SMOOTH,
-        dt=T / 64, warmup_steps=64 * n_warm, record_steps=64 * 10,
+        omega1=omega1,
+        b0=0.0,
+        e1=0.2e-6,
+        phase_e1=0.4,
+        load=5000.0,
+        mu=0.0,
+        **SMOOTH,
+        dt=T / 64,
+        warmup_steps=64 * n_warm,
+        record_steps=64 * 10,
     )
     r = simulate_reference(inst, return_series=True)
     s = r["series"]
@@ -119,8 +139,10 @@ def test_linear_dte_matches_closed_form_frequency_response(speed_rph):
     delta_static = inst["load"] / (inst["k_mean"] * math.cos(inst["beta"]))
     resid = s["delta"] - A @ coef
     err = abs(D_sim - D_frf) / abs(D_frf)
-    print(f"{speed_rph:.0f} r/h: |D| sim {abs(D_sim):.9e} frf {abs(D_frf):.9e}, "
-          f"complex rel. error {err:.2e}, residual {np.max(np.abs(resid)):.1e} m")
+    print(
+        f"{speed_rph:.0f} r/h: |D| sim {abs(D_sim):.9e} frf {abs(D_frf):.9e}, "
+        f"complex rel. error {err:.2e}, residual {np.max(np.abs(resid)):.1e} m"
+    )
     assert r["frac_drive"] == 1.0 and r["frac_back"] == 0.0  # always in contact (linear)
     assert err < 1e-6
     assert abs(coef[0] / delta_static - 1.0) < 1e-8
@@ -148,8 +170,10 @@ def _sdof_delta(inst: dict, t_eval: np.ndarray) -> np.ndarray:
             for p, pdot, sign in ((d - b, dd, 1.0), (-d - b, -dd, -1.0)):
                 if p > 0.0:
                     u = min(p / inst["hertz_dmax"], 1.0)
-                    f = inst["hertz_K"] * p ** inst["hertz_exponent"] \
+                    f = (
+                        inst["hertz_K"] * p ** inst["hertz_exponent"]
                         + inst["hertz_cmax"] * u * u * (3.0 - 2.0 * u) * pdot
+                    )
                     out += sign * max(f, 0.0)
             return out
         spring = max(d - b, 0.0) + min(d + b, 0.0)
@@ -165,8 +189,16 @@ def _sdof_delta(inst: dict, t_eval: np.ndarray) -> np.ndarray:
     g = _g_vector(inst)
     y0 = [g @ q0 - e1 * math.sin(ph), g @ v0 - e1 * wm * math.cos(ph)]
     T = 2.0 * math.pi / wm
-    sol = solve_ivp(f, (0.0, float(t_eval[-1])), y0, method="DOP853", rtol=1e-13,
-                    atol=[1e-22, 1e-18], max_step=T / 1000, t_eval=t_eval)
+    sol = solve_ivp(
+        f,
+        (0.0, float(t_eval[-1])),
+        y0,
+        method="DOP853",
+        rtol=1e-13,
+        atol=[1e-22, 1e-18],
+        max_step=T / 1000,
+        t_eval=t_eval,
+    )
     assert sol.success
     return sol.y[0]
 
@@ -187,18 +219,30 @@ def test_rigid_bearings_reduce_to_sdof(contact, contact_only, c_m, periods, tol)
     T = mesh_period(seed_instance())
     e1 = 8e-6 if contact == "linear" else 6e-6
     inst = seed_instance(
-        m1=1e12, m2=1e12, load=0.0, b0=5e-6, e1=e1, c_m=c_m, mu=0.0, contact=contact,
-        damping_contact_only=contact_only, **SMOOTH,
-        dt=T / 64, warmup_steps=0, record_steps=64 * periods,
+        m1=1e12,
+        m2=1e12,
+        load=0.0,
+        b0=5e-6,
+        e1=e1,
+        c_m=c_m,
+        mu=0.0,
+        contact=contact,
+        damping_contact_only=contact_only,
+        **SMOOTH,
+        dt=T / 64,
+        warmup_steps=0,
+        record_steps=64 * periods,
     )
     r = simulate_reference(inst, rtol=1e-11, return_series=True)
     s = r["series"]
     d_ref = _sdof_delta(inst, s["t"])
     scale = np.max(np.abs(d_ref))
     err = np.max(np.abs(s["delta"] - d_ref)) / scale
-    print(f"SDOF {contact} contact_only={contact_only} c_m={c_m:g} {periods} periods: "
-          f"max |delta - delta_sdof| / max|delta| = {err:.2e}, "
-          f"drive {r['frac_drive']:.3f}, back {r['frac_back']:.3f}")
+    print(
+        f"SDOF {contact} contact_only={contact_only} c_m={c_m:g} {periods} periods: "
+        f"max |delta - delta_sdof| / max|delta| = {err:.2e}, "
+        f"drive {r['frac_drive']:.3f}, back {r['frac_back']:.3f}"
+    )
     assert r["frac_drive"] > 0.02 and r["frac_back"] > 0.02  # impacts on both flanks
     assert r["bearing1_rms"] < 1e-6 * scale
     assert err < tol
@@ -221,15 +265,20 @@ def test_wm_amplitude_conventions():
     a1, a2 = wm_amplitudes(inst)
     x = np.linspace(0.0, 200.0 * L, 400_001)
     for A, D in ((a1, 1.3), (a2, 1.7)):
-        Z = A * np.sum(1.5 ** (-(2.0 - D) * n[:, None])
-                       * np.cos(2.0 * math.pi * 1.5 ** n[:, None] * x / L), axis=0)
+        Z = A * np.sum(
+            1.5 ** (-(2.0 - D) * n[:, None]) * np.cos(2.0 * math.pi * 1.5 ** n[:, None] * x / L),
+            axis=0,
+        )
         assert abs(np.sqrt(np.mean(Z**2)) / 0.5e-6 - 1.0) < 0.02
 
 
 def test_backlash_rate_is_derivative_of_backlash():
     rng = np.random.default_rng(1)
-    inst = seed_instance(phases_pinion=rng.uniform(0, 2 * math.pi, 11),
-                         phases_gear=rng.uniform(0, 2 * math.pi, 11), ramp_time=0.01)
+    inst = seed_instance(
+        phases_pinion=rng.uniform(0, 2 * math.pi, 11),
+        phases_gear=rng.uniform(0, 2 * math.pi, 11),
+        ramp_time=0.01,
+    )
     m = ReferenceModel(inst)
     q, v = np.zeros(6), np.zeros(6)
     for t in (0.0031, 0.0123, 0.0377):
@@ -272,8 +321,9 @@ def test_force_laws_spot_values():
     hz = ReferenceModel({**inst, "b0": 1e-6, "contact": "hertz"})
     q[2] = 3e-6 / inst["R1"]
     p = 2e-6
-    assert math.isclose(hz.evaluate(0.0, q, np.zeros(6))["F"],
-                        inst["hertz_K"] * p**1.5, rel_tol=1e-12)
+    assert math.isclose(
+        hz.evaluate(0.0, q, np.zeros(6))["F"], inst["hertz_K"] * p**1.5, rel_tol=1e-12
+    )
 
 
 def test_contact_pairs_average_to_contact_ratio():
@@ -289,9 +339,71 @@ def test_contact_pairs_average_to_contact_ratio():
 
 def test_friction_run_smoke():
     T = mesh_period(seed_instance())
-    inst = seed_instance(load=2000.0, mu=0.08, k_in=1e4, c_in=10.0,
-                         dt=T / 64, warmup_steps=64 * 3, record_steps=64 * 3)
+    inst = seed_instance(
+        load=2000.0,
+        mu=0.08,
+        k_in=1e4,
+        c_in=10.0,
+        dt=T / 64,
+        warmup_steps=64 * 3,
+        record_steps=64 * 3,
+    )
     r = simulate_reference(inst)
     r0 = simulate_reference({**inst, "mu": 0.0})
     assert all(np.isfinite(v) for k, v in r.items() if isinstance(v, float))
     assert r["torque2_std"] != r0["torque2_std"]
+
+
+def test_key_derivations_reproduce_model_md_values():
+    """The reference's own derivation from the default keys against the numbers MODEL.md
+    sections 1-2 and docs/model.md section 2 print for the seed gears."""
+    from gearsweep.study import keys
+
+    try:
+        from reference_model import instance_from_keys
+    except ImportError:  # tests/ imported as a package
+        from tests.reference_model import instance_from_keys
+
+    inst = instance_from_keys(keys.resolve({}, 1), 0)
+    d = inst["derived"]
+    g = {k[len("geometry_") :]: v for k, v in d.items() if k.startswith("geometry_")}
+    assert math.degrees(g["alpha_t"]) == pytest.approx(15.735, abs=5e-4)  # MODEL: 15.735 deg
+    assert g["R1"] == pytest.approx(155.858e-3, abs=5e-7)  # 155.858 mm
+    assert math.degrees(g["beta_b"]) == pytest.approx(17.37, abs=5e-3)  # 17.37 deg
+    assert g["p_bt"] == pytest.approx(11.128e-3, abs=5e-7)  # 11.128 mm
+    assert g["a"] == pytest.approx(323.850e-3, abs=5e-7)  # 323.850 mm
+    assert g["eps_alpha"] == pytest.approx(2.07, abs=5e-3)  # ~2.07
+    assert g["eps_beta"] == pytest.approx(1.41, abs=5e-3)  # ~1.41
+    # docs/model.md section 2 table (4-5 significant digits)
+    assert d["mesh_stiffness_used"] == pytest.approx(1.1742e9, rel=1e-4)  # MODEL: about 1.2e9
+    assert d["stiffness_variation_used"] == pytest.approx(0.015026, rel=1e-4)  # MODEL: ~1.5 %
+    assert d["stiffness_phase_used"] == pytest.approx(2.9137, abs=1e-4)
+    assert d["hertz_stiffness_used"] == pytest.approx(2.2890e10, rel=1e-4)
+    for key, mm in (("line_of_action", 87.822), ("rho_start", 32.379), ("rho_end", 55.443)):
+        assert g[key] == pytest.approx(mm * 1e-3, abs=5e-7), key
+    # automatic dt: 462 steps per mesh period at the defaults (docs/model.md section 8)
+    assert d["steps_per_period"] == 462 and d["natural_frequency_max"] == pytest.approx(2462, abs=1)
+    # rms convention: A = R_q / sqrt(sum_n gamma^(-2(2-D)n) / 2)
+    n = np.arange(0, 11)
+    assert d["wm_amplitude_pinion"] == pytest.approx(
+        0.5e-6 / math.sqrt(0.5 * np.sum(1.5 ** (-2 * 0.5 * n))), rel=1e-14
+    )
+
+
+def test_stiffness_harmonic_integration_matches_sinc_series():
+    """The contact-length harmonics, integrated piecewise exactly, against the closed form of
+    docs/model.md section 2, 2 sinc(h eps_a) sinc(h eps_b) cos(h phi - pi h eps_a)."""
+    try:
+        from reference_model import stiffness_harmonic
+    except ImportError:  # tests/ imported as a package
+        from tests.reference_model import stiffness_harmonic
+
+    for ea, eb in ((2.0725, 1.4052), (1.6, 0.0), (2.4, 0.3), (1.2, 1.2), (1.5, 2.3)):
+        for h in (1, 2, 3):
+            kappa, phase = stiffness_harmonic(ea, eb, h)
+            coef = 2.0 * np.sinc(h * ea) * np.sinc(h * eb)
+            assert kappa == pytest.approx(abs(coef), rel=1e-12, abs=1e-15)
+            if abs(coef) > 1e-12:
+                ref = complex(math.cos(-math.pi * h * ea), math.sin(-math.pi * h * ea)) * coef
+                got = complex(math.cos(phase), math.sin(phase)) * kappa
+                assert abs(got - ref) < 1e-13
