@@ -375,6 +375,9 @@ def build_parser() -> argparse.ArgumentParser:
     from gearsweep.study import analysis_cmds  # sensitivity, compare, export
 
     analysis_cmds.add_parsers(sub)
+    from gearsweep.study import refine  # refine (issue 11)
+
+    refine.add_parsers(sub)
     return parser
 
 

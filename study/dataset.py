@@ -36,7 +36,13 @@ import pyarrow.parquet as pq
 from gearsweep.errors import DatasetError
 from gearsweep.kernels.outputs import HISTORY, HISTORY_CHANNELS, STATISTICS
 
-FORMAT = "gearsweep-dataset/1"
+#: The dataset format written now: instances numbered replicate-major (replicates can grow).
+FORMAT = "gearsweep-dataset/2"
+#: The first format: instances numbered cell-major, ``instance = cell * replicates +
+#: replicate``. Such datasets stay readable; resuming or refining one is refused.
+FORMAT_CELL_MAJOR = "gearsweep-dataset/1"
+#: The formats the readers understand.
+FORMATS = (FORMAT_CELL_MAJOR, FORMAT)
 STUDY_FILE = "_study.json"
 INSTANCES = "instances"
 HISTORIES = "_histories"
@@ -58,9 +64,13 @@ STUDY_KEYS = ("format", "hash", "study", "n_instances", "part_size", "n_parts", 
 
 #: Units and meaning of the identifier columns.
 ID_COLUMNS = {
-    "instance": ("-", "instance id, 0..N-1, cell-major: instance = cell * replicates + replicate"),
+    "instance": (
+        "-",
+        "instance id, replicate-major: instance = replicate * n_cells + cell (the W-M phases "
+        "and initial states are keyed by it)",
+    ),
     "cell": ("-", "grid cell (combination of grid-axis values, C order, last axis fastest)"),
-    "replicate": ("-", "replicate within the grid cell, 0..replicates-1"),
+    "replicate": ("-", "replicate within the grid cell, 0..n-1 (n: the cell's instance count)"),
 }
 #: Units and meaning of the derived per-instance quantities reported by the engine.
 DERIVED = {
@@ -179,15 +189,17 @@ def instance_table(
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields))
 
 
-def history_table(histories: dict[int, dict[str, np.ndarray]], replicates: int) -> pa.Table:
-    """Long-format history table: one row per (instance, sample)."""
+def history_table(histories: dict[int, dict[str, np.ndarray]], n_cells: int) -> pa.Table:
+    """Long-format history table: one row per (instance, sample); ids replicate-major over
+    ``n_cells`` grid cells."""
     ids = sorted(histories)
     lengths = [len(histories[i][HISTORY_CHANNELS[0]]) for i in ids]
     inst = np.repeat(np.asarray(ids, dtype=np.int64), lengths)
+    cell, rep = cell_replicate(inst, n_cells)
     cols: dict[str, np.ndarray] = {
         "instance": inst,
-        "cell": inst // replicates,
-        "replicate": inst % replicates,
+        "cell": cell,
+        "replicate": rep,
         "sample": np.concatenate(
             [np.arange(m, dtype=np.int64) for m in lengths] or [np.zeros(0, np.int64)]
         ),
@@ -199,6 +211,72 @@ def history_table(histories: dict[int, dict[str, np.ndarray]], replicates: int) 
         unit, doc = ID_COLUMNS.get(name) or HISTORY_COLUMNS.get(name, ("", name))
         fields.append(_field(name, pa.from_numpy_dtype(values.dtype), unit, doc))
     return pa.Table.from_arrays([pa.array(v) for v in cols.values()], schema=pa.schema(fields))
+
+
+# --- the partition: which instances each part holds -----------------------------------------
+
+
+def cell_replicate(inst: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cell, replicate) of replicate-major instance ids: ``inst = replicate * n_cells +
+    cell``, so raising the replicate count appends ids and keeps every existing one."""
+    inst = np.asarray(inst, dtype=np.int64)
+    return inst % n_cells, inst // n_cells
+
+
+def round_ids(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Sorted ids a refinement round adds: replicates ``before[c] <= r < after[c]`` of each
+    cell ``c`` (replicate-major)."""
+    before = np.asarray(before, dtype=np.int64)
+    extra = np.asarray(after, dtype=np.int64) - before
+    cells = np.repeat(np.arange(len(before), dtype=np.int64), extra)
+    first = np.repeat(np.cumsum(extra) - extra, extra)
+    within = np.arange(int(extra.sum()), dtype=np.int64) - first
+    return np.sort((np.repeat(before, extra) + within) * len(before) + cells)
+
+
+def cell_counts(content: dict) -> np.ndarray:
+    """Instances per grid cell the dataset plans (the last round's counts, else replicates)."""
+    rounds = content.get("rounds") or []
+    if rounds:
+        return np.asarray(rounds[-1]["counts"], dtype=np.int64)
+    n_cells = int(content.get("n_cells") or 1)
+    return np.full(n_cells, int(content.get("replicates") or 1), dtype=np.int64)
+
+
+def stored_order(ids: np.ndarray, content: dict) -> np.ndarray:
+    """``ids`` in the order a part file stores its rows: by (cell, replicate) for replicate-major
+    datasets (so each row group covers few cells and a query by cell skips the others), as
+    they are for the cell-major format."""
+    if content.get("format") == FORMAT_CELL_MAJOR:
+        return ids
+    cell, rep = cell_replicate(ids, int(content["n_cells"]))
+    return ids[np.lexsort((rep, cell))]
+
+
+def partition(content: dict) -> list[np.ndarray]:
+    """Instance ids of every part of a dataset, each in its stored order (:func:`stored_order`).
+
+    Part k < ``base_parts`` holds ids ``k * part_size`` up to ``(k + 1) * part_size`` - 1 of the
+    study's ``n_cells * replicates`` instances; each refinement round (``rounds``, the counts per
+    cell after it) adds the ids of :func:`round_ids`, cut into parts of ``part_size`` in
+    ascending order."""
+    size = int(content["part_size"])
+    rounds = content.get("rounds") or []
+    if rounds:
+        n_base = int(content["n_cells"]) * int(content["replicates"])
+    else:
+        n_base = int(content["n_instances"])
+    groups = [np.arange(n_base, dtype=np.int64)]
+    before = np.full(int(content.get("n_cells") or 1), int(content.get("replicates") or 1))
+    for r in rounds:
+        after = np.asarray(r["counts"], dtype=np.int64)
+        groups.append(round_ids(before, after))
+        before = after
+    out = []
+    for ids in groups:
+        for a in range(0, max(len(ids), 1), size):
+            out.append(stored_order(ids[a : a + size], content))
+    return out
 
 
 @dataclass
@@ -286,15 +364,15 @@ class PartCheck:
 def check_part(
     layout: Layout,
     k: int,
-    start: int,
-    stop: int,
+    ids: np.ndarray,
     study_hash: str,
     history_ids: np.ndarray,
     *,
     full: bool = True,
     keep: bool = False,
 ) -> PartCheck:
-    """Read part ``k`` back: its row count, instance range, study hash and checksums.
+    """Read part ``k`` back: its row count, instance range, study hash and checksums;
+    ``ids`` are the instances it must hold, in stored order (:func:`partition`).
 
     ``full=False`` reads only the footers (for a quick status); ``keep=True`` returns the
     tables read (a reader then reads exactly the verified data, once).
@@ -302,6 +380,7 @@ def check_part(
     path = layout.instance_part(k)
     if not path.exists():
         return PartCheck(k, "missing")
+    start, stop, n_rows = int(ids.min()), int(ids.max()) + 1, len(ids)
     try:
         meta = read_metadata(path)
         part = json.loads(meta["gearsweep.part"])
@@ -317,20 +396,20 @@ def check_part(
         device = meta.get("gearsweep.device", "")
         if not full:
             rows = pq.ParquetFile(path).metadata.num_rows
-            if rows != stop - start:
-                return PartCheck(k, "broken", f"{rows} rows, expected {stop - start}")
+            if rows != n_rows:
+                return PartCheck(k, "broken", f"{rows} rows, expected {n_rows}")
             return PartCheck(
                 k, "complete", rows=rows, diverged=part.get("diverged", 0), device=device
             )
         table = pq.read_table(path)
-        if table.num_rows != stop - start:
-            return PartCheck(k, "broken", f"{table.num_rows} rows, expected {stop - start}")
+        if table.num_rows != n_rows:
+            return PartCheck(k, "broken", f"{table.num_rows} rows, expected {n_rows}")
         inst = table.column("instance").to_numpy()
-        if not np.array_equal(inst, np.arange(start, stop)):
-            return PartCheck(k, "broken", "instance column does not match the part's range")
+        if not np.array_equal(inst, ids):
+            return PartCheck(k, "broken", "instance column does not match the part's instances")
         if digest(table.replace_schema_metadata(None)) != part["checksum"]:
             return PartCheck(k, "broken", "checksum mismatch")
-        hist = history_ids[(history_ids >= start) & (history_ids < stop)]
+        hist = history_ids[np.isin(history_ids, ids)]
         htable = None
         if len(hist):
             hpath = layout.history_part(k)
@@ -382,12 +461,38 @@ def read_study_file(root: Path) -> dict | None:
     return content
 
 
+def _is_count(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _rounds_ok(c: dict) -> bool:
+    """Refinement rounds: each a list of per-cell counts, never below the previous ones, with
+    ``n_instances`` and ``n_parts`` matching the partition they give."""
+    rounds = c.get("rounds", [])
+    if not rounds:
+        return "rounds" not in c or rounds == []
+    if c.get("format") != FORMAT or not all(_is_count(c.get(k)) for k in ("n_cells", "replicates")):
+        return False
+    before = [c["replicates"]] * c["n_cells"]
+    for r in rounds:
+        counts = r.get("counts") if isinstance(r, dict) else None
+        if not isinstance(counts, list) or len(counts) != c["n_cells"]:
+            return False
+        if not all(_is_count(n) and n >= b for n, b in zip(counts, before, strict=True)):
+            return False
+        before = counts
+    n_parts = len(partition(c))
+    return sum(before) == c["n_instances"] and n_parts == c["n_parts"]
+
+
 def _study_record_ok(c: dict) -> bool:
     """Types of the fields every reader of ``_study.json`` uses."""
     ints = ("n_instances", "part_size", "n_parts")
     return (
-        all(isinstance(c[k], int) and not isinstance(c[k], bool) and c[k] >= 0 for k in ints)
+        all(_is_count(c[k]) for k in ints)
         and c["part_size"] > 0
+        and c["format"] in FORMATS
+        and _rounds_ok(c)
         and isinstance(c["hash"], str)
         and isinstance(c["study"], dict)
         and isinstance(c["study"].get("name"), str)
@@ -434,6 +539,7 @@ def check_output(root: Path, content: dict, overwrite: bool) -> str:
         )
     if overwrite:
         return "replace"
+    refuse_old_keying(root, old, "resumed")
     if old.get("hash") != content["hash"]:
         raise DatasetError(
             f"output '{root}' holds study '{old.get('study', {}).get('name')}' (hash "
@@ -441,6 +547,17 @@ def check_output(root: Path, content: dict, overwrite: bool) -> str:
             "replace it, or another --output"
         )
     return "resume"
+
+
+def refuse_old_keying(root: Path, content: dict, what: str) -> None:
+    """Refuse to add instances to a dataset of the cell-major format (its ids depend on the
+    replicate count); it stays readable."""
+    if content.get("format") == FORMAT_CELL_MAJOR:
+        raise DatasetError(
+            f"dataset '{root}' is in the old cell-major format {FORMAT_CELL_MAJOR} (instance ids "
+            f"and W-M phases depend on the replicate count): it can be read but not {what}; "
+            "use --overwrite to recompute it in the current format"
+        )
 
 
 def clear(root: Path) -> None:
@@ -539,13 +656,12 @@ def read_verified(root: Path, content: dict) -> Verified:
     and keep the complete ones: what every gearsweep reader reads. Strays are listed, never
     read."""
     root = Path(root)
-    n_parts, size, n = content["n_parts"], content["part_size"], content["n_instances"]
+    n_parts = content["n_parts"]
     layout = Layout(root, n_parts)
     hist = np.asarray(content["history_instances"], dtype=np.int64)
     got = Verified(content, [], [], [], strays(root, n_parts))
-    for k in range(n_parts):
-        a, b = k * size, min(n, (k + 1) * size)
-        check = check_part(layout, k, a, b, content["hash"], hist, keep=True)
+    for k, ids in enumerate(partition(content)):
+        check = check_part(layout, k, ids, content["hash"], hist, keep=True)
         if check.state == "complete":
             got.parts.append(check)
         elif check.state == "broken":
@@ -588,6 +704,24 @@ def write_study_file(root: Path, content: dict) -> None:
             ) from None
     finally:
         tmp.unlink()
+
+
+def update_study_file(root: Path, content: dict) -> None:
+    """Replace ``_study.json`` atomically (write, fsync, rename): a refinement round is
+    recorded before its parts are computed, so a resume computes the same instances."""
+    root = Path(root)
+    tmp_dir = root / TMP
+    tmp_dir.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_dir / f"{STUDY_FILE}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(json.dumps(content, indent=2, sort_keys=False) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, root / STUDY_FILE)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
 
 
 # --- locks -----------------------------------------------------------------------------------

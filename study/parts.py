@@ -5,7 +5,6 @@ a plan and write them as Parquet files; :func:`compute` runs it, locally or on a
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import socket
 import sys
@@ -26,26 +25,18 @@ class PartTask:
 
     root: str
     run: str
-    parts: list[tuple[int, int, int]]  # (index, start, stop), consecutive
+    parts: list[tuple[int, int, int]]  # (index, lo, hi): rows lo:hi of ``instances``
+    instances: np.ndarray  # ids of the parts' rows, part after part, each in stored order
     n_parts: int
     cols: dict[str, np.ndarray]
     params: dict[str, np.ndarray]
     param_units: dict[str, tuple[str, str]]
-    replicates: int
+    n_cells: int
     history_ids: list[int]
     samples_per_period: int
-    study_json: str
     study_hash: str
     device: str
     lock_token: str = ""  # the run's lock holding (Dask: checked before computing and writing)
-
-    @property
-    def start(self) -> int:
-        return self.parts[0][1]
-
-    @property
-    def stop(self) -> int:
-        return self.parts[-1][2]
 
 
 @dataclass
@@ -62,21 +53,22 @@ def part_task(
     plan: Plan, root: Path, run: str, parts: list[int], device: str, lock_token: str = ""
 ) -> PartTask:
     """The task of computing the consecutive ``parts`` of ``plan`` into ``root``."""
-    ranges = [(k, *plan.part_range(k)) for k in parts]
-    a, b = ranges[0][1], ranges[-1][2]
+    inst = np.concatenate([plan.part_ids(k) for k in parts])
+    sizes = np.cumsum([0] + [plan.part_rows(k) for k in parts])
+    ranges = [(k, int(sizes[i]), int(sizes[i + 1])) for i, k in enumerate(parts)]
     hist = plan.design.history_ids
     return PartTask(
         root=str(root),
         run=run,
         parts=ranges,
+        instances=inst,
         n_parts=plan.n_parts,
-        cols=plan.design.columns(a, b),
-        params=plan.design.parameters(a, b),
+        cols=plan.design.columns(inst),
+        params=plan.design.parameters(inst),
         param_units=plan.param_units,
-        replicates=plan.study.replicates,
-        history_ids=[int(i) for i in hist[(hist >= a) & (hist < b)]],
+        n_cells=plan.study.n_cells,
+        history_ids=[int(i) for i in hist[np.isin(hist, inst)]],
         samples_per_period=plan.study.histories.samples_per_period,
-        study_json=json.dumps(plan.content["study"], sort_keys=True),
         study_hash=plan.hash,
         device=device,
         lock_token=lock_token,
@@ -133,24 +125,26 @@ def _write(w: _Written, table, path: Path) -> bool:
     return dataset.write_atomic(table, path, w.tmp, w.may_write)
 
 
-def _write_part(w: _Written, k: int, a: int, b: int) -> PartResult | None:
-    """Write part ``k`` (history file first); None where ``w.may_write`` stopped it."""
+def _write_part(w: _Written, k: int, lo: int, hi: int) -> PartResult | None:
+    """Write part ``k``, rows ``lo:hi`` of the task (history file first); None where
+    ``w.may_write`` stopped it."""
     task, result = w.task, w.result
-    rows = slice(a - task.start, b - task.start)
+    rows = slice(lo, hi)
     inst = w.inst[rows]
-    ids = (inst, inst // task.replicates, inst % task.replicates)
+    ids = (inst, *dataset.cell_replicate(inst, task.n_cells))
     params = {n: v[rows] for n, v in task.params.items()}
     stats = {n: v[rows] for n, v in result.stats.items()}
     derived = {n: v[rows] for n, v in result.derived.items()}
     table = dataset.instance_table(
         ids, params, stats, derived, task.param_units, result.strobes[rows, :, 0]
     )
-    hist = {i: h for i, h in result.histories.items() if a <= i < b}
+    mine = set(int(i) for i in inst)
+    hist = {i: h for i, h in result.histories.items() if int(i) in mine}
     part = {
         "index": k,
-        "start": a,
-        "stop": b,
-        "rows": b - a,
+        "start": int(inst.min()),
+        "stop": int(inst.max()) + 1,
+        "rows": hi - lo,
         "checksum": dataset.digest(table),
         "diverged": int(np.count_nonzero(stats["diverged"])),
     }
@@ -165,7 +159,7 @@ def _write_part(w: _Written, k: int, a: int, b: int) -> PartResult | None:
         },
     }
     if hist:
-        htable = dataset.history_table(hist, task.replicates)
+        htable = dataset.history_table(hist, task.n_cells)
         part["history_checksum"] = dataset.digest(htable)
         part["history_rows"] = htable.num_rows
         htable = dataset.with_metadata(htable, dict(meta, **{"gearsweep.part": part}))
@@ -174,9 +168,9 @@ def _write_part(w: _Written, k: int, a: int, b: int) -> PartResult | None:
     table = dataset.with_metadata(table, dict(meta, **{"gearsweep.part": part}))
     if not _write(w, table, w.layout.instance_part(k)):
         return None
-    share = (b - a) / len(w.inst)
+    share = (hi - lo) / len(w.inst)
     return PartResult(
-        k, b - a, part["diverged"], int(w.steps[rows].sum()), result.wall_time * share, w.host
+        k, hi - lo, part["diverged"], int(w.steps[rows].sum()), result.wall_time * share, w.host
     )
 
 
@@ -196,7 +190,7 @@ def compute(
 
     from gearsweep.study import engine
 
-    inst = np.arange(task.start, task.stop, dtype=np.int64)
+    inst = np.asarray(task.instances, dtype=np.int64)
     started = time.time()
     result = engine.run_ensemble(
         task.cols,
@@ -215,8 +209,7 @@ def compute(
     with contextlib.suppress(Exception):
         device = f"{task.device} ({wp.get_device(task.device).name})"
     host = socket.gethostname()
-    meta = {
-        "gearsweep.study": task.study_json,
+    meta = {  # the study itself is in _study.json only: a part carries its hash
         "gearsweep.study_hash": task.study_hash,
         "gearsweep.versions": versions(),
         "gearsweep.device": device,
@@ -226,8 +219,8 @@ def compute(
     tmp = layout.tmp_dir(task.run)
     w = _Written(task, result, inst, steps, layout, tmp, meta, run_info, host, may_write)
     written = []
-    for k, a, b in task.parts:
-        done = _write_part(w, k, a, b)
+    for k, lo, hi in task.parts:
+        done = _write_part(w, k, lo, hi)
         if done is None:
             break
         written.append(done)

@@ -25,6 +25,12 @@ from gearsweep.study.studyfile import Study
 
 #: Automatic part size: about this many instance-steps per part (~5 s on 2 cores).
 TARGET_PART_STEPS = 2**22
+#: An automatic partition has at most this many parts (so at most ~1000 files) ...
+MAX_PARTS = 1024
+#: ... unless a part would hold more rows than this (~1 KB per row: ~128 MB).
+MAX_PART_ROWS = 131072
+#: How instance ids (and so the W-M phases and initial states) are assigned; in the hash.
+KEYING = "replicate-major"
 #: Validation builds the kernel inputs in blocks of this many instances.
 VALIDATE_BLOCK = 65536
 
@@ -129,9 +135,11 @@ class Plan:
     study: Study
     design: Design
     part_size: int
-    steps: np.ndarray  # instance-steps per instance
+    steps: np.ndarray  # instance-steps per instance, in the order of ``np.concatenate(parts)``
     content: dict  # contents of _study.json
     param_units: dict[str, tuple[str, str]] = field(default_factory=dict)
+    parts: list[np.ndarray] = field(default_factory=list)  # ids of each part, stored order
+    offsets: np.ndarray = field(default_factory=lambda: np.zeros(1, np.int64))
 
     @property
     def hash(self) -> str:
@@ -139,51 +147,55 @@ class Plan:
 
     @property
     def n(self) -> int:
-        return self.study.n_instances
+        return self.design.n
 
     @property
     def n_parts(self) -> int:
-        return max(1, math.ceil(self.n / self.part_size))
+        return len(self.parts)
 
-    def part_range(self, k: int) -> tuple[int, int]:
-        return k * self.part_size, min(self.n, (k + 1) * self.part_size)
+    def part_ids(self, k: int) -> np.ndarray:
+        """Instance ids of part ``k`` in the order its file stores them."""
+        return self.parts[k]
 
     def part_rows(self, k: int) -> int:
         """Instances in part ``k``."""
-        a, b = self.part_range(k)
-        return b - a
+        return len(self.parts[k])
 
     def part_steps(self, k: int) -> int:
         """Instance-steps of part ``k``."""
-        return int(self.steps[slice(*self.part_range(k))].sum())
+        return int(self.steps[self.offsets[k] : self.offsets[k + 1]].sum())
 
 
-def _validate_block(design: Design, start: int, stop: int, precision: str) -> np.ndarray:
+def _validate_block(design: Design, inst: np.ndarray, precision: str) -> np.ndarray:
     from gearsweep.study.engine import build_checked
 
-    cols = design.columns(start, stop)
-    inst = np.arange(start, stop, dtype=np.int64)
+    cols = design.columns(inst)
     try:
         built = build_checked(cols, inst, precision=precision)
     except InputError as err:
-        if stop - start == 1:
-            r = design.study.replicates
+        if len(inst) == 1:
+            _, cell, rep = design.ids(inst)
             raise StudyError(
-                f"{design.study.source}: instance {start} (cell {start // r}, "
-                f"replicate {start % r}): {err}"
+                f"{design.study.source}: instance {int(inst[0])} (cell {int(cell[0])}, "
+                f"replicate {int(rep[0])}): {err}"
             ) from None
-        mid = (start + stop) // 2
-        _validate_block(design, start, mid, precision)
-        _validate_block(design, mid, stop, precision)
+        mid = len(inst) // 2
+        _validate_block(design, inst[:mid], precision)
+        _validate_block(design, inst[mid:], precision)
         raise StudyError(f"{design.study.source}: {err}") from None  # pragma: no cover
     return built.params["total"].astype(np.int64)
 
 
 def _part_size(study: Study, steps: np.ndarray) -> int:
+    """Instances per part: the study's ``part_size``, or about ``TARGET_PART_STEPS`` steps
+    per part, with at most ``MAX_PARTS`` parts and ``MAX_PART_ROWS`` rows (bounds the file
+    count and size of a big study)."""
+    n = study.n_instances
     if study.part_size:
-        return min(study.part_size, study.n_instances)
-    n_parts = max(1, math.ceil(int(steps.sum()) / TARGET_PART_STEPS))
-    return math.ceil(study.n_instances / n_parts)
+        return min(study.part_size, n)
+    n_parts = min(max(1, math.ceil(int(steps.sum()) / TARGET_PART_STEPS)), MAX_PARTS)
+    n_parts = max(n_parts, math.ceil(n / MAX_PART_ROWS))
+    return math.ceil(n / n_parts)
 
 
 def _resolved(study: Study, design: Design, part_size: int) -> dict:
@@ -214,38 +226,65 @@ def _study_hash(resolved: dict, part_size: int) -> str:
     # their resolved values, the description not at all
     hashed = {k: v for k, v in resolved.items() if k not in ("description", "model", "integration")}
     hashed["part_size"] = part_size
+    hashed["keying"] = KEYING
     return hashlib.sha256(json.dumps(hashed, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def make_plan(study: Study, progress: Callable[[int, int], None] | None = None) -> Plan:
-    """Build the design and check every instance's kernel inputs; nothing is written.
-
-    ``progress(done, total)`` is called after each block of ``VALIDATE_BLOCK`` instances."""
-    design = build_design(study)
+def _validate(design: Design, ids: np.ndarray, progress) -> np.ndarray:
+    """Steps of every instance of ``ids`` (validated in blocks of ``VALIDATE_BLOCK``)."""
     precision = str(design.cell_cols["precision"][0])
     blocks = []
-    for a in range(0, study.n_instances, VALIDATE_BLOCK):
-        b = min(a + VALIDATE_BLOCK, study.n_instances)
-        blocks.append(_validate_block(design, a, b, precision))
+    for a in range(0, len(ids), VALIDATE_BLOCK):
+        b = min(a + VALIDATE_BLOCK, len(ids))
+        blocks.append(_validate_block(design, ids[a:b], precision))
         if progress is not None:
-            progress(b, study.n_instances)
-    steps = np.concatenate(blocks)
-    part_size = _part_size(study, steps)
+            progress(b, len(ids))
+    return np.concatenate(blocks)
+
+
+def make_plan(
+    study: Study,
+    progress: Callable[[int, int], None] | None = None,
+    rounds: list[dict] | None = None,
+) -> Plan:
+    """Build the design and check every instance's kernel inputs; nothing is written.
+
+    ``rounds``: the refinement rounds of an existing dataset (``_study.json``), whose
+    instances the plan then covers too. ``progress(done, total)`` is called after each block
+    of ``VALIDATE_BLOCK`` instances."""
+    rounds = [dict(r) for r in rounds or []]
+    counts = rounds[-1]["counts"] if rounds else None
+    design = build_design(study, counts)
+    base = np.arange(study.n_instances, dtype=np.int64)
+    first = _validate(design, base, progress)
+    part_size = _part_size(study, first)
     resolved = _resolved(study, design, part_size)
     content = {
         "format": dataset.FORMAT,
+        "keying": KEYING,
         "hash": _study_hash(resolved, part_size),
         "study": resolved,
-        "n_instances": study.n_instances,
+        "n_instances": design.n,
         "n_cells": study.n_cells,
         "replicates": study.replicates,
         "part_size": part_size,
-        "n_parts": max(1, math.ceil(study.n_instances / part_size)),
+        "n_parts": 0,
         "history_instances": [int(i) for i in design.history_ids],
-        "instance_steps": int(steps.sum()),
+        "instance_steps": 0,
     }
+    if rounds:
+        content["rounds"] = rounds
+    parts = dataset.partition(content)
+    content["n_parts"] = len(parts)
+    ids = np.concatenate(parts)
+    n_base = len(base)  # the base parts come first and hold ids 0 .. n_base - 1
+    steps = first[ids[:n_base]]
+    if rounds:
+        steps = np.concatenate([steps, _validate(design, ids[n_base:], None)])
+    content["instance_steps"] = int(steps.sum())
     units = {}
     for name in study.varied:
         key, _ = keys.lookup(name)
         units[name] = (key.unit, key.doc)
-    return Plan(study, design, part_size, steps, content, units)
+    offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(np.int64)
+    return Plan(study, design, part_size, steps, content, units, parts, offsets)

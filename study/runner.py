@@ -222,6 +222,10 @@ def run(study_path: str, options: RunOptions, out=None, err=None) -> int:
     if options.dask:
         root = root.absolute()  # the workers write there: a path on a shared file system
     mode = dataset.check_output(root, plan.content, options.overwrite)
+    if mode == "resume":  # a refined dataset: its rounds are part of it
+        rounds = (dataset.read_study_file(root) or {}).get("rounds")
+        if rounds:
+            plan = make_plan(study, rounds=rounds)
     client = connect_dask(options.dask) if options.dask else None
     layout = dataset.Layout(root, plan.n_parts)
     ctx = RunContext(plan, layout, shard, options, client, out, err, t0)
@@ -304,8 +308,7 @@ def _survey(ctx: RunContext, repair: bool = True) -> _Survey:
     plan, hist = ctx.plan, ctx.plan.design.history_ids
     got = _Survey()
     for k in ctx.mine:
-        a, b = plan.part_range(k)
-        check = dataset.check_part(ctx.layout, k, a, b, plan.hash, hist)
+        check = dataset.check_part(ctx.layout, k, plan.part_ids(k), plan.hash, hist)
         if check.state == "complete":
             got.done_rows += check.rows
             got.done_diverged += check.diverged
@@ -378,7 +381,7 @@ def _summary(ctx: RunContext, got: _Survey, results: list[PartResult], wall: flo
     diverged = sum(r.diverged for r in results) + got.done_diverged
     hist = plan.design.history_ids
     complete = sum(
-        dataset.check_part(ctx.layout, k, *plan.part_range(k), plan.hash, hist, full=False).state
+        dataset.check_part(ctx.layout, k, plan.part_ids(k), plan.hash, hist, full=False).state
         == "complete"
         for k in range(plan.n_parts)
     )
@@ -411,12 +414,9 @@ def _batches(plan: Plan, todo: list[int], min_size: int) -> list[list[int]]:
     """Group consecutive parts until a group holds ``min_size`` instances."""
     out: list[list[int]] = []
     for k in todo:
-        if out and out[-1][-1] == k - 1:
-            a = plan.part_range(out[-1][0])[0]
-            b = plan.part_range(out[-1][-1])[1]
-            if b - a < min_size:
-                out[-1].append(k)
-                continue
+        if out and out[-1][-1] == k - 1 and sum(plan.part_rows(j) for j in out[-1]) < min_size:
+            out[-1].append(k)
+            continue
         out.append([k])
     return out
 

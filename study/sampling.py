@@ -228,8 +228,31 @@ def _engine(options: dict, d: int, gen: np.random.Generator):
         return cls(d, seed=gen, **kw)
 
 
+def growth_refusal(options: dict, d: int) -> str | None:
+    """Why a cell's design cannot take more points, or None where it can: for ``random``,
+    ``sobol`` and ``halton`` (without ``optimization``) the first n points of a design of
+    m > n points are the design of n points, so replicates can be added; a Latin hypercube,
+    an optimized design and a Saltelli design are built whole for their size."""
+    method = options["method"]
+    if d == 0:
+        return None
+    if method in ("lhs", "saltelli"):
+        return (
+            f"[sampling] method = '{method}' builds each cell's design whole for its number of "
+            "points (more points are a different design), so replicates cannot be added"
+        )
+    if options.get("optimization", "none") != "none":
+        return (
+            f"[sampling] optimization = '{options['optimization']}' moves every point of a "
+            "cell's design, so replicates cannot be added"
+        )
+    return None
+
+
 def unit_draws(options: dict, d: int, replicates: int, *, seed: int, cell: int) -> np.ndarray:
-    """Unit-cube design [replicates, d] of one grid cell, a pure function of (seed, cell)."""
+    """Unit-cube design [replicates, d] of one grid cell, a pure function of (seed, cell); for
+    the extensible methods (:func:`growth_refusal`) the first n rows do not depend on
+    ``replicates`` >= n."""
     gen = np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed, DRAW_STREAM, cell])))
     if d == 0:
         return np.zeros((replicates, 0))
@@ -237,6 +260,10 @@ def unit_draws(options: dict, d: int, replicates: int, *, seed: int, cell: int) 
         return gen.random((replicates, d))
     if options["method"] == "saltelli":
         return saltelli_unit(d, replicates // (d + 2), seed=int(gen.integers(2**31)))
+    if options["method"] == "sobol":  # the next power of two: the same first points, balanced
+        m = max(replicates - 1, 1).bit_length()
+        u = _engine(options, d, gen).random_base2(m)[:replicates]
+        return np.asarray(u, dtype=np.float64)
     return np.asarray(_engine(options, d, gen).random(replicates), dtype=np.float64)
 
 

@@ -14,14 +14,12 @@ from gearsweep.study import dataset
 
 def _survey(root: Path, content: dict, verify: bool) -> tuple[dict, dict]:
     """(the JSON report, the part checks by state) of a dataset."""
-    n_parts, size, n = content["n_parts"], content["part_size"], content["n_instances"]
+    n_parts, n = content["n_parts"], content["n_instances"]
     layout = dataset.Layout(root, n_parts)
     hist = np.asarray(content["history_instances"], dtype=np.int64)
     checks = [
-        dataset.check_part(
-            layout, k, k * size, min(n, (k + 1) * size), content["hash"], hist, full=verify
-        )
-        for k in range(n_parts)
+        dataset.check_part(layout, k, ids, content["hash"], hist, full=verify)
+        for k, ids in enumerate(dataset.partition(content))
     ]
     by = {s: [c for c in checks if c.state == s] for s in ("complete", "missing", "broken")}
     stray = [str(p.relative_to(root)) for p in dataset.strays(root, n_parts)]

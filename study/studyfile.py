@@ -71,12 +71,13 @@ class HistorySpec:
     samples_per_period: int = 64
 
     def select(self, n_cells: int, n_replicates: int) -> list[int]:
-        """Sorted instance ids whose histories are kept."""
+        """Sorted instance ids whose histories are kept (replicate-major ids, ``replicate *
+        n_cells + cell``, of the study's ``n_replicates`` replicates)."""
         ids = set(self.instances)
         if self.cells is not None or self.replicates is not None:
             cells = self.cells if self.cells is not None else range(n_cells)
             reps = self.replicates if self.replicates is not None else range(n_replicates)
-            ids.update(c * n_replicates + r for c in cells for r in reps)
+            ids.update(r * n_cells + c for c in cells for r in reps)
         return sorted(ids)
 
 
@@ -196,6 +197,19 @@ def loads(text: str, source: str = "<study>") -> Study:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ck.fail("", f"not valid TOML: {err}") from None
+    return from_data(data, source)
+
+
+def from_record(resolved: dict, source: str) -> Study:
+    """The study of a dataset's ``_study.json`` (its resolved ``study``), validated again."""
+    data = {k: v for k, v in resolved.items() if k not in ("resolved_model", "varied")}
+    data["histories"] = {k: v for k, v in resolved.get("histories", {}).items() if v is not None}
+    return from_data(data, source)
+
+
+def from_data(data: dict, source: str = "<study>") -> Study:
+    """Validate the parsed tables of a study file."""
+    ck = _Checker(source)
     ck.unknown("", data, TOP_LEVEL)
 
     name = data.get("name")

@@ -598,7 +598,7 @@ def test_study_validation_progress_and_causes(tmp_path, capsys, monkeypatch):
     slow = write_study(tmp_path, "slow", text=AUTO_DT)
     code, _, err = _main(capsys, "run", str(slow), "--output", str(tmp_path / "s"))
     line = _one_line(err)
-    assert code == 2 and "instance 2 (cell 1, replicate 0)" in line and "dt = 'auto'" in line
+    assert code == 2 and "instance 1 (cell 1, replicate 0)" in line and "dt = 'auto'" in line
 
 
 # --- 5 the Python API validates like the CLI ---------------------------------------------------

@@ -39,8 +39,14 @@ def test_instance_table_is_bit_identical():
     _assert_same(new, pd.read_parquet(DATA / "golden.parquet"))
 
 
+def _by_cell_replicate(frame: pd.DataFrame) -> pd.DataFrame:
+    return frame.sort_values(["cell", "replicate"], kind="stable").reset_index(drop=True)
+
+
 @pytest.mark.slow
 def test_study_dataset_is_bit_identical(tmp_path):
+    """golden_study.parquet: the replicate-major dataset (format 2), rows matched by (cell,
+    replicate)."""
     out = tmp_path / "golden"
     assert cli.main(["run", str(DATA / "golden_study.toml"), "--output", str(out)]) == 0
     parts = sorted((out / "instances").glob("part-*.parquet"))
@@ -49,4 +55,38 @@ def test_study_dataset_is_bit_identical(tmp_path):
     # the units and descriptions of every golden column are kept too
     for fld in old.schema:
         assert new.schema.field(fld.name).metadata == fld.metadata, fld.name
-    _assert_same(new.to_pandas(), old.to_pandas())
+    _assert_same(_by_cell_replicate(new.to_pandas()), _by_cell_replicate(old.to_pandas()))
+
+
+#: Columns that depend on the W-M phases or the initial state, i.e. on the instance id that
+#: keys them; every other column of a (cell, replicate) is the same under both numberings.
+KEYED = {"instance", "backlash_mean", "dte_initial", "dte_rate_initial", "poincare_dte"}
+
+
+def test_keying_change_is_only_the_instance_id():
+    """The cell-major golden table (format 1, ``instance = cell * replicates + replicate``)
+    is reproduced bit for bit by today's engine given those old ids as keys; and per (cell,
+    replicate) the parameters, draws and phase-independent derived values of the replicate-
+    major golden table equal the old ones. So the regenerated table differs only by the
+    keying change."""
+    from gearsweep.study.design import build_design
+    from gearsweep.study.studyfile import load
+
+    study = load(DATA / "golden_study.toml")
+    design = build_design(study)
+    old = _by_cell_replicate(pq.read_table(DATA / "golden_study_cell_major.parquet").to_pandas())
+    cell, rep = old["cell"].to_numpy(), old["replicate"].to_numpy()
+    new_ids = rep * study.n_cells + cell
+    result = gearsweep.run_ensemble(design.columns(new_ids), instance=old["instance"].to_numpy())
+    again = pd.DataFrame({**design.parameters(new_ids), **result.stats, **result.derived})
+    again["poincare_dte"] = list(result.strobes[:, :, 0])
+    for name in ("cell", "replicate"):
+        again[name] = old[name]
+    again["instance"] = cell * study.replicates + rep
+    _assert_same(again[list(old.columns)], old)
+    new = _by_cell_replicate(pd.read_parquet(DATA / "golden_study.parquet"))
+    assert list(new["instance"]) == list(new_ids)
+    stats = set(result.stats) - {"dte_mean"}  # dte_mean below: statistics are keyed
+    same = [c for c in old.columns if c not in KEYED | stats | {"dte_mean"}]
+    assert {"cell", "replicate", "D", "load", "backlash", "mesh_damping", "dt"} <= set(same)
+    _assert_same(new[same], old[same])

@@ -111,7 +111,8 @@ def test_dask_cluster_run_equals_local_run(tmp_path, cluster):
     runs = [json.loads(part_meta(p)["gearsweep.run"]) for p in part_files(remote)]
     assert all(r["run"] == "all" for r in runs)
     # resuming through the cluster after losing a part redoes just that part
-    for p in (part_files(remote)[2], remote / "_histories" / "part-00002.pq"):
+    # (part 1 holds replicate 0 of cell 3, whose history is kept: ids replicate * 4 + cell)
+    for p in (part_files(remote)[1], remote / "_histories" / "part-00001.pq"):
         p.unlink()
     proc = gearsweep("run", str(study), "--output", str(remote), "--dask", cluster, timeout=240)
     assert proc.returncode == 0, proc.stderr

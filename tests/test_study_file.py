@@ -185,8 +185,9 @@ def test_shipped_studies_cover_default_and_paper_cases():
         assert study.grid == {"D": [1.1, 1.3, 1.5, 1.7, 1.9]}
         assert study.model["load"] == load_n and study.model["speed_rph"] == speed
         assert study.model["ramp_time"] > 0 and study.model["drive_stiffness"] > 0
+        # replicate 0 of every cell: ids replicate * n_cells + cell
         assert study.histories.select(study.n_cells, study.replicates) == [
-            c * study.replicates for c in range(5)
+            0 * study.n_cells + c for c in range(5)
         ]
 
 
@@ -195,12 +196,14 @@ def test_instance_order_and_grid():
     design = build_design(study)
     inst, cell, rep = design.ids(0, 16)
     assert list(inst) == list(range(16))
-    assert list(cell) == [i // 4 for i in range(16)] and list(rep) == [i % 4 for i in range(16)]
+    # replicate-major: instance = replicate * n_cells + cell (4 cells here)
+    assert list(cell) == [i % 4 for i in range(16)] and list(rep) == [i // 4 for i in range(16)]
     params = design.parameters(0, 16)
     # C order over the axes as written: the last axis (speed_rph) varies fastest
-    assert list(params["D"][::4]) == [1.3, 1.3, 1.7, 1.7]
-    assert list(params["speed_rph"][::4]) == [12000.0, 18000.0, 12000.0, 18000.0]
-    assert list(design.history_ids) == [0, 4, 8, 12]
+    assert list(params["D"][:4]) == [1.3, 1.3, 1.7, 1.7]
+    assert list(params["speed_rph"][:4]) == [12000.0, 18000.0, 12000.0, 18000.0]
+    assert list(params["D"]) == list(params["D"][:4]) * 4
+    assert list(design.history_ids) == [0, 1, 2, 3]
 
 
 def test_design_columns_equal_keys_resolve():
@@ -250,7 +253,7 @@ def test_draws_inside_bounds_and_stratified(method):
     if method in ("sobol", "lhs"):
         # 16 points per cell: exactly one in each sixteenth of the uniform parameter's range
         for cell in range(4):
-            u = (damping[cell * 16 : (cell + 1) * 16] - 2000) / 1000
+            u = (damping[cell] - 2000) / 1000  # draws: [n_cells, replicates]
             assert sorted(np.floor(u * 16).astype(int)) == list(range(16))
 
 

@@ -79,17 +79,22 @@ def test_end_to_end_dataset_opens_in_three_readers(tiny):
     assert schema.field("dte_rms").metadata[b"unit"] == b"m"
     assert schema.field("speed_rph").metadata[b"unit"] == b"r/h"
     meta = {k.decode(): v.decode() for k, v in schema.metadata.items()}
-    study = json.loads(meta["gearsweep.study"])
+    # the resolved study once, in _study.json; each part carries only its hash (issue 11)
+    record = json.loads((out / "_study.json").read_text())
+    study = record["study"]
     assert study["name"] == "tiny" and study["grid"]["D"] == [1.3, 1.7]
     assert study["resolved_model"]["load"] == 150.0 and study["resolved_model"]["n_max"] == 6
-    assert meta["gearsweep.study_hash"] == json.loads((out / "_study.json").read_text())["hash"]
+    assert "gearsweep.study" not in meta and record["format"] == "gearsweep-dataset/2"
+    assert meta["gearsweep.study_hash"] == record["hash"]
     versions = json.loads(meta["gearsweep.versions"])
     assert {"gearsweep", "warp", "numpy"} <= set(versions)
     assert meta["gearsweep.device"].startswith("cpu")
     assert json.loads(meta["gearsweep.dt"])["min"] > 0
     assert pq_compression(part_files(out)[0]) == "ZSTD"
     hist = pd.read_parquet(out / "_histories")
-    assert sorted(hist["instance"].unique()) == [0, 4, 8, 12]
+    # replicate 0 of the 4 cells: ids replicate * n_cells + cell
+    assert sorted(hist["instance"].unique()) == [0, 1, 2, 3]
+    assert set(hist["replicate"]) == {0} and sorted(hist["cell"].unique()) == [0, 1, 2, 3]
     assert list(hist.columns) == ["instance", "cell", "replicate", "sample", *HISTORY_CHANNELS]
     assert duck_count(f"{out}/_histories/*.pq") == len(hist)
     status = gearsweep("status", str(out))
@@ -252,8 +257,9 @@ def test_corrupted_parts_are_detected_and_redone(tiny, tmp_path):
     mid = len(data) // 2
     data[mid : mid + 64] = bytes(b ^ 0xFF for b in data[mid : mid + 64])
     parts[0].write_bytes(bytes(data))  # flipped bytes in the middle
-    parts[1].write_bytes(parts[1].read_bytes()[: len(data) // 3])  # truncated
-    (out / "_histories" / "part-00002.pq").unlink()  # its history file lost
+    # part 1 holds replicate 0 of cell 3 (ids replicate * 4 + cell), whose history is kept
+    (out / "_histories" / "part-00001.pq").unlink()  # its history file lost
+    parts[2].write_bytes(parts[2].read_bytes()[: len(data) // 3])  # truncated
     shutil.copy(parts[4], parts[3])  # a valid file under the wrong name
     status = gearsweep("status", str(out), "--verify", "--json")
     report = json.loads(status.stdout)
