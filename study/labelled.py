@@ -65,7 +65,8 @@ def open_dataset(path: str | Path):
     frame = data.frame
     study = data.study
     axes = {name: list(values) for name, values in study.get("grid", {}).items()}
-    reps = int(study["replicates"])
+    # a refined dataset: the cells hold different counts, the dimension the largest
+    reps = max(int(study["replicates"]), int(frame["replicate"].max()) + 1 if len(frame) else 0)
     shape = (*(len(v) for v in axes.values()), reps)
     dims = (*axes, "replicate")
     cells = np.unravel_index(frame["cell"].to_numpy(), shape[:-1]) if axes else ()

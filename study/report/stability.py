@@ -25,6 +25,12 @@ def regime_counts(data: Data) -> pd.DataFrame:
     return out
 
 
+def _per_cell_n(data: Data) -> str:
+    """ ", n = a .. b per cell" where the cells hold different counts (a refined dataset)."""
+    n = data.frame.groupby("cell").size()
+    return f", n = {n.min()} .. {n.max()} per cell" if len(n) and n.min() != n.max() else ""
+
+
 def _probability_figures(rep: Report, data: Data, spec, axes: list[str]) -> dict:
     tag = "_".join(axes)
     labels = maps.regime_labels(data.frame)
@@ -41,7 +47,7 @@ def _probability_figures(rep: Report, data: Data, spec, axes: list[str]) -> dict
         spec,
         ["unstable"],
         units=data.units,
-        title=f"{data.name}: P(unstable) over {over} — {data.n} instances",
+        title=f"{data.name}: P(unstable) over {over} — {data.n} instances{_per_cell_n(data)}",
         note="unstable = chaotic or diverged, or aperiodic with double-sided impacts (DSI)"
         + (f"; {note}" if note else ""),
     )
