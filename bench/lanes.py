@@ -141,6 +141,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--target", type=float, default=1.5)
     ap.add_argument("--json", default="")
+    ap.add_argument("--no-widths", action="store_true", help="only the default lane width")
     args = ap.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
     ncpu = os.cpu_count() or 1
@@ -153,7 +154,7 @@ def main(argv=None) -> int:
     info = machine()
     load0 = os.getloadavg()[0]
     started = time.strftime("%Y-%m-%d %H:%M")
-    cfgs = configs(sizes, threads, spp)
+    cfgs = configs(sizes, threads, spp, widths=not args.no_widths)
     measure(cfgs, args.repeat, args.target)
     res = {
         "machine": info,

@@ -2,7 +2,7 @@
 
 Same model and, per instance, the same floating-point operations in the same order as the
 scalar kernel of :mod:`~gearsweep.kernels.integrator`, so the results are bit-identical
-(``docs/model.md`` section 9). What differs is the layout: every per-instance quantity of the
+(``docs/model.md`` section 8, *Lane kernel*). What differs is the layout: every per-instance quantity of the
 hot loop (state, excitation, forces) is a K-vector or a 6 x K matrix, the streaming
 accumulators K-vectors in a per-thread scratch array updated in place, and Warp's vector
 templates are small fixed-length loops that clang vectorises (``-march=native``).
