@@ -30,7 +30,8 @@ def _mixed(precision: str) -> dict:
         "record_periods": 4,
         "precision": precision,
         "D": 1.1 + 0.8 * u,
-        "speed_rph": np.where(np.arange(N) % 3 == 0, 9000.0, 12000.0),
+        # 9000 and 12,500 r/h: two time steps (at 12,000 r/h dt would equal 9000 r/h's)
+        "speed_rph": np.where(np.arange(N) % 3 == 0, 9000.0, 12500.0),
         "mesh_damping_mode": np.where(np.arange(N) % 4 == 0, "contact", "always"),
     }
 
