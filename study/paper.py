@@ -20,6 +20,7 @@ not reproduced where it holds in at most 5 %, inconclusive otherwise. See ``docs
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 
@@ -42,6 +43,12 @@ CASES = {
     2: {"load": 150.0, "speed_rph": 12000.0, "title": "Case 2: 150 N, 12,000 r/h"},
     3: {"load": 0.0, "speed_rph": 18000.0, "title": "Case 3: no load, 18,000 r/h"},
 }
+#: An operating point the seed names but does not simulate as a case (the abstract's "under
+#: load ... at elevated speeds"): evaluated where a dataset has it (the readings studies).
+EXTRA_CASES = {
+    4: {"load": 150.0, "speed_rph": 18000.0, "title": "150 N, 18,000 r/h (abstract only)"},
+}
+ALL_CASES = {**CASES, **EXTRA_CASES}
 
 
 @dataclass(frozen=True)
@@ -54,17 +61,28 @@ class Claim:
     stat: str
     sign: int  # +1: increases with D, -1: decreases with D
     primary: bool = True
+    #: the window the seed's sentence speaks of: "startup" (ramp and first engagements, the
+    #: ``startup_*`` columns) or "steady" (the settled running, the unprefixed columns)
+    window: str = "steady"
 
 
 #: The paper's claims (primary statistics) and alternative statistics (sensitivity).
 CLAIMS: tuple[Claim, ...] = (
-    Claim("1a", 1, "lower D: stronger angular-velocity fluctuation", "omega_gear_std", -1),
+    Claim(
+        "1a",
+        1,
+        "lower D: stronger (transient) angular-velocity fluctuation",
+        "omega_gear_std",
+        -1,
+        window="startup",
+    ),
     Claim(
         "1b",
         1,
         "lower D: larger impulsive acceleration peaks (start-up, engagement)",
         "accel_gear_peak",
         -1,
+        window="startup",
     ),
     Claim(
         "1c",
@@ -72,6 +90,15 @@ CLAIMS: tuple[Claim, ...] = (
         "lower D: larger impulsive mesh-force peaks (start-up, engagement)",
         "force_max",
         -1,
+        window="startup",
+    ),
+    Claim(
+        "1e",
+        1,
+        "higher D: the angular velocity stabilises more quickly (settling time)",
+        "settling_time",
+        -1,
+        window="startup",
     ),
     Claim("1d", 1, "lower D: larger driven-gear torque fluctuation", "torque_gear_std", -1),
     Claim(
@@ -93,12 +120,25 @@ CLAIMS: tuple[Claim, ...] = (
         +1,
     ),
     Claim("3c", 3, "higher D: steadier angular velocity", "omega_gear_std", -1),
+    Claim("3d", 3, "higher D: bursts (crest factor of the HF mesh force)", "force_hf_crest", +1),
+    Claim(
+        "3e", 3, "lower D: larger low-frequency swings of the gear speed", "omega_gear_lf_rms", -1
+    ),
     # sensitivity: other statistics for the same claims
     Claim(
         "1a'",
         1,
         "lower D: stronger angular-velocity fluctuation (peak-to-peak)",
         "omega_gear_p2p",
+        -1,
+        False,
+        "startup",
+    ),
+    Claim(
+        "1a-s",
+        1,
+        "lower D: stronger angular-velocity fluctuation (settled running)",
+        "omega_gear_std",
         -1,
         False,
     ),
@@ -131,6 +171,33 @@ CLAIMS: tuple[Claim, ...] = (
     ),
     Claim("3b'", 3, "higher D: larger RMS angular acceleration", "accel_gear_rms", +1, False),
     Claim(
+        "3d'", 3, "higher D: bursts (kurtosis of the HF mesh force)", "force_hf_kurtosis", +1, False
+    ),
+    Claim(
+        "A1",
+        3,
+        "abstract: at high speed, no load, lower D exacerbates nonlinear vibrations",
+        "omega_gear_std",
+        -1,
+        False,
+    ),
+    Claim(
+        "A2",
+        4,
+        "abstract: under load at elevated speed, higher D intensifies high-frequency disturbances",
+        "force_hf_rms",
+        +1,
+        False,
+    ),
+    Claim(
+        "C1",
+        2,
+        "conclusion: under load, higher D gives more continuous contact",
+        "frac_gap",
+        -1,
+        False,
+    ),
+    Claim(
         "3c'", 3, "higher D: steadier angular velocity (peak-to-peak)", "omega_gear_p2p", -1, False
     ),
 )
@@ -140,7 +207,7 @@ GROUPS = {
     "1": (
         "Case 1: lower D gives stronger angular-velocity fluctuation and larger impulsive "
         "peaks at start-up and engagement",
-        ("1a", "1b", "1c", "1d"),
+        ("1a", "1b", "1c", "1d", "1e"),
     ),
     "2": (
         "Case 2: higher D gives smaller oscillation and a better-controlled mesh force under load",
@@ -149,7 +216,7 @@ GROUPS = {
     "3": (
         "Case 3: at 18,000 r/h higher D gives high-frequency bursts in mesh force and "
         "acceleration while angular velocity is steadier",
-        ("3a", "3b", "3c"),
+        ("3a", "3b", "3c", "3d", "3e"),
     ),
 }
 
@@ -229,6 +296,184 @@ def medians_by_d(frame: pd.DataFrame, stat: str) -> dict[float, float]:
     return out
 
 
+#: Practical threshold of the effect size: a relative change within +-THRESHOLD is "no effect".
+THRESHOLD = 0.10
+#: Verdicts of the effect-size rule (one claim part).
+VERDICTS = ("reproduced", "opposite", "no effect", "inconclusive")
+#: Label of the unprefixed columns where a dataset records from t = 0 (no warm-up).
+WHOLE_RECORD = "whole record (from t = 0, ramp included)"
+
+
+def column(claim: Claim, frame: pd.DataFrame) -> tuple[str | None, bool]:
+    """(the column that tests ``claim`` in ``frame``, whether it is the claim's window): a
+    start-up claim takes ``startup_<stat>`` (or a statistic that only exists for the start-up,
+    ``settling_time``); without one it falls back to the unprefixed column, flagged."""
+    if claim.window == "startup":
+        if f"startup_{claim.stat}" in frame:
+            return f"startup_{claim.stat}", True
+        if claim.stat == "settling_time" and claim.stat in frame:
+            return claim.stat, True
+    if claim.stat not in frame:
+        return None, False
+    return claim.stat, claim.window == "steady"
+
+
+def usable(frame: pd.DataFrame) -> tuple[pd.DataFrame, int, dict[str, int]]:
+    """(the rows whose reading is valid, how many are not, their count per ``reading_issue``):
+    an invalid reading (roughness exceeding or closing the backlash) is counted, never dropped
+    silently and never called diverged."""
+    if "reading_valid" not in frame:
+        return frame, 0, {}
+    ok = frame["reading_valid"].fillna(False).astype(bool).to_numpy()
+    bad = frame[~ok]
+    issues = {}
+    if len(bad):
+        col = bad["reading_issue"] if "reading_issue" in bad else pd.Series(["invalid"] * len(bad))
+        issues = {str(k): int(v) for k, v in col.fillna("invalid").value_counts().items()}
+    return frame[ok], int((~ok).sum()), issues
+
+
+def _finite(x) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    return x[np.isfinite(x)]
+
+
+def ratio_ci(
+    a: np.ndarray, b: np.ndarray, *, n_boot: int = N_BOOT, seed: int = 0
+) -> tuple[float, float, float]:
+    """median(b) / median(a) with a percentile-bootstrap 95 % interval (each group resampled
+    on its own); NaN where a group has fewer than 2 values or median(a) <= 0."""
+    a, b = _finite(a), _finite(b)
+    if len(a) < 2 or len(b) < 2 or np.median(a) <= 0 or np.median(b) < 0:
+        return math.nan, math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    ma = np.median(a[rng.integers(0, len(a), (n_boot, len(a)))], axis=1)
+    mb = np.median(b[rng.integers(0, len(b), (n_boot, len(b)))], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = mb / ma
+    r = r[np.isfinite(r)]
+    if len(r) == 0:
+        return math.nan, math.nan, math.nan
+    lo, hi = np.percentile(r, [2.5, 97.5])
+    return float(np.median(b) / np.median(a)), float(lo), float(hi)
+
+
+def hodges_lehmann(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
+    """Hodges-Lehmann shift of b against a (median of all b_i - a_j) with its distribution-free
+    95 % interval (Moses: the k-th smallest and largest pairwise differences, k from the
+    Mann-Whitney normal approximation)."""
+    a, b = _finite(a), _finite(b)
+    na, nb = len(a), len(b)
+    if na < 2 or nb < 2:
+        return math.nan, math.nan, math.nan
+    diff = np.sort((b[:, None] - a[None, :]).ravel())
+    z = 1.959963984540054
+    k = int(math.floor(na * nb / 2.0 - z * math.sqrt(na * nb * (na + nb + 1) / 12.0)))
+    k = min(max(k, 0), len(diff) - 1)
+    return float(np.median(diff)), float(diff[k]), float(diff[len(diff) - 1 - k])
+
+
+def effect_verdict(
+    rho_ci: tuple[float, float], eff_ci: tuple[float, float], sign: int, threshold: float
+) -> tuple[str, str]:
+    """The effect-size rule (docs/report.md §4): ``rho_ci`` the Spearman interval, ``eff_ci``
+    the interval of the relative change (median ratio - 1), ``sign`` the claimed direction."""
+    (rlo, rhi), (elo, ehi) = rho_ci, eff_ci
+    if not all(math.isfinite(v) for v in (rlo, rhi, elo, ehi)):
+        return "inconclusive", "no interval (too few finite values or a constant statistic)"
+    t = threshold
+    rank_claimed = sign * rlo > 0 and sign * rhi > 0
+    rank_other = sign * rlo < 0 and sign * rhi < 0
+    eff_claimed = min(sign * elo, sign * ehi) > t
+    eff_other = max(sign * elo, sign * ehi) < -t
+    if rank_claimed and eff_claimed:
+        return "reproduced", f"rho and the effect beyond {t:.0%} both on the claimed side"
+    if rank_other and eff_other:
+        return "opposite", f"rho and the effect beyond {t:.0%} both on the other side"
+    if -t < elo and ehi < t:
+        return "no effect", f"the effect's 95 % interval lies inside +-{t:.0%}"
+    return "inconclusive", _why_inconclusive(rank_claimed, rank_other, eff_claimed, eff_other)
+
+
+def _why_inconclusive(rank_claimed, rank_other, eff_claimed, eff_other) -> str:
+    rank = "claimed side" if rank_claimed else "other side" if rank_other else "contains 0"
+    eff = (
+        "beyond the threshold, claimed side"
+        if eff_claimed
+        else "beyond the threshold, other side"
+        if eff_other
+        else "reaches across the threshold"
+    )
+    return f"rho interval: {rank}; effect interval: {eff}"
+
+
+def _effects(frame: pd.DataFrame, col: str, n_boot: int, seed: int) -> dict:
+    """Median ratio (largest / smallest D with values) and the relative HL shift."""
+    levels = sorted(d for d, sub in frame.groupby("D") if len(_finite(sub[col])) >= 2)
+    out = {"D_ref": math.nan, "D_cmp": math.nan}
+    nan3 = (math.nan, math.nan, math.nan)
+    ratio, hl = nan3, nan3
+    if len(levels) >= 2:
+        a = frame.loc[np.isclose(frame["D"], levels[0]), col].to_numpy(dtype=float)
+        b = frame.loc[np.isclose(frame["D"], levels[-1]), col].to_numpy(dtype=float)
+        out.update(D_ref=float(levels[0]), D_cmp=float(levels[-1]))
+        ratio = ratio_ci(a, b, n_boot=n_boot, seed=seed)
+        med_a = float(np.median(_finite(a)))
+        hl = tuple(v / med_a for v in hodges_lehmann(a, b)) if med_a > 0 else nan3
+    out.update(zip(("ratio", "ratio_lo", "ratio_hi"), ratio, strict=True))
+    out.update(zip(("hl_rel", "hl_rel_lo", "hl_rel_hi"), hl, strict=True))
+    # the verdict's effect: the median ratio - 1, or the relative HL shift where no ratio
+    use = ratio if math.isfinite(ratio[0]) else (1.0 + hl[0], 1.0 + hl[1], 1.0 + hl[2])
+    out["effect_kind"] = "median ratio" if math.isfinite(ratio[0]) else "relative HL shift"
+    out.update(zip(("effect", "effect_lo", "effect_hi"), (v - 1.0 for v in use), strict=True))
+    return out
+
+
+def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label) -> dict:
+    d = frame["D"].to_numpy(dtype=float)
+    s = frame[col].to_numpy(dtype=float)
+    n = int(np.isfinite(s).sum())
+    rho, lo, hi = spearman_ci(d, s, n_boot=n_boot, seed=seed + k)
+    flo, fhi = fisher_ci(rho, n)
+    rv, rwhy = verdict(lo, hi, claim.sign, band)
+    eff = _effects(frame, col, n_boot, seed + 7919 * (k + 1))
+    ev, ewhy = effect_verdict((lo, hi), (eff["effect_lo"], eff["effect_hi"]), claim.sign, threshold)
+    med = medians_by_d(frame, col)
+    return {
+        "claim": claim.id,
+        "case": claim.case,
+        "primary": claim.primary,
+        "text": claim.text,
+        "stat": claim.stat,
+        "window": claim.window,
+        "column": col,
+        "window_used": label,
+        "expected": "decreases with D" if claim.sign < 0 else "increases with D",
+        "sign": claim.sign,
+        "n": n,
+        "n_nonfinite": int(len(s) - n),
+        "rho": rho,
+        "rho_lo": lo,
+        "rho_hi": hi,
+        "fisher_lo": flo,
+        "fisher_hi": fhi,
+        "ratio_hi_lo_D": eff["ratio"],
+        **eff,
+        "threshold": threshold,
+        "medians": med,
+        "rank_verdict": rv,
+        "rank_reason": rwhy,
+        "effect_verdict": ev,
+        "effect_reason": ewhy,
+    }
+
+
+def _window_label(claim: Claim, col: str, steady_label: str) -> tuple[str, bool]:
+    if col.startswith("startup_") or col == "settling_time":
+        return "start-up", claim.window == "startup"
+    return steady_label, claim.window == "steady" and steady_label != WHOLE_RECORD
+
+
 def evaluate_claims(
     frames: dict[int, pd.DataFrame],
     claims: tuple[Claim, ...] = CLAIMS,
@@ -236,49 +481,37 @@ def evaluate_claims(
     n_boot: int = N_BOOT,
     seed: int = 0,
     band: float = NULL_BAND,
+    threshold: float = THRESHOLD,
+    rule: str = "rank",
+    steady_label: str = "steady",
 ) -> pd.DataFrame:
-    """One row per claim part whose case is in ``frames`` (case -> instance table with ``D``)."""
+    """One row per claim part whose case is in ``frames`` (case -> instance table with ``D``)
+    and whose statistic the frame has, on the column of the claim's window (:func:`column`).
+    Both rules are computed; ``verdict`` is the one of ``rule``: "effect" (rho and the median
+    ratio against ``threshold``, the report's rule) or "rank" (rho alone, the earlier rule).
+    Invalid readings are left out and counted (``n_invalid``)."""
     rows = []
     for k, claim in enumerate(claims):
         frame = frames.get(claim.case)
-        if frame is None or claim.stat not in frame:
+        if frame is None:
             continue
-        d = frame["D"].to_numpy(dtype=float)
-        s = frame[claim.stat].to_numpy(dtype=float)
-        n = int(np.isfinite(s).sum())
-        rho, lo, hi = spearman_ci(d, s, n_boot=n_boot, seed=seed + k)
-        flo, fhi = fisher_ci(rho, n)
-        v, why = verdict(lo, hi, claim.sign, band)
-        med = medians_by_d(frame, claim.stat)
-        d_lo, d_hi = min(med), max(med)
-        ratio = med[d_hi] / med[d_lo] if med[d_lo] not in (0.0,) else math.nan
-        rows.append(
-            {
-                "claim": claim.id,
-                "case": claim.case,
-                "primary": claim.primary,
-                "text": claim.text,
-                "stat": claim.stat,
-                "expected": "decreases with D" if claim.sign < 0 else "increases with D",
-                "sign": claim.sign,
-                "n": n,
-                "rho": rho,
-                "rho_lo": lo,
-                "rho_hi": hi,
-                "fisher_lo": flo,
-                "fisher_hi": fhi,
-                "ratio_hi_lo_D": ratio,
-                "medians": med,
-                "verdict": v,
-                "reason": why,
-            }
-        )
+        col, _ = column(claim, frame)
+        if col is None:
+            continue
+        frame, n_bad, issues = usable(frame)
+        label, ok = _window_label(claim, col, steady_label)
+        row = _claim_row(claim, frame, col, k, n_boot, seed, band, threshold, label)
+        row.update(window_ok=ok, n_invalid=n_bad, invalid_issues=json.dumps(issues))
+        use = "effect" if rule == "effect" else "rank"
+        row["verdict"], row["reason"] = row[f"{use}_verdict"], row[f"{use}_reason"]
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
 def group_verdicts(table: pd.DataFrame) -> pd.DataFrame:
     """One verdict per claim group of the issue from its primary parts: reproduced if every part
-    is, not reproduced if any part is not, else inconclusive (with the parts named)."""
+    is, not reproduced if any part is not (rank rule) or is opposite or shows no effect (effect
+    rule), else inconclusive (with the parts named)."""
     rows = []
     for gid, (text, parts) in GROUPS.items():
         sub = table[table["claim"].isin(parts) & table["primary"]]
@@ -287,7 +520,7 @@ def group_verdicts(table: pd.DataFrame) -> pd.DataFrame:
         by = {r.claim: r.verdict for r in sub.itertuples()}
         if all(v == "reproduced" for v in by.values()):
             v = "reproduced"
-        elif any(v == "not reproduced" for v in by.values()):
+        elif any(v in ("not reproduced", "opposite", "no effect") for v in by.values()):
             v = "not reproduced"
         else:
             v = "inconclusive"
@@ -299,8 +532,11 @@ def group_verdicts(table: pd.DataFrame) -> pd.DataFrame:
 def _components(claims: tuple[Claim, ...], frames) -> list[tuple[int, str]]:
     seen = []
     for c in claims:
-        if c.primary and c.case in frames and (c.case, c.stat) not in seen:
-            seen.append((c.case, c.stat))
+        if not (c.primary and c.case in frames and c.case in CASES):
+            continue
+        col, _ = column(c, frames[c.case])
+        if col is not None and (c.case, col) not in seen:
+            seen.append((c.case, col))
     return seen
 
 
@@ -315,6 +551,7 @@ def balance(
     level: float = BALANCE_LEVEL,
 ) -> dict:
     """The "D = 1.5 as a balance" criterion (module docstring) with its bootstrap support."""
+    frames = {c: usable(f)[0] for c, f in frames.items()}
     comps = _components(claims, frames)
     if len(comps) == 0 or any(c not in frames for c in CASES):
         return {

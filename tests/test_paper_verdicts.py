@@ -1,0 +1,161 @@
+"""The effect-size verdict rule on synthetic data where the answer is known (each of the four
+verdicts), the windows the claims are tested on, invalid readings counted and never dropped
+silently, the cross-case claims, and the seed's claims quoted verbatim."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gearsweep.study import paper, seed_claims
+
+SEED_FILE = Path(__file__).parent / "data" / "seed_000_25d661e514b9c1c8.txt"
+SHARED_SEED = Path("/work/shared/seeds/000_25d661e514b9c1c8.txt")
+
+
+def _case(effect: float, *, n: int = 48, noise: float = 0.03, seed: int = 0, cols=None):
+    """A frame over the paper's D whose every column is 1 * (1 + effect)^((D - 1.1)/0.8) with
+    multiplicative noise: the median ratio D = 1.9 / 1.1 is 1 + effect."""
+    rng = np.random.default_rng(seed)
+    d = np.repeat(paper.PAPER_D, n)
+    out = {"D": d, "replicate": np.tile(np.arange(n), len(paper.PAPER_D))}
+    for c in cols or ("omega_gear_std",):
+        trend = (1.0 + effect) ** ((d - 1.1) / 0.8)
+        out[c] = trend * np.exp(noise * rng.normal(size=len(d)))
+    return pd.DataFrame(out)
+
+
+CLAIM = paper.Claim("t", 1, "test: decreases with D", "omega_gear_std", -1)
+
+
+def _verdict(frame, claim=CLAIM, **kw):
+    tab = paper.evaluate_claims({1: frame}, (claim,), n_boot=300, rule="effect", **kw)
+    return tab.iloc[0]
+
+
+@pytest.mark.parametrize(
+    ("effect", "noise", "n", "want"),
+    [
+        (-0.40, 0.03, 48, "reproduced"),  # 40 % lower at D = 1.9, claimed lower
+        (+0.40, 0.03, 48, "opposite"),  # 40 % higher
+        (+0.01, 0.03, 48, "no effect"),  # 1 %: significant rho, negligible effect
+        (-0.15, 0.60, 6, "inconclusive"),  # a real effect, too few and too noisy
+    ],
+)
+def test_each_verdict_on_known_data(effect, noise, n, want):
+    r = _verdict(_case(effect, noise=noise, n=n))
+    assert r["verdict"] == want, r["reason"]
+    assert r["effect_lo"] <= r["effect"] <= r["effect_hi"]
+    assert math.isclose(r["ratio"], 1.0 + r["effect"])
+    if want != "inconclusive":  # the interval covers the true ratio
+        assert r["ratio_lo"] <= 1.0 + effect <= r["ratio_hi"]
+
+
+def test_significant_one_percent_is_no_effect_not_opposite():
+    # the issue's 3c: a tiny, firmly significant change must not read as a verdict
+    r = _verdict(_case(+0.01, noise=0.005, n=64))
+    assert r["rho_lo"] > 0.3  # rank rule alone: a firm opposite trend
+    assert r["rank_verdict"] == "not reproduced"
+    assert r["verdict"] == "no effect"
+
+
+def test_threshold_is_configurable():
+    frame = _case(-0.15, noise=0.01, n=64)
+    assert _verdict(frame, threshold=0.10)["verdict"] == "reproduced"
+    assert _verdict(frame, threshold=0.20)["verdict"] == "no effect"
+
+
+def test_effect_verdict_rule_directly():
+    ev = paper.effect_verdict
+    assert ev((0.2, 0.5), (0.15, 0.3), +1, 0.1)[0] == "reproduced"
+    assert ev((0.2, 0.5), (0.05, 0.3), +1, 0.1)[0] == "inconclusive"  # effect reaches into band
+    assert ev((0.2, 0.5), (-0.3, -0.15), +1, 0.1)[0] == "inconclusive"  # rho and effect disagree
+    assert ev((-0.5, -0.2), (-0.4, -0.2), +1, 0.1)[0] == "opposite"
+    assert ev((-0.5, -0.2), (-0.4, -0.2), -1, 0.1)[0] == "reproduced"
+    assert ev((0.3, 0.6), (-0.05, 0.08), -1, 0.1)[0] == "no effect"
+    assert ev((math.nan, 0.1), (0.0, 0.1), 1, 0.1)[0] == "inconclusive"
+
+
+def test_hodges_lehmann_known_shift():
+    rng = np.random.default_rng(5)
+    a = rng.normal(10.0, 1.0, 200)
+    b = rng.normal(12.0, 1.0, 200)
+    hl, lo, hi = paper.hodges_lehmann(a, b)
+    assert lo < 2.0 < hi and abs(hl - 2.0) < 0.3 and hi - lo < 0.6
+
+
+def test_claims_use_the_window_they_speak_of():
+    cols = ("omega_gear_std", "startup_omega_gear_std", "accel_gear_peak", "settling_time")
+    frame = _case(-0.4, cols=cols)
+    frame["startup_accel_gear_peak"] = frame["accel_gear_peak"]
+    frame["omega_gear_std"] = 1.0 + 0.01 * np.random.default_rng(1).normal(size=len(frame))
+    tab = paper.evaluate_claims({1: frame}, n_boot=200, rule="effect")
+    by = tab.set_index("claim")
+    assert by.loc["1a", "column"] == "startup_omega_gear_std" and by.loc["1a", "window_ok"]
+    assert by.loc["1a", "verdict"] == "reproduced"
+    assert by.loc["1a-s", "column"] == "omega_gear_std"
+    assert by.loc["1a-s", "verdict"] == "no effect"  # the steady window has no trend
+    assert by.loc["1e", "column"] == "settling_time" and by.loc["1e", "window_used"] == "start-up"
+    # no start-up column: the unprefixed one, flagged as not the claim's window
+    tab = paper.evaluate_claims({1: _case(-0.4)}, n_boot=200, steady_label=paper.WHOLE_RECORD)
+    r = tab.set_index("claim").loc["1a"]
+    assert r["column"] == "omega_gear_std" and not r["window_ok"]
+    assert r["window_used"] == paper.WHOLE_RECORD
+
+
+def test_invalid_readings_are_counted_not_dropped_silently():
+    frame = _case(-0.4)
+    bad = frame["D"] < 1.2
+    frame["reading_valid"] = ~bad
+    frame["reading_issue"] = np.where(bad, "roughness exceeds the backlash", "")
+    frame.loc[bad, "omega_gear_std"] = np.nan
+    r = _verdict(frame)
+    assert r["n_invalid"] == int(bad.sum()) == 48
+    assert '"roughness exceeds the backlash": 48' in r["invalid_issues"]
+    assert r["n"] == len(frame) - 48 and r["n_nonfinite"] == 0
+    assert r["D_ref"] == 1.3 and r["D_cmp"] == 1.9  # the effect from the smallest valid D
+
+
+def test_cross_case_claims():
+    rng = np.random.default_rng(3)
+    frames = {}
+    for case, scale in ((1, 1.0), (2, 0.5), (3, 2.0)):
+        f = _case(0.0, seed=case)
+        for col in ("omega_gear_std", "accel_gear_rms", "force_std", "force_max"):
+            f[col] = scale * np.exp(0.05 * rng.normal(size=len(f)))
+        frames[case] = f
+    tab = seed_claims.evaluate_cross(frames, n_boot=300).set_index("claim")
+    assert set(tab["verdict"]) == {"reproduced"}  # 150 N halves, 18,000 r/h doubles
+    assert abs(tab.loc["X1a", "ratio"] - 0.5) < 0.05 and abs(tab.loc["X2c", "ratio"] - 2) < 0.2
+    frames[2], frames[3] = frames[3], frames[2]
+    tab = seed_claims.evaluate_cross(frames, n_boot=300)
+    assert set(tab["verdict"]) == {"opposite"}
+
+
+def test_every_quoted_sentence_is_verbatim_in_the_seed():
+    text = SEED_FILE.read_text(encoding="utf-8")
+    if SHARED_SEED.exists():  # the shipped copy is the seed
+        assert SHARED_SEED.read_text(encoding="utf-8") == text
+    quotes = seed_claims.all_quotes()
+    assert len(quotes) >= 20
+    missing = [q for q in quotes if q not in text]
+    assert missing == []
+    # every quoted claim is a claim of the paper module, and every primary claim is quoted
+    ids = {c.id for c in paper.CLAIMS}
+    assert set(seed_claims.QUOTED) <= ids and set(seed_claims.SOURCES) <= ids
+    assert {c.id for c in paper.CLAIMS if c.primary} <= set(seed_claims.QUOTED)
+
+
+def test_quoted_table_marks_cost_untestable():
+    frames = {c: _case(-0.4, cols=("omega_gear_std", "force_std"), seed=c) for c in (1, 2, 3)}
+    tab = paper.evaluate_claims(frames, n_boot=200, rule="effect")
+    q = seed_claims.quoted_table(tab, seed_claims.evaluate_cross(frames, n_boot=200), None)
+    cost = q[q["claim"].str.startswith("B-cost")]
+    assert len(cost) == 2 and cost["verdict"].str.startswith("untestable").all()
+    assert not q["verdict"].str.contains("not reproduced").any()
+    assert (q.set_index("claim").loc["1e", "verdict"]) == "not measured"  # no settling column
+    assert q["seed's sentence"].map(len).min() > 30
