@@ -232,7 +232,7 @@ def add_parsers(sub) -> None:
     p = sub.add_parser(
         "refine",
         help="add replicates to the cells whose P(unstable) interval is too wide",
-        description="In rounds, add replicates to every grid cell whose Wilson 95 %% interval "
+        description="In rounds, add replicates to every grid cell whose Wilson 95 % interval "
         "of P(unstable) is wider than --target-width, until every cell meets it or the dataset "
         "would hold more than --max-instances; resumable like `gearsweep run` (docs/study.md).",
     )
