@@ -180,6 +180,8 @@ def _report(args: argparse.Namespace) -> int:
 
     if not 100 <= args.bootstrap <= MAX_BOOTSTRAP:
         raise InputError(f"--bootstrap {args.bootstrap}: allowed 100 <= N <= {MAX_BOOTSTRAP}")
+    if not 0.0 < args.threshold < 1.0:
+        raise InputError(f"--threshold {args.threshold}: allowed 0 < T < 1 (0.10 is +-10 %)")
     if args.output:
         _check_out_dir(args.output)
     return report.main(args)
@@ -333,6 +335,13 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--bifurcation", metavar="AXIS", help="axis of the bifurcation diagram")
     rp.add_argument(
         "--bootstrap", type=int, default=2000, metavar="N", help="bootstrap resamples (2000)"
+    )
+    rp.add_argument(
+        "--threshold",
+        type=float,
+        default=0.10,
+        metavar="T",
+        help="practical threshold of the paper verdicts' effect sizes (0.10: +-10 %%)",
     )
     rp.set_defaults(func=_report)
     be = sub.add_parser(

@@ -309,13 +309,28 @@ def column(claim: Claim, frame: pd.DataFrame) -> tuple[str | None, bool]:
     start-up claim takes ``startup_<stat>`` (or a statistic that only exists for the start-up,
     ``settling_time``); without one it falls back to the unprefixed column, flagged."""
     if claim.window == "startup":
-        if f"startup_{claim.stat}" in frame:
-            return f"startup_{claim.stat}", True
-        if claim.stat == "settling_time" and claim.stat in frame:
-            return claim.stat, True
-    if claim.stat not in frame:
+        candidates = [f"startup_{claim.stat}"]
+        if claim.stat == "settling_time":  # a start-up statistic in either column
+            candidates.append(claim.stat)
+        for col in candidates:
+            if col in frame and _has_values(frame[col]):
+                return col, True
+    if claim.stat not in frame or not _measured(frame, claim.stat):
         return None, False
     return claim.stat, claim.window == "steady"
+
+
+def _measured(frame: pd.DataFrame, col: str) -> bool:
+    """A column with a value, or whose instances diverged (a statistic that is off: NaN in
+    every instance that ran to the end)."""
+    if _has_values(frame[col]):
+        return True
+    return "diverged" in frame and bool(frame["diverged"].astype(bool).any())
+
+
+def _has_values(col: pd.Series) -> bool:
+    """Whether a column has a finite value (a window that is off gives NaN everywhere)."""
+    return bool(np.isfinite(pd.to_numeric(col, errors="coerce").to_numpy(dtype=float)).any())
 
 
 def usable(frame: pd.DataFrame) -> tuple[pd.DataFrame, int, dict[str, int]]:

@@ -23,6 +23,9 @@ from gearsweep.study.report.paper_section import claims_on_dataset, paper_sectio
 from gearsweep.study.report.render import Report, render
 from gearsweep.study.report.stability import map_section
 
+#: Default practical threshold of the paper verdicts' effect sizes (``--threshold``).
+PAPER_THRESHOLD = 0.10
+
 #: Default statistic of the median maps.
 DEFAULT_STATS = ("dte_rms",)
 #: Columns that are never statistics (for --stat).
@@ -139,26 +142,39 @@ def _check(data: Data, bifurcation: str | None, n_boot: int) -> None:
         raise InputError(f"--bootstrap {n_boot}: allowed >= 100")
 
 
-def _claims_here(rep: Report, data: Data, n_boot: int, seed: int, summary: dict) -> None:
+def _claims_here(
+    rep: Report, data: Data, n_boot: int, seed: int, summary: dict, threshold: float
+) -> None:
     """Without the paper datasets: the paper's claims on this dataset's cells, if it has any."""
     if not case_frames(data):
         return
     sec = rep.section("The paper's claims on this dataset")
     g = claims_on_dataset(
-        rep, sec, data, n_boot=n_boot, seed=seed, stem="claims", what="This dataset"
+        rep,
+        sec,
+        data,
+        n_boot=n_boot,
+        seed=seed,
+        stem="claims",
+        what="This dataset",
+        threshold=threshold,
     )
     summary["verdicts"] = g.to_dict("records")
     rep.add(sec, "claims_note.html")
 
 
-def _paper(rep: Report, cases: dict, n_boot: int, seed: int, conventions, summary: dict) -> None:
-    res = paper_section(rep, cases, n_boot=n_boot, seed=seed, conventions_arg=conventions)
+def _paper(rep, cases: dict, n_boot: int, seed: int, conventions, summary: dict, threshold) -> None:
+    res = paper_section(
+        rep, cases, n_boot=n_boot, seed=seed, conventions_arg=conventions, threshold=threshold
+    )
     summary["verdicts"] = res["groups"].to_dict("records")
     summary["balance"] = {k: res["balance"].get(k) for k in ("verdict", "reason")}
     if "conventions_groups" in res:
         summary["conventions"] = res["conventions_groups"].to_dict("records")
     if "steady_groups" in res:
         summary["steady"] = res["steady_groups"].to_dict("records")
+    if res.get("best_reading"):
+        summary["best_reading"] = res["best_reading"]
 
 
 def completeness(data: Data) -> str:
@@ -198,6 +214,7 @@ def report(
     seed: int = 0,
     allow_incomplete: bool = False,
     facets: str | None = None,
+    threshold: float = PAPER_THRESHOLD,
 ) -> dict:
     """Build the report of a dataset into ``out`` (default ``reports/<dataset folder name>``)
     through a temporary folder swapped into place; returns a summary (paths, verdicts)."""
@@ -215,7 +232,18 @@ def report(
     tmp = output.staging(final)
     try:
         summary = _build(
-            tmp, data, cases, flag, axes, stats, bifurcation, n_boot, seed, conventions, chosen
+            tmp,
+            data,
+            cases,
+            flag,
+            axes,
+            stats,
+            bifurcation,
+            n_boot,
+            seed,
+            conventions,
+            chosen,
+            threshold=threshold,
         )
         output.write_marker(tmp, data.root, data.content.get("hash", ""), not flag)
         output.swap(tmp, final)
@@ -229,7 +257,20 @@ def report(
     return summary
 
 
-def _build(tmp, data, cases, flag, axes, stats, bifurcation, n_boot, seed, conventions, facets):
+def _build(
+    tmp,
+    data,
+    cases,
+    flag,
+    axes,
+    stats,
+    bifurcation,
+    n_boot,
+    seed,
+    conventions,
+    facets,
+    threshold=PAPER_THRESHOLD,
+):
     """The sections into the folder ``tmp`` (progress on stderr); the summary."""
     steps = console.Steps(5 if cases else 4, "gearsweep report")
     rep = Report(tmp, flag=flag)
@@ -245,9 +286,9 @@ def _build(tmp, data, cases, flag, axes, stats, bifurcation, n_boot, seed, conve
         summary = {"map": map_stem, "histories": history_stems}
         steps.step("paper claims" if cases else "claims")
         if cases:
-            _paper(rep, cases, n_boot, seed, conventions, summary)
+            _paper(rep, cases, n_boot, seed, conventions, summary, threshold)
         else:
-            _claims_here(rep, data, n_boot, seed, summary)
+            _claims_here(rep, data, n_boot, seed, summary, threshold)
         if cases:
             steps.step("page")
         title = f"gearsweep report: {data.name} ({data.n} instances)"
@@ -274,6 +315,8 @@ def _print_summary(summary: dict) -> None:
         print(f"  time histories: {Path(summary['out']) / (stem + '.png')}")
     for v in summary.get("verdicts", []):
         print(f"  claim {v['group']}: {v['verdict']} ({v['parts']})")
+    if summary.get("best_reading"):
+        print(f"  reading that reproduces most: {summary['best_reading']}")
     if "balance" in summary:
         print(
             f"  D = 1.5 balance: {summary['balance']['verdict']} ({summary['balance']['reason']})"
@@ -304,6 +347,7 @@ def main(args) -> int:
         n_boot=args.bootstrap,
         allow_incomplete=args.allow_incomplete,
         facets=args.facets,
+        threshold=getattr(args, "threshold", PAPER_THRESHOLD),
     )
     _print_summary(summary)
     return 0

@@ -73,13 +73,13 @@ def with_json_medians(tab: pd.DataFrame) -> pd.DataFrame:
     return tab.assign(medians=tab["medians"].map(json.dumps))
 
 
-def case_frames(d: Data) -> dict[int, pd.DataFrame]:
+def case_frames(d: Data, cases: dict | None = None) -> dict[int, pd.DataFrame]:
     """The rows of a dataset at each paper case's operating point (load and speed, swept or
     fixed), where it has a D column with at least three levels."""
     if "D" not in d.frame or d.frame["D"].nunique() < 3:
         return {}
     frames = {}
-    for c, want in paper.CASES.items():
+    for c, want in (cases or paper.CASES).items():
         rows = np.ones(len(d.frame), dtype=bool)
         for key in ("load", "speed_rph"):
             if key in d.frame:
@@ -99,7 +99,9 @@ def primary_claims() -> tuple:
     return tuple(c for c in paper.CLAIMS if c.primary)
 
 
-def convention_claims(conv: Data, n_boot: int, seed: int) -> pd.DataFrame | None:
+def convention_claims(
+    conv: Data, n_boot: int, seed: int, threshold: float = paper.THRESHOLD
+) -> pd.DataFrame | None:
     """The primary claims on the convention dataset, per ``wm_amplitude`` it holds."""
     frames = case_frames(conv)
     out = []
@@ -111,7 +113,14 @@ def convention_claims(conv: Data, n_boot: int, seed: int) -> pd.DataFrame | None
         fr = {
             c: f[f["wm_amplitude"] == name] if "wm_amplitude" in f else f for c, f in frames.items()
         }
-        tab = paper.evaluate_claims(fr, primary_claims(), n_boot=n_boot, seed=seed)
+        tab = evaluate(
+            fr,
+            n_boot=n_boot,
+            seed=seed,
+            threshold=threshold,
+            label=steady_label(conv),
+            claims=primary_claims(),
+        )
         tab.insert(0, "convention", name)
         out.append(tab)
     return pd.concat(out, ignore_index=True) if out else None
@@ -229,3 +238,73 @@ def startup_peaks(d: Data) -> pd.DataFrame:
     """Peaks of each kept history during the ramp and after it, with its D."""
     peaks = paper.startup_peaks(d.hist, d.ramp())
     return peaks.merge(d.frame[["instance", "D"]], on="instance")
+
+
+# --- effect-size verdicts, windows, quoted claims, readings, robustness -------------------------
+
+
+def steady_label(d: Data) -> str:
+    """What the unprefixed columns of ``d`` cover: the steady window, or the whole record where
+    the study records from t = 0."""
+    w = d.setting("warmup_periods")
+    try:
+        w = int(w)
+    except (TypeError, ValueError):
+        return "steady"
+    return paper.WHOLE_RECORD if w == 0 else f"steady (after {w} warm-up periods)"
+
+
+def readings_frames(d: Data) -> dict[int, pd.DataFrame]:
+    """The paper cases of a dataset, and the abstract's 150 N at 18,000 r/h where it has it."""
+    return case_frames(d, paper.ALL_CASES)
+
+
+def evaluate(frames, *, n_boot: int, seed: int, threshold: float, label: str, claims=None):
+    """The effect-size rule on ``frames`` (all claims by default)."""
+    return paper.evaluate_claims(
+        frames,
+        claims or paper.CLAIMS,
+        n_boot=n_boot,
+        seed=seed,
+        threshold=threshold,
+        rule="effect",
+        steady_label=label,
+    )
+
+
+def effect_table(tab: pd.DataFrame, units: dict[str, str]) -> pd.DataFrame:
+    """The claim statistics under the effect-size rule as the page shows them."""
+    rows = []
+    for r in tab.itertuples(index=False):
+        scale, shown = maps.display_scale(units.get(r.column, units.get(r.stat, "")))
+        rows.append(
+            {
+                "claim": r.claim,
+                "case": r.case,
+                "statistic [unit]": f"{r.column} [{shown}]",
+                "window": r.window_used + ("" if r.window_ok else f" (claimed: {r.window})"),
+                "claimed trend": r.expected,
+                "n (invalid, no value)": f"{r.n} ({r.n_invalid}, {r.n_nonfinite})",
+                "Spearman rho [95 %]": f"{r.rho:+.3f} [{r.rho_lo:+.3f}, {r.rho_hi:+.3f}]",
+                "effect [95 %]": (
+                    f"{r.effect_kind} D={r.D_cmp:g}/{r.D_ref:g}: {1 + r.effect:.3g} "
+                    f"[{1 + r.effect_lo:.3g}, {1 + r.effect_hi:.3g}]"
+                ),
+                "HL shift / median(D_ref) [95 %]": (
+                    f"{r.hl_rel:+.3f} [{r.hl_rel_lo:+.3f}, {r.hl_rel_hi:+.3f}]"
+                ),
+                "medians by D": _fmt_medians({d: v * scale for d, v in r.medians.items()}),
+                "verdict": r.verdict,
+                "rank-only rule": r.rank_verdict,
+                "why": r.reason,
+            }
+        )
+    return pd.DataFrame(rows)
+
+
+def contradictions_table() -> pd.DataFrame:
+    from gearsweep.study import seed_claims
+
+    return pd.DataFrame(
+        [{"what": w, "one place": a, "another place": b} for w, a, b in seed_claims.CONTRADICTIONS]
+    )

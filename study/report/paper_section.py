@@ -6,27 +6,43 @@ from __future__ import annotations
 
 import pandas as pd
 
-from gearsweep.study import figures, paper
+from gearsweep.study import figures, paper, seed_claims
 from gearsweep.study.report import claims
 from gearsweep.study.report.data import Data, find_conventions, find_steady
 from gearsweep.study.report.histories import history_sections
+from gearsweep.study.report.readings import readings_section
 from gearsweep.study.report.render import Report, Section, table
 
 
 def claims_on_dataset(
-    rep: Report, sec: Section, d: Data, *, n_boot: int, seed: int, stem: str, what: str
+    rep: Report,
+    sec: Section,
+    d: Data,
+    *,
+    n_boot: int,
+    seed: int,
+    stem: str,
+    what: str,
+    threshold: float = paper.THRESHOLD,
 ) -> pd.DataFrame | None:
     """The paper's claims evaluated on the cells of ``d`` at the paper's operating points."""
     frames = claims.case_frames(d)
     if not frames:
         return None
-    tab = paper.evaluate_claims(frames, claims.primary_claims(), n_boot=n_boot, seed=seed)
+    tab = claims.evaluate(
+        frames,
+        n_boot=n_boot,
+        seed=seed,
+        threshold=threshold,
+        label=claims.steady_label(d),
+        claims=claims.primary_claims(),
+    )
     groups = paper.group_verdicts(tab)
     rep.csv(groups, f"{stem}_verdicts")
     csv = rep.csv(claims.with_json_medians(tab), stem)
     fig = figures.claims_figure(
         frames,
-        tab,
+        tab.assign(stat=tab["column"]),
         d.units,
         title=f"{d.name}: the paper's claims on its cells at the paper's operating points",
     )
@@ -39,24 +55,28 @@ def claims_on_dataset(
         m=d.model,
         drawn=", ".join(d.drawn_axes) or "none",
         groups=table(groups),
-        claims=table(claims.claims_table(tab, d.units), digits=3, classes="small"),
+        claims=table(claims.effect_table(tab, d.units), digits=3, classes="small"),
         fig=rep.figure(fig, stem),
         csv=csv,
     )
     return groups
 
 
-def _claims(rep: Report, sec: Section, cases: dict[int, Data], n_boot: int, seed: int) -> dict:
+def _claims(
+    rep: Report, sec: Section, cases: dict[int, Data], n_boot: int, seed: int, threshold: float
+) -> dict:
     frames = {c: d.frame for c, d in cases.items()}
-    units = next(iter(cases.values())).units
-    tab = paper.evaluate_claims(frames, n_boot=n_boot, seed=seed)
+    first = next(iter(cases.values()))
+    units = first.units
+    label = claims.steady_label(first)
+    tab = claims.evaluate(frames, n_boot=n_boot, seed=seed, threshold=threshold, label=label)
     groups = paper.group_verdicts(tab)
     rep.csv(groups, "paper_verdicts")
     primary = tab[tab["primary"]]
     csv = rep.csv(claims.with_json_medians(tab), "paper_claims")
     fig = figures.claims_figure(
         frames,
-        primary,
+        primary.assign(stat=primary["column"]),
         units,
         title="Paper claims: statistic per D over the Monte Carlo "
         "replicates (boxes: quartiles; whiskers 1.5 IQR)",
@@ -67,15 +87,36 @@ def _claims(rep: Report, sec: Section, cases: dict[int, Data], n_boot: int, seed
         "paper_claims.html",
         n_boot=n_boot,
         band=paper.NULL_BAND,
+        threshold=threshold,
+        label=label,
         groups=table(groups),
-        primary=table(claims.claims_table(primary, units), digits=3, classes="small"),
+        primary=table(claims.effect_table(primary, units), digits=3, classes="small"),
         fig=rep.figure(fig, "paper_claims"),
         csv=csv,
-        sensitivity=table(claims.claims_table(sens, units), digits=3, classes="small")
+        sensitivity=table(claims.effect_table(sens, units), digits=3, classes="small")
         if len(sens)
         else None,
     )
-    return {"claims": tab, "groups": groups}
+    cross = seed_claims.evaluate_cross(
+        frames, n_boot=n_boot, seed=seed, threshold=threshold, steady_label=label
+    )
+    if len(cross):
+        rep.csv(cross, "paper_cross_claims")
+    return {"claims": tab, "groups": groups, "cross": cross}
+
+
+def _quoted(rep: Report, sec: Section, result: dict) -> None:
+    """The seed's claims in its own words, with the statistic, window, effect and verdict."""
+    q = seed_claims.quoted_table(result["claims"], result.get("cross"), result.get("balance"))
+    csv = rep.csv(q, "paper_quoted_claims")
+    rep.add(
+        sec,
+        "paper_quoted.html",
+        quoted=table(q, digits=3, classes="small"),
+        csv=csv,
+        contradictions=table(claims.contradictions_table(), classes="small"),
+    )
+    result["quoted"] = q
 
 
 def _balance(rep: Report, sec: Section, cases: dict[int, Data], n_boot: int, seed: int) -> dict:
@@ -99,7 +140,7 @@ def _balance(rep: Report, sec: Section, cases: dict[int, Data], n_boot: int, see
     return bal
 
 
-def _conventions(rep, sec, cases, primary, *, conventions_arg, n_boot, seed) -> dict:
+def _conventions(rep, sec, cases, primary, *, conventions_arg, n_boot, seed, threshold) -> dict:
     """The amplitude conventions: the roughness table and the simulated comparison."""
     first = next(iter(cases.values()))
     result = {}
@@ -110,7 +151,7 @@ def _conventions(rep, sec, cases, primary, *, conventions_arg, n_boot, seed) -> 
     if amp is not None:
         context["amp_table"] = table(claims.amplitude_shown(amp), digits=3)
     conv = find_conventions(cases, conventions_arg)
-    conv_tab = claims.convention_claims(conv, n_boot, seed) if conv is not None else None
+    conv_tab = claims.convention_claims(conv, n_boot, seed, threshold) if conv is not None else None
     if conv_tab is not None:
         result["conventions"] = conv_tab
         csv = rep.csv(claims.with_json_medians(conv_tab), "paper_conventions_claims")
@@ -154,7 +195,13 @@ def _case_histories(rep: Report, cases: dict[int, Data]) -> None:
 
 
 def paper_section(
-    rep: Report, cases: dict[int, Data], *, n_boot: int, seed: int, conventions_arg: str | None
+    rep: Report,
+    cases: dict[int, Data],
+    *,
+    n_boot: int,
+    seed: int,
+    conventions_arg: str | None,
+    threshold: float = paper.THRESHOLD,
 ) -> dict:
     """The paper-reproduction section and the paper cases' history sections; returns the
     claims, verdicts and balance (and the convention and steady-state verdicts where found)."""
@@ -172,12 +219,21 @@ def paper_section(
         b0_um=float(first.model.get("backlash", first.setting("backlash") or 0)) * 1e6,
         e1_um=float(first.model.get("te_amplitude", 0)) * 1e6,
     )
-    result = _claims(rep, sec, cases, n_boot, seed)
+    result = _claims(rep, sec, cases, n_boot, seed, threshold)
     result["balance"] = _balance(rep, sec, cases, n_boot, seed)
+    _quoted(rep, sec, result)
+    result.update(readings_section(rep, sec, first, n_boot=n_boot, seed=seed, threshold=threshold))
     primary = result["claims"][result["claims"]["primary"]]
     result.update(
         _conventions(
-            rep, sec, cases, primary, conventions_arg=conventions_arg, n_boot=n_boot, seed=seed
+            rep,
+            sec,
+            cases,
+            primary,
+            conventions_arg=conventions_arg,
+            n_boot=n_boot,
+            seed=seed,
+            threshold=threshold,
         )
     )
     steady = find_steady(first)
@@ -191,6 +247,7 @@ def paper_section(
             seed=seed,
             stem="paper_steady",
             what="The default study's steady window",
+            threshold=threshold,
         )
         if g is not None:
             result["steady_groups"] = g

@@ -1,0 +1,212 @@
+"""Section 4, readings and robustness: the paper's claims under every reading of the seed
+(``readings_<name>`` datasets beside the paper datasets: amplitude conventions, the seed
+table's constant backlash, the W-M coordinate, gamma), the readings x claims matrix with the
+reading that reproduces most, invalid readings counted with their reasons, and the robustness
+of each verdict over one-at-a-time settings (``robust_<reading>_<factor>`` datasets)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+
+from gearsweep.study import dataset as ds_mod
+from gearsweep.study import paper, seed_claims
+from gearsweep.study.report import claims
+from gearsweep.study.report.data import Data, load
+from gearsweep.study.report.render import Report, Section, table
+
+READINGS = "readings_"
+ROBUST = "robust_"
+#: The grid axes that define the cases (not robustness settings).
+CASE_AXES = ("D", "load", "speed_rph")
+
+
+def _datasets(parent: Path, prefix: str) -> dict[str, Data]:
+    out = {}
+    for path in sorted(parent.glob(f"{prefix}*")):
+        if (path / ds_mod.STUDY_FILE).exists():
+            try:
+                out[path.name[len(prefix) :]] = load(path)
+            except Exception:  # noqa: BLE001 - a broken dataset is named, not fatal
+                out[path.name[len(prefix) :]] = None
+    return out
+
+
+def instances_row(name: str, d: Data) -> dict:
+    """Instances, invalid readings (with their reasons) and diverged among the valid ones."""
+    valid, n_bad, issues = paper.usable(d.frame)
+    div = int(valid["diverged"].astype(bool).sum()) if "diverged" in valid else 0
+    return {
+        "reading": name,
+        "dataset": str(d.root),
+        "instances": d.n,
+        "invalid readings": n_bad,
+        "reasons": "; ".join(f"{k}: {v}" for k, v in issues.items()) or "–",
+        "diverged (valid readings)": div,
+        "used": len(valid) - div,
+    }
+
+
+def evaluate_reading(d: Data, *, n_boot: int, seed: int, threshold: float) -> pd.DataFrame:
+    """The claims (per D and cross-case) on one reading's dataset, one verdict per claim."""
+    frames = claims.readings_frames(d)
+    label = claims.steady_label(d)
+    tab = claims.evaluate(frames, n_boot=n_boot, seed=seed, threshold=threshold, label=label)
+    cross = seed_claims.evaluate_cross(
+        frames, n_boot=n_boot, seed=seed, threshold=threshold, steady_label=label
+    )
+    keep = ["claim", "column", "verdict", "rho", "effect"]
+    parts = [tab[keep]] if len(tab) else []
+    if len(cross):
+        parts.append(cross.assign(effect=cross["ratio"] - 1.0)[keep])
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=keep)
+
+
+def matrix_claims() -> list[str]:
+    """The claims of the matrix: the quoted ones, then the cross-case ones."""
+    return list(seed_claims.QUOTED) + [c.id for c in seed_claims.CROSS]
+
+
+def matrix(evals: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Claims x readings: the verdict with rho and the effect; a last row counts reproduced."""
+    rows = []
+    for cid in matrix_claims():
+        row = {"claim": cid}
+        for name, ev in evals.items():
+            hit = ev[ev["claim"] == cid]
+            row[name] = (
+                "–"
+                if hit.empty
+                else f"{hit['verdict'].iloc[0]} (ρ {hit['rho'].iloc[0]:+.2f}, "
+                f"{hit['effect'].iloc[0]:+.0%})"
+            )
+        rows.append(row)
+    rows.append({"claim": "reproduced / tested"} | {k: _score_text(v) for k, v in evals.items()})
+    return pd.DataFrame(rows)
+
+
+def score(ev: pd.DataFrame) -> tuple[int, int, int]:
+    """(reproduced, opposite, tested) over the matrix claims."""
+    sub = ev[ev["claim"].isin(matrix_claims())]
+    return (
+        int((sub["verdict"] == "reproduced").sum()),
+        int((sub["verdict"] == "opposite").sum()),
+        len(sub),
+    )
+
+
+def _score_text(ev: pd.DataFrame) -> str:
+    rep, opp, n = score(ev)
+    return f"{rep} / {n} ({opp} opposite)"
+
+
+def best_reading(evals: dict[str, pd.DataFrame]) -> str | None:
+    """The reading with most claims reproduced (ties: fewer opposite, then the first)."""
+    if not evals:
+        return None
+    return max(evals, key=lambda k: (score(evals[k])[0], -score(evals[k])[1]))
+
+
+def _settings(d: Data) -> list[tuple[str, pd.DataFrame]]:
+    """(label, rows) per value combination of the grid axes that are not case axes."""
+    axes = [a for a in d.grid_axes if a not in CASE_AXES and d.frame[a].nunique() > 1]
+    if not axes:
+        return [(d.name, d.frame)]
+    out = []
+    for key, sub in d.frame.groupby(axes, sort=True):
+        key = key if isinstance(key, tuple) else (key,)
+        out.append((", ".join(f"{a}={v:g}" for a, v in zip(axes, key, strict=True)), sub))
+    return out
+
+
+def robustness(
+    robust: dict[str, Data],
+    base: dict[str, pd.DataFrame],
+    *,
+    n_boot: int,
+    seed: int,
+    threshold: float,
+) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(per setting: reading, setting, claim, verdict; per claim and reading: in how many
+    settings the baseline verdict holds and in how many the claim is reproduced)."""
+    rows = []
+    for name, d in robust.items():
+        reading = next((r for r in sorted(base, key=len, reverse=True) if name.startswith(r)), None)
+        if d is None or reading is None:
+            continue
+        for label, sub in _settings(d):
+            one = Data(d.root, d.content, sub, None, d.units, d.versions, d.device, d.grid_axes)
+            ev = evaluate_reading(one, n_boot=n_boot, seed=seed, threshold=threshold)
+            for r in ev.itertuples(index=False):
+                rows.append(
+                    {"reading": reading, "setting": f"{name[len(reading) + 1 :]}: {label}"}
+                    | {"claim": r.claim, "verdict": r.verdict, "rho": r.rho}
+                )
+    per = pd.DataFrame(rows)
+    return per, _robust_counts(per, base)
+
+
+def _robust_counts(per: pd.DataFrame, base: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    out = []
+    if per.empty:
+        return pd.DataFrame(out)
+    for (reading, cid), sub in per.groupby(["reading", "claim"], sort=False):
+        if cid not in matrix_claims():
+            continue
+        b = base[reading]
+        bv = b.loc[b["claim"] == cid, "verdict"]
+        bv = bv.iloc[0] if len(bv) else "–"
+        n = len(sub) + 1  # the baseline is a setting too
+        out.append(
+            {
+                "reading": reading,
+                "claim": cid,
+                "baseline verdict": bv,
+                "settings": n,
+                "baseline verdict holds": int((sub["verdict"] == bv).sum()) + 1,
+                "reproduced": int((sub["verdict"] == "reproduced").sum()) + int(bv == "reproduced"),
+                "verdicts in the settings": json.dumps(sub["verdict"].value_counts().to_dict()),
+            }
+        )
+    return pd.DataFrame(out)
+
+
+def readings_section(
+    rep: Report, sec: Section, first: Data, *, n_boot: int, seed: int, threshold: float
+) -> dict:
+    """The readings matrix and the robustness counts (from the datasets beside ``first``)."""
+    found = _datasets(first.root.parent, READINGS)
+    ok = {k: d for k, d in found.items() if d is not None}
+    if not ok:
+        rep.add(sec, "paper_readings.html", found=False, broken=sorted(found))
+        return {}
+    inst = pd.DataFrame([instances_row(k, d) for k, d in ok.items()])
+    rep.csv(inst, "paper_readings_instances")
+    evals = {
+        k: evaluate_reading(d, n_boot=n_boot, seed=seed, threshold=threshold) for k, d in ok.items()
+    }
+    mat = matrix(evals)
+    rep.csv(mat, "paper_readings_matrix")
+    best = best_reading(evals)
+    robust = _datasets(first.root.parent, ROBUST)
+    per, counts = robustness(robust, evals, n_boot=n_boot, seed=seed, threshold=threshold)
+    if len(per):
+        rep.csv(per, "paper_robustness_settings")
+        rep.csv(counts, "paper_robustness")
+    rep.add(
+        sec,
+        "paper_readings.html",
+        found=True,
+        broken=sorted(k for k, d in found.items() if d is None),
+        threshold=threshold,
+        instances=table(inst),
+        matrix=table(mat, classes="small"),
+        best=best,
+        best_score=_score_text(evals[best]) if best else "",
+        robust=table(counts, classes="small") if len(counts) else None,
+        robust_sets=sorted(robust),
+        n_settings=per.groupby("reading")["setting"].nunique().to_dict() if len(per) else {},
+    )
+    return {"readings": evals, "readings_matrix": mat, "best_reading": best, "robust": counts}
