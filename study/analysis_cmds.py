@@ -280,6 +280,7 @@ def add_parsers(sub) -> None:
     ex.add_argument("dataset", metavar="DATASET")
     ex.add_argument("--netcdf", metavar="FILE.nc", required=True, help="output file")
     ex.set_defaults(func=export_main)
-    from gearsweep.study import basins_cmd
+    from gearsweep.study import basins_cmd, continuation_cmd
 
     basins_cmd.add_parser(sub)
+    continuation_cmd.add_parser(sub)

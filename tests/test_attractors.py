@@ -107,3 +107,47 @@ record_periods = 5
     # the drawn initial states are the ones the instances started from
     table = __import__("gearsweep").open_table(ds)
     np.testing.assert_allclose(table["dte_initial"] / 5e-6, table["initial_dte"], rtol=1e-12)
+
+
+def test_continuation_follows_both_branches_through_the_jump():
+    """Up and down chains over the single-DOF jump (as the harmonic-balance sweep test, but
+    every step of both directions in one run): at 0.925 w_n the up branch stays on the resonant
+    orbit and the down branch on the lightly impacting one, both at the HB amplitudes within
+    5 %; the hysteresis range found is inside HB's window 0.8875-0.964 w_n."""
+    from gearsweep.study import continuation
+
+    ratios = [0.85, 0.90, 0.925, 0.945, 0.97, 1.0]
+    table = continuation.run_chain(SDOF, "speed_rph", [speed_for(r) for r in ratios], replicates=2)
+    at = table[np.isclose(table["speed_rph"], speed_for(0.925))]
+    amp = {b: (g["dte_max"] - g["dte_min"]).median() / 2 for b, g in at.groupby("branch")}
+    low, high = sorted(stable_branches(0.925))
+    assert amp["up"] == pytest.approx(high, rel=0.05)
+    assert amp["down"] == pytest.approx(low, rel=0.05)
+    summary = continuation.hysteresis(table, "speed_rph")
+    ((lo, hi),) = continuation.ranges(summary, "speed_rph")
+    assert 0.8875 < lo / speed_for(1.0) <= 0.925 <= hi / speed_for(1.0) < 0.964
+    assert not summary.loc[summary["speed_rph"] == speed_for(0.85), "differs"].item()
+
+
+def test_continuation_command_writes_its_tables_and_refuses_a_bad_file(tmp_path, capsys):
+    import json
+
+    from gearsweep.study import cli
+
+    good = tmp_path / "c.toml"
+    good.write_text(
+        'name = "c"\nreplicates = 2\n[model]\nwm_phases = "random"\nte_amplitude = 4e-6\n'
+        "warmup_periods = 3\nrecord_periods = 3\n[grid]\nload = [0.0, 150.0]\n"
+        '[continuation]\naxis = "speed_rph"\nvalues = [12000, 18000, 24000]\n'
+    )
+    out = tmp_path / "out"
+    assert cli.main(["continuation", str(good), "--json", "-o", str(out)]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 6 and {r["load"] for r in rows} == {0.0, 150.0}
+    for name in ("continuation.csv", "hysteresis.csv", "bifurcation_continuation.png"):
+        assert (out / name).exists(), name
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[continuation]\naxis = "speed_rph"\nvalues = [18000, 12000]\n')
+    assert cli.main(["continuation", str(bad), "-o", str(out)]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln]
+    assert len(err) == 1 and "increasing" in err[0]
