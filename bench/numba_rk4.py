@@ -40,6 +40,7 @@ from gearsweep.bench.numpy_rk4 import (
     F64_FIELDS,
     HP_FIELDS,
     INT_FIELDS,
+    LP_FIELDS,
     REAL_FIELDS,
     TWO_PI,
     finish,
@@ -51,7 +52,8 @@ from gearsweep.kernels import outputs, structs
 (
     F_OMEGA, F_RAMP, F_ZRATIO, F_MESH, F_FLANK, F_DT,
     F_HB0, F_HB1, F_HB2, F_HA1, F_HA2, F_HC0, F_HC1, F_HC2, F_HD1, F_HD2,
-) = range(16)  # fmt: skip
+    F_LB0, F_LB1, F_LB2, F_LA1, F_LA2, F_LC0, F_LC1, F_LC2, F_LD1, F_LD2,
+) = range(26)  # fmt: skip
 (
     R_R1, R_R2, R_SPSI, R_CPSI, R_CB, R_SB, R_INV_M1, R_INV_M2, R_INV_I1, R_INV_I2,
     R_KX1, R_KY1, R_KX2, R_KY2, R_CX1, R_CY1, R_CX2, R_CY2,
@@ -66,12 +68,12 @@ from gearsweep.kernels import outputs, structs
 #: State integers per instance: step, flags (of the last step start), diverged.
 S_STEP, S_FLAGS, S_DIVERGED = range(3)
 
-_PF_NAMES = F64_FIELDS + HP_FIELDS
+_PF_NAMES = F64_FIELDS + HP_FIELDS + LP_FIELDS
 #: fields of the merged (kernel) algorithm only: phase cos/sin and the phasor rotations
 _PR_MERGED = ("cpk", "spk", "cpe", "spe", "mrh_c", "mrh_s", "mrf_c", "mrf_s")
 _PR_NAMES = tuple(REAL_FIELDS) + ("z_ratio",) + _PR_MERGED
 _PI_NAMES = tuple(INT_FIELDS) + ("phasor",)
-assert len(_PF_NAMES) == 16 and len(_PR_NAMES) == 50 and len(_PI_NAMES) == 8
+assert len(_PF_NAMES) == 26 and len(_PR_NAMES) == 50 and len(_PI_NAMES) == 8
 
 # Constants frozen into the compiled code. Numba's cache is invalidated only when this file
 # changes, so they are literals here and checked against the project at import.
@@ -88,14 +90,14 @@ assert (FLAG_DRIVE, FLAG_BACK, CONTACT_LINEAR, MAX_PAIRS) == (
 ), "kernels.structs constants changed: update bench/numba_rk4.py"
 assert numpy_rk4.WRAP_TOL == WRAP_TOL and numpy_rk4.TWO_PI == 6.283185307179586
 #: Op codes of :func:`_accumulate` per ``outputs.Accumulator`` op.
-OP_CODES = {"sum": 0, "sq": 1, "min": 2, "max": 3, "peak": 4}
+OP_CODES = {"sum": 0, "sq": 1, "min": 2, "max": 3, "peak": 4, "quad": 5}
 #: The signals :func:`_step_signals` writes, in its order: must be ``outputs.STEP_SIGNALS``.
 _SIGNALS = (
     "one", "dte", "force", "in_drive", "in_back", "in_gap", "interference", "enter_drive",
     "enter_back", "omega_pinion", "omega_gear", "alpha_pinion", "alpha_gear", "torque_gear",
-    "radial2_pinion", "radial2_gear", "force_hf",
+    "radial2_pinion", "radial2_gear", "force_hf", "omega_gear_lf",
 )  # fmt: skip
-N_SIGNALS = 17
+N_SIGNALS = 18
 assert len(_SIGNALS) == N_SIGNALS and tuple(s.name for s in outputs.STEP_SIGNALS) == _SIGNALS, (
     "outputs.STEP_SIGNALS changed: update bench/numba_rk4.py _step_signals"
 )
@@ -500,7 +502,20 @@ def _highpass(fx, pf, filt):
 
 
 @njit(**_JIT)
-def _step_signals(sig, d, fx, flags, prev_flags, bm, q, v, a1, torque2, y2):
+def _lowpass(x, pf, filt):
+    """One sample of the streaming 4th-order Butterworth low-pass of the gear's vibratory
+    speed (delay lines ``filt[4:8]``); returns its output."""
+    y1 = pf[F_LB0] * x + filt[4]
+    filt[4] = pf[F_LB1] * x - pf[F_LA1] * y1 + filt[5]
+    filt[5] = pf[F_LB2] * x - pf[F_LA2] * y1
+    y2 = pf[F_LC0] * y1 + filt[6]
+    filt[6] = pf[F_LC1] * y1 - pf[F_LD1] * y2 + filt[7]
+    filt[7] = pf[F_LC2] * y1 - pf[F_LD2] * y2
+    return y2
+
+
+@njit(**_JIT)
+def _step_signals(sig, d, fx, flags, prev_flags, bm, q, v, a1, torque2, y2, u2):
     """The signals of ``outputs.STEP_SIGNALS`` at a step start (stage-1 values; ``fx`` and
     ``y2`` float64) into ``sig`` [S] float64, in the table's order (``observers.step_signals``)."""
     drive = (flags & FLAG_DRIVE) != 0
@@ -522,6 +537,7 @@ def _step_signals(sig, d, fx, flags, prev_flags, bm, q, v, a1, torque2, y2):
     sig[14] = np.float64(q[0] * q[0] + q[1] * q[1])
     sig[15] = np.float64(q[3] * q[3] + q[4] * q[4])
     sig[16] = y2
+    sig[17] = u2
 
 
 @njit(**_JIT)
@@ -540,8 +556,11 @@ def _accumulate(ac, sig, prog):
             ac[k] = min(ac[k], x)
         elif op == 3:
             ac[k] = max(ac[k], x)
-        else:
+        elif op == 4:
             ac[k] = max(ac[k], abs(x))
+        else:
+            x2 = x * x
+            ac[k] = ac[k] + x2 * x2
 
 
 @njit(**_JIT)
@@ -620,8 +639,9 @@ def _instance_direct(
             prev = flags  # the initial contact state is not an entry into contact
         fx = np.float64(force)
         y2 = _highpass(fx, pf, filt)
+        u2 = _lowpass(np.float64(v[5]), pf, filt)
         if k >= pi[I_WARMUP]:
-            _step_signals(sig, d, fx, flags, prev, ex0[3], q, v, a1, torque2, y2)
+            _step_signals(sig, d, fx, flags, prev, ex0[3], q, v, a1, torque2, y2, u2)
             _accumulate(ac, sig, prog)
         prev = flags
         crossed = rk4_direct(
@@ -748,8 +768,9 @@ def _instance_merged(
             prev = flags  # the initial contact state is not an entry into contact
         fx = np.float64(force)
         y2 = _highpass(fx, pf, filt)
+        u2 = _lowpass(np.float64(v[5]), pf, filt)
         if k >= pi[I_WARMUP]:
-            _step_signals(sig, d, fx, flags, prev, ex0[3], q, v, a1, torque2, y2)
+            _step_signals(sig, d, fx, flags, prev, ex0[3], q, v, a1, torque2, y2, u2)
             _accumulate(ac, sig, prog)
         prev = flags
         crossed = rk4_merged(q, v, a1, flags, exh, ex1, hr, pr, pi, wk, qn, vn)
@@ -848,7 +869,9 @@ def plain_arrays(prep, substeps: int | None = None) -> dict:
         "q": np.ascontiguousarray(st["q"], dtype=real),
         "v": np.ascontiguousarray(st["v"], dtype=real),
         "acc": np.ascontiguousarray(st["acc"], dtype=np.float64),
-        "filt": np.ascontiguousarray(st["hp"], dtype=np.float64),
+        "filt": np.ascontiguousarray(
+            np.concatenate([st["hp"], st["lp"]], axis=1), dtype=np.float64
+        ),
         "ist": np.ascontiguousarray(
             np.stack([st["step"], st["flags"], st["diverged"]], axis=1), dtype=np.int64
         ),
@@ -883,7 +906,8 @@ def _state_out(prep, a: dict) -> np.ndarray:
     st = prep.inputs.state.copy()
     st["q"], st["v"] = a["q"], a["v"]
     st["acc"] = a["acc"]
-    st["hp"] = a["filt"]
+    st["hp"] = a["filt"][:, :4]
+    st["lp"] = a["filt"][:, 4:]
     st["step"] = a["ist"][:, S_STEP]
     st["flags"] = a["ist"][:, S_FLAGS]
     st["diverged"] = a["ist"][:, S_DIVERGED]

@@ -52,6 +52,8 @@ REAL_FIELDS = tuple(_REAL_NAMES.split())
 INT_FIELDS = ("damp_contact_only", "n_terms", "contact", "spp", "warmup", "total", "substeps")
 #: High-pass filter coefficients (float64).
 HP_FIELDS = ("h_b0", "h_b1", "h_b2", "h_a1", "h_a2", "h_c0", "h_c1", "h_c2", "h_d1", "h_d2")
+#: Low-pass filter coefficients (float64) of the omega_gear_lf signal.
+LP_FIELDS = ("l_b0", "l_b1", "l_b2", "l_a1", "l_a2", "l_c0", "l_c1", "l_c2", "l_d1", "l_d2")
 #: The accumulator ops of ``outputs.Accumulator``, ``(a, x) -> a'`` on float64 arrays (the
 #: kernel's ``observers.apply_op``: the same IEEE operations).
 OPS = {
@@ -60,6 +62,7 @@ OPS = {
     "min": np.minimum,
     "max": np.maximum,
     "peak": lambda a, x: np.maximum(a, np.abs(x)),
+    "quad": lambda a, x: a + (x * x) * (x * x),
 }
 
 
@@ -232,7 +235,9 @@ class _P:
 def _params(prep: Prepared) -> _P:
     p = prep.inputs.params
     real = prep.real
-    d = {k: np.ascontiguousarray(p[k], dtype=np.float64) for k in F64_FIELDS + HP_FIELDS}
+    d = {
+        k: np.ascontiguousarray(p[k], dtype=np.float64) for k in F64_FIELDS + HP_FIELDS + LP_FIELDS
+    }
     d.update({k: np.ascontiguousarray(p[k], dtype=real) for k in REAL_FIELDS})
     d.update({k: np.ascontiguousarray(p[k], dtype=np.int64) for k in INT_FIELDS})
     d["z_ratio_r"] = d["z_ratio"].astype(real)
@@ -437,6 +442,7 @@ def run_numpy(
     v = np.ascontiguousarray(st["v"], dtype=real)
     acc = np.array(st["acc"], dtype=np.float64)  # [N, A], outputs.ACCUMULATORS
     z1a, z2a, z1b, z2b = np.array(st["hp"], dtype=np.float64).T  # high-pass delay lines
+    lz = list(np.array(st["lp"], dtype=np.float64).T)  # low-pass delay lines
     prev_flags = np.array(st["flags"], dtype=np.int64)
     step = np.array(st["step"], dtype=np.int64)
     alive = np.asarray(st["diverged"]) == 0
@@ -478,9 +484,19 @@ def run_numpy(
         else:
             z1a, z2a = np.where(act, nz1a, z1a), np.where(act, nz2a, z2a)
             z1b, z2b = np.where(act, nz1b, z1b), np.where(act, nz2b, z2b)
+        # streaming 4th-order low-pass of the gear's vibratory speed (observers.lowpass)
+        wx = v[:, 5].astype(np.float64)
+        u1 = P.l_b0 * wx + lz[0]
+        nlz = [
+            P.l_b1 * wx - P.l_a1 * u1 + lz[1],
+            P.l_b2 * wx - P.l_a2 * u1,
+        ]
+        u2 = P.l_c0 * u1 + lz[2]
+        nlz += [P.l_c1 * u1 - P.l_d1 * u2 + lz[3], P.l_c2 * u1 - P.l_d2 * u2]
+        lz = nlz if all_act else [np.where(act, a, b) for a, b in zip(nlz, lz, strict=True)]
         rec = act & (k >= P.warmup)
         if rec.any():
-            sig = step_signals(q, v, a1, fx, torque2, d, flags, prev_flags, ex0[3], y2)
+            sig = step_signals(q, v, a1, fx, torque2, d, flags, prev_flags, ex0[3], y2, u2)
             accumulate(acc, sig, rec, _STEP_GROUPS)
         prev_flags = np.where(act, flags, prev_flags)
         qn, vn, crossed = rk4_step(P, q, v, a1, flags, t, h, -1, float(k + 1) * h)
@@ -501,11 +517,12 @@ def run_numpy(
     st["flags"] = prev_flags
     st["diverged"] = diverged.astype(st["diverged"].dtype)
     st["hp"] = np.stack([z1a, z2a, z1b, z2b], axis=1)
+    st["lp"] = np.stack(lz, axis=1)
     st["acc"] = acc
     return finish(prep, st, wall)
 
 
-def step_signals(q, v, a1, force, torque2, d, flags, prev_flags, bm, hf) -> np.ndarray:
+def step_signals(q, v, a1, force, torque2, d, flags, prev_flags, bm, hf, lf) -> np.ndarray:
     """The signals of ``outputs.STEP_SIGNALS`` at a step start (stage-1 values; ``force`` and
     ``hf`` float64), [N, S] float64 in the table's order -- ``observers.step_signals``."""
     f64 = np.float64
@@ -529,6 +546,7 @@ def step_signals(q, v, a1, force, torque2, d, flags, prev_flags, bm, hf) -> np.n
         "radial2_pinion": (q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1]).astype(f64),
         "radial2_gear": (q[:, 3] * q[:, 3] + q[:, 4] * q[:, 4]).astype(f64),
         "force_hf": hf,
+        "omega_gear_lf": lf,
     }
     if len(s) != len(outputs.STEP_SIGNALS):
         raise RuntimeError("outputs.STEP_SIGNALS changed: update bench step_signals")

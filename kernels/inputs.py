@@ -307,6 +307,14 @@ def _time_step(c, f, m: SimpleNamespace, w: SimpleNamespace, n: int) -> SimpleNa
         raise InputError(
             "warmup_periods + record_periods give more than 2**31 steps: lower them or dt"
         )
+    lf_nyquist = f["lf_cutoff_orders"] * dt / m.t_mesh >= 0.45
+    if lf_nyquist.any():
+        i = np.flatnonzero(lf_nyquist)[0]
+        raise InputError(
+            f"lf_cutoff_orders = {f['lf_cutoff_orders'][i]:g} is above 0.45 x the sampling rate "
+            f"of dt = {dt[i]:.4g} s ({spp[i]} steps per mesh period): allowed lf_cutoff_orders "
+            f"< {0.45 * spp[i]:.4g}, or a smaller dt"
+        )
     nyquist = f["hf_cutoff_orders"] * dt / m.t_mesh >= 0.45
     if nyquist.any():
         i = np.flatnonzero(nyquist)[0]
@@ -398,7 +406,19 @@ def _params(precision, c, f, m, w, t, history_samples_per_period: int):
     p["rig_a"] = np.where(free, I1 / m.geo.rb1 / denom, 0.0)
     p["rig_b"] = np.where(free, I2 / m.geo.rb2 / denom, 0.0)
     _set_highpass(p, f["hf_cutoff_orders"] / m.t_mesh, t.dt)
+    _set_lowpass(p, f["lf_cutoff_orders"] / m.t_mesh, t.dt)
+    p["startup_end"] = startup_end(f, t.spp, t.dt, p["total"])
     return p, wm_rot
+
+
+def startup_end(f, spp: np.ndarray, dt: np.ndarray, total: np.ndarray) -> np.ndarray:
+    """End step of the start-up window: the steps 0 <= k < end cover t = 0 through the ramp
+    (ceil(ramp_time / dt) steps) and ``startup_periods`` mesh periods after it; 0 where
+    ``startup_periods = 0`` (no window); at most the run's steps."""
+    periods = f["startup_periods"].astype(np.int64)
+    ramp_steps = np.ceil(f["ramp_time"] / dt - 1e-9).astype(np.int64)
+    end = np.minimum(ramp_steps + periods * spp, total)
+    return np.where(periods > 0, end, 0)
 
 
 def _state(precision, c, f, m, w, t, initial_state, instance: np.ndarray) -> np.ndarray:
@@ -520,13 +540,24 @@ def initial_positions(*, load_mesh, delta, psi, beta, R2, bearing_k, e0) -> np.n
 
 def _set_highpass(p: np.ndarray, cutoff: np.ndarray, dt: np.ndarray) -> None:
     """4th-order Butterworth high-pass coefficients (two biquads) at ``cutoff`` [Hz]."""
+    _set_butter(p, cutoff, dt, "highpass", "h")
+
+
+def _set_lowpass(p: np.ndarray, cutoff: np.ndarray, dt: np.ndarray) -> None:
+    """4th-order Butterworth low-pass coefficients (two biquads) at ``cutoff`` [Hz]."""
+    _set_butter(p, cutoff, dt, "lowpass", "l")
+
+
+def _set_butter(p: np.ndarray, cutoff: np.ndarray, dt: np.ndarray, btype: str, x: str) -> None:
+    """``scipy.signal.butter(4, 2 cutoff dt, btype, output="sos")`` into the Params fields
+    ``<x>_b0 ... <x>_d2`` (two biquads, a0 = 1)."""
     norm = cutoff * dt
     for value in np.unique(norm):
         rows = norm == value
-        sos = signal.butter(4, 2.0 * value, btype="highpass", output="sos")
-        for name, coef in zip(("h_b0", "h_b1", "h_b2"), sos[0, :3], strict=True):
-            p[name][rows] = coef
-        p["h_a1"][rows], p["h_a2"][rows] = sos[0, 4], sos[0, 5]
-        for name, coef in zip(("h_c0", "h_c1", "h_c2"), sos[1, :3], strict=True):
-            p[name][rows] = coef
-        p["h_d1"][rows], p["h_d2"][rows] = sos[1, 4], sos[1, 5]
+        sos = signal.butter(4, 2.0 * value, btype=btype, output="sos")
+        for name, coef in zip(("b0", "b1", "b2"), sos[0, :3], strict=True):
+            p[f"{x}_{name}"][rows] = coef
+        p[f"{x}_a1"][rows], p[f"{x}_a2"][rows] = sos[0, 4], sos[0, 5]
+        for name, coef in zip(("c0", "c1", "c2"), sos[1, :3], strict=True):
+            p[f"{x}_{name}"][rows] = coef
+        p[f"{x}_d1"][rows], p[f"{x}_d2"][rows] = sos[1, 4], sos[1, 5]

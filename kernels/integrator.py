@@ -37,6 +37,7 @@ def build(precision: str):
     impact_step, runaway = st_.impact_step, st_.runaway
     ob = observers.build(precision)
     highpass, step_signals, write_history = ob.highpass, ob.step_signals, ob.write_history
+    lowpass, accumulate_startup = ob.lowpass, ob.accumulate_startup
     accumulate_step, accumulate_period = ob.accumulate_step, ob.accumulate_period
 
     @wp.kernel(enable_backward=False, module="unique")
@@ -51,6 +52,7 @@ def build(precision: str):
         history: wp.array3d(dtype=real),
         hist_row: wp.array(dtype=int),
         strobe: wp.array3d(dtype=f64),
+        envelope: wp.array2d(dtype=f64),
         n_periods: int,
     ):
         i = wp.tid()
@@ -75,6 +77,10 @@ def build(precision: str):
         mzs = ex0.mzs
         if p.phasor != 0:
             anchor_phasors(f64(k) * h, p, i, wm_w, wm_c, wm_s, wm_z)
+        # settling-time envelope (start-up window on): sums of theta_2 dot over the current mesh
+        # period (a launch starts on a period boundary)
+        e_sum = f64(0.0)
+        e_sq = f64(0.0)
         for _it in range(n_do):
             tk = f64(k) * h
             if p.phasor != 0 and kp == 0:
@@ -104,11 +110,32 @@ def build(precision: str):
                 st.strobes += 1
             hf, hp = highpass(f64(force), st.hp, p)
             st.hp = hp
-            if k >= p.warmup:
-                sig = step_signals(q, v, a1, force, torque2, d, flags, st.flags, ex0, hf)
-                st.acc = accumulate_step(st.acc, sig)
-                if row >= 0:
-                    write_history(history, row, k - p.warmup, tk, ex0, v, a1, force, torque2, d, p)
+            lf, lp = lowpass(f64(v[5]), st.lp, p)
+            st.lp = lp
+            if p.startup_end > 0:
+                # per-mesh-period envelope sqrt(2) std(theta_2 dot) of the settling time
+                w2 = f64(v[5])
+                e_sum += w2
+                e_sq += w2 * w2
+                if kp == p.spp - 1:
+                    em = e_sum / f64(p.spp)
+                    ev = wp.max(e_sq / f64(p.spp) - em * em, f64(0.0))
+                    jp = k // p.spp
+                    if jp < envelope.shape[1]:
+                        envelope[i, jp] = wp.sqrt(f64(2.0) * ev)
+                    e_sum = f64(0.0)
+                    e_sq = f64(0.0)
+            steady = k >= p.warmup
+            if steady or k < p.startup_end:
+                sig = step_signals(q, v, a1, force, torque2, d, flags, st.flags, ex0, hf, lf)
+                if steady:
+                    st.acc = accumulate_step(st.acc, sig)
+                    if row >= 0:
+                        write_history(
+                            history, row, k - p.warmup, tk, ex0, v, a1, force, torque2, d, p
+                        )
+                if k < p.startup_end:
+                    st.acc = accumulate_startup(st.acc, sig)
             st.flags = flags
             q, v, dq, dv = impact_step(
                 q, v, a1, flags, dq, dv, ex0, exh, ex1, tk, p, i, wm_w, wm_c, wm_s, mzc, mzs

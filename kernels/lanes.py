@@ -2,8 +2,8 @@
 
 Same model and, per instance, the same floating-point operations in the same order as the
 scalar kernel of :mod:`~gearsweep.kernels.integrator`, so the results are bit-identical
-(``docs/model.md`` section 8, *Lane kernel*). What differs is the layout: every per-instance quantity of the
-hot loop (state, excitation, forces) is a K-vector or a 6 x K matrix, the streaming
+(``docs/model.md`` section 8, *Lane kernel*). What differs is the layout: every per-instance
+quantity of the hot loop (state, excitation, forces) is a K-vector or a 6 x K matrix, the streaming
 accumulators K-vectors in a per-thread scratch array updated in place, and Warp's vector
 templates are small fixed-length loops that clang vectorises (``-march=native``).
 
@@ -59,6 +59,10 @@ def unsupported(params: np.ndarray) -> str | None:
         (params["contact"] != CONTACT_LINEAR, "contact = hertz (linear contact only)"),
         (params["mu"] != 0, "friction (mu > 0)"),
         (params["lle"] != 0, "lyapunov = on"),
+        (
+            params["startup_end"] != 0,
+            "startup_periods > 0 (start-up window and settling time: scalar kernel)",
+        ),
     )
     for bad, why in checks:
         if np.any(bad):
@@ -193,7 +197,10 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             return wp.min(a, x)
         if op == 3:
             return wp.max(a, x)
-        return wp.max(a, wp.abs(x))
+        if op == 4:
+            return wp.max(a, wp.abs(x))
+        x2 = wp.cw_mul(x, x)
+        return a + wp.cw_mul(x2, x2)
 
     @wp.func
     def scalar_exc(ex: LExc, c: LConst, l: int) -> Exc:
@@ -385,6 +392,10 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         hp3: vD,
         lacc: wp.array2d(dtype=vD),
         g: int,
+        lp0: vD,
+        lp1: vD,
+        lp2: vD,
+        lp3: vD,
     ):
         st = states[i]
         st.q = vec6(q[0, l], q[1, l], q[2, l], q[3, l], q[4, l], q[5, l])
@@ -399,6 +410,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         st.flags = fl
         st.diverged = diverged
         st.hp = wp.vec4d(hp0[l], hp1[l], hp2[l], hp3[l])
+        st.lp = wp.vec4d(lp0[l], lp1[l], lp2[l], lp3[l])
         for a in range(wp.static(n_acc)):
             st.acc[a] = lacc[g, a][l]
         states[i] = st
@@ -434,6 +446,10 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         hp1 = vD()
         hp2 = vD()
         hp3 = vD()
+        lp0 = vD()
+        lp1 = vD()
+        lp2 = vD()
+        lp3 = vD()
         strobes = vI()
         rows = vI()
         drive_p = vK()
@@ -452,6 +468,10 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             hp1[l] = st.hp[1]
             hp2[l] = st.hp[2]
             hp3[l] = st.hp[3]
+            lp0[l] = st.lp[0]
+            lp1[l] = st.lp[1]
+            lp2[l] = st.lp[2]
+            lp3[l] = st.lp[3]
             strobes[l] = st.strobes
             drive_p[l] = wp.where((st.flags & FLAG_DRIVE) != 0, real(1.0), real(0.0))
             back_p[l] = wp.where((st.flags & FLAG_BACK) != 0, real(1.0), real(0.0))
@@ -581,6 +601,18 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             hp1 = z1n
             hp2 = z2n
             hp3 = z3n
+            # low-pass filter of the gear's vibratory speed (float64, observers.lowpass)
+            wx = vD(v[5])
+            u1 = wp.cw_mul(p.l_b0, wx) + lp0
+            w0n = wp.cw_mul(p.l_b1, wx) - wp.cw_mul(p.l_a1, u1) + lp1
+            w1n = wp.cw_mul(p.l_b2, wx) - wp.cw_mul(p.l_a2, u1)
+            u2 = wp.cw_mul(p.l_c0, u1) + lp2
+            w2n = wp.cw_mul(p.l_c1, u1) - wp.cw_mul(p.l_d1, u2) + lp3
+            w3n = wp.cw_mul(p.l_c2, u1) - wp.cw_mul(p.l_d2, u2)
+            lp0 = w0n
+            lp1 = w1n
+            lp2 = w2n
+            lp3 = w3n
             if k >= warmup:
                 one = vK(real(1.0))
                 sig = wp.matrix_from_rows(
@@ -601,6 +633,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                     vD(wp.cw_mul(q[0], q[0]) + wp.cw_mul(q[1], q[1])),
                     vD(wp.cw_mul(q[3], q[3]) + wp.cw_mul(q[4], q[4])),
                     y2,
+                    u2,
                 )
                 for j in range(wp.static(len(s_acc))):
                     ka = wp.static(s_acc[j])
@@ -694,7 +727,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                     if fin[l] != real(0.0) or wp.abs(dn[l]) > lim or size[l] > lim:
                         write_lane(
                             states, idx[l], l, q, v, k, strobes, drive_p, back_p, 1,
-                            hp0, hp1, hp2, hp3, lacc, g,
+                            hp0, hp1, hp2, hp3, lacc, g, lp0, lp1, lp2, lp3,
                         )  # fmt: skip
                         alive[l] = 0
                     else:
@@ -705,7 +738,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             if alive[l] != 0:
                 write_lane(
                     states, idx[l], l, q, v, k, strobes, drive_p, back_p, 0,
-                    hp0, hp1, hp2, hp3, lacc, g,
+                    hp0, hp1, hp2, hp3, lacc, g, lp0, lp1, lp2, lp3,
                 )  # fmt: skip
 
     return SimpleNamespace(

@@ -13,7 +13,7 @@ from gearsweep.kernels import outputs, structs
 from gearsweep.kernels.structs import FLAG_BACK, FLAG_DRIVE
 
 #: Accumulator ops of outputs.Accumulator, as the compile-time codes of :func:`apply_op`.
-OP_CODES = {"sum": 0, "sq": 1, "min": 2, "max": 3, "peak": 4}
+OP_CODES = {"sum": 0, "sq": 1, "min": 2, "max": 3, "peak": 4, "quad": 5}
 
 
 @wp.func
@@ -28,7 +28,10 @@ def apply_op(op: int, a: wp.float64, x: wp.float64) -> wp.float64:
         return wp.min(a, x)
     if op == 3:
         return wp.max(a, x)
-    return wp.max(a, wp.abs(x))
+    if op == 4:
+        return wp.max(a, wp.abs(x))
+    x2 = x * x
+    return a + x2 * x2
 
 
 def _program(when: str, signals: tuple[outputs.Signal, ...]) -> tuple[list, list, list]:
@@ -50,10 +53,13 @@ def build(precision: str) -> SimpleNamespace:
     vecS = wp.types.vector(length=len(outputs.STEP_SIGNALS), dtype=f64)
     vecP = wp.types.vector(length=len(outputs.PERIOD_SIGNALS), dtype=f64)
     s_acc, s_op, s_sig = _program("step", outputs.STEP_SIGNALS)
+    u_acc, u_op, u_sig = _program("startup", outputs.STEP_SIGNALS)
     p_acc, p_op, p_sig = _program("period", outputs.PERIOD_SIGNALS)
     # Warp's kernel cache key does not see wp.static() values inside unrolled loops: a digest of
     # the generated program, read once below, makes every change of the outputs table recompile
-    program = zlib.crc32(repr((s_acc, s_op, s_sig, p_acc, p_op, p_sig)).encode())
+    program = zlib.crc32(
+        repr((s_acc, s_op, s_sig, u_acc, u_op, u_sig, p_acc, p_op, p_sig)).encode()
+    )
 
     @wp.func
     def highpass(fx: f64, z: wp.vec4d, p: Params):
@@ -65,6 +71,18 @@ def build(precision: str) -> SimpleNamespace:
         y2 = p.h_c0 * y1 + z[2]
         z2 = p.h_c1 * y1 - p.h_d1 * y2 + z[3]
         z3 = p.h_c2 * y1 - p.h_d2 * y2
+        return y2, wp.vec4d(z0, z1, z2, z3)
+
+    @wp.func
+    def lowpass(x: f64, z: wp.vec4d, p: Params):
+        """One sample of the 4th-order Butterworth low-pass of the gear's vibratory speed (two
+        biquads, transposed direct form II, as :func:`highpass`)."""
+        y1 = p.l_b0 * x + z[0]
+        z0 = p.l_b1 * x - p.l_a1 * y1 + z[1]
+        z1 = p.l_b2 * x - p.l_a2 * y1
+        y2 = p.l_c0 * y1 + z[2]
+        z2 = p.l_c1 * y1 - p.l_d1 * y2 + z[3]
+        z3 = p.l_c2 * y1 - p.l_d2 * y2
         return y2, wp.vec4d(z0, z1, z2, z3)
 
     @wp.func
@@ -85,6 +103,7 @@ def build(precision: str) -> SimpleNamespace:
         prev_flags: int,
         ex: Exc,
         hf: f64,
+        lf: f64,
     ) -> vecS:
         """The signals of ``outputs.STEP_SIGNALS``, in its order."""
         drive = (flags & FLAG_DRIVE) != 0
@@ -107,6 +126,7 @@ def build(precision: str) -> SimpleNamespace:
             f64(q[0] * q[0] + q[1] * q[1]),
             f64(q[3] * q[3] + q[4] * q[4]),
             hf,
+            lf,
         )
 
     @wp.func
@@ -117,6 +137,15 @@ def build(precision: str) -> SimpleNamespace:
         for j in range(wp.static(len(s_acc))):
             k = wp.static(s_acc[j])
             out[k] = apply_op(wp.static(s_op[j]), acc[k], s[wp.static(s_sig[j])])
+        return out
+
+    @wp.func
+    def accumulate_startup(acc: vecA, s: vecS) -> vecA:
+        """Apply every start-up accumulator of the outputs table to the signals ``s``."""
+        out = acc
+        for j in range(wp.static(len(u_acc))):
+            k = wp.static(u_acc[j])
+            out[k] = apply_op(wp.static(u_op[j]), acc[k], s[wp.static(u_sig[j])])
         return out
 
     @wp.func
@@ -161,6 +190,8 @@ def build(precision: str) -> SimpleNamespace:
 
     return SimpleNamespace(
         highpass=highpass,
+        lowpass=lowpass,
+        accumulate_startup=accumulate_startup,
         step_signals=step_signals,
         accumulate_step=accumulate_step,
         accumulate_period=accumulate_period,

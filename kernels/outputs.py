@@ -34,9 +34,11 @@ class Signal:
 class Accumulator:
     """A running float64 quantity: ``op`` applied to ``signal`` at every observation.
 
-    Ops: ``sum`` (a + x), ``sq`` (a + x x), ``min``, ``max``, ``peak`` (max(a, |x|)).
-    ``when`` is ``step`` (every recorded step) or ``period`` (every recorded mesh period,
-    at the tangent-vector renormalisation)."""
+    Ops: ``sum`` (a + x), ``sq`` (a + x x), ``min``, ``max``, ``peak`` (max(a, |x|)),
+    ``quad`` (a + (x x)(x x)). ``when`` is ``step`` (every recorded step of the steady window),
+    ``startup`` (every step of the start-up window, scalar kernel only; generated from the
+    ``step`` rows by :data:`STARTUP_PREFIX`) or ``period`` (every recorded mesh period, at the
+    tangent-vector renormalisation)."""
 
     name: str
     signal: str
@@ -53,10 +55,17 @@ class Statistic:
     unit: str
     doc: str
     rule: Callable[[Finals], np.ndarray] | None = None
+    #: a start-up copy ``startup_<name>`` exists (rule-based statistics of the step signals)
+    windowed: bool = True
 
 
 #: Initial value of an accumulator per op.
-OP_INIT = {"sum": 0.0, "sq": 0.0, "min": np.inf, "max": -np.inf, "peak": 0.0}
+OP_INIT = {"sum": 0.0, "sq": 0.0, "min": np.inf, "max": -np.inf, "peak": 0.0, "quad": 0.0}
+
+#: Prefix of the start-up window's accumulators (``su_n_rec``, ...) and of its statistic
+#: columns (``startup_omega_gear_std``, ...); the unprefixed ones are the steady window.
+STARTUP_PREFIX = "su_"
+STARTUP_COLUMN = "startup_"
 
 #: Observed once per recorded step, in the order of the kernel's signal vector.
 STEP_SIGNALS: tuple[Signal, ...] = (
@@ -77,6 +86,11 @@ STEP_SIGNALS: tuple[Signal, ...] = (
     Signal("radial2_pinion", "m^2", "squared radial bearing displacement of the pinion"),
     Signal("radial2_gear", "m^2", "squared radial bearing displacement of the gear"),
     Signal("force_hf", "N", "mesh force after the 4th-order Butterworth high-pass"),
+    Signal(
+        "omega_gear_lf",
+        "rad/s",
+        "gear's vibratory angular velocity after the 4th-order Butterworth low-pass",
+    ),
 )
 
 #: Observed once per recorded mesh period (Benettin renormalisation, ``lyapunov = on``).
@@ -90,7 +104,7 @@ def _acc(signal: str, **ops: str) -> tuple[Accumulator, ...]:
     return tuple(Accumulator(name, signal, op) for name, op in ops.items())
 
 
-ACCUMULATORS: tuple[Accumulator, ...] = (
+_STEADY: tuple[Accumulator, ...] = (
     Accumulator("n_rec", "one", "sum"),
     *_acc("dte", d_sum="sum", d_sq="sq", d_min="min", d_max="max"),
     *_acc("force", f_sum="sum", f_sq="sq", f_min="min", f_max="max"),
@@ -107,9 +121,17 @@ ACCUMULATORS: tuple[Accumulator, ...] = (
     *_acc("torque_gear", t2_sum="sum", t2_sq="sq"),
     Accumulator("x1_sq", "radial2_pinion", "sum"),
     Accumulator("x2_sq", "radial2_gear", "sum"),
-    Accumulator("hf_sq", "force_hf", "sq"),
+    *_acc("force_hf", hf_sq="sq", hf_pk="peak", hf_q4="quad"),
+    Accumulator("lf_sq", "omega_gear_lf", "sq"),
+)
+
+ACCUMULATORS: tuple[Accumulator, ...] = (
+    *_STEADY,
     Accumulator("lle_sum", "log_growth", "sum", when="period"),
     Accumulator("lle_periods", "one", "sum", when="period"),
+    # the start-up window: a copy of every per-step accumulator, updated at the steps
+    # 0 <= k < Params.startup_end (none where startup_periods = 0)
+    *(Accumulator(STARTUP_PREFIX + a.name, a.signal, a.op, "startup") for a in _STEADY),
 )
 
 ACC_INDEX = {a.name: k for k, a in enumerate(ACCUMULATORS)}
@@ -119,19 +141,23 @@ class Finals:
     """Read access to the final accumulators of N instances for the statistic rules:
     ``f.d_sum`` is an accumulator array; ``f.n`` the recorded steps; ``f.periods`` the
     recorded mesh periods; ``f.omega_pinion`` / ``f.omega_gear`` the nominal speeds [rad/s];
-    ``f.mean(x)`` / ``f.std(x)`` from the ``<x>_sum`` / ``<x>_sq`` pair."""
+    ``f.mean(x)`` / ``f.std(x)`` from the ``<x>_sum`` / ``<x>_sq`` pair. ``prefix``
+    selects the window (``""`` steady, :data:`STARTUP_PREFIX` start-up)."""
 
-    def __init__(self, acc: np.ndarray, *, steps_per_period, omega_pinion, omega_gear):
+    def __init__(
+        self, acc: np.ndarray, *, steps_per_period, omega_pinion, omega_gear, prefix: str = ""
+    ):
         self._acc = acc
-        self.n = acc[:, ACC_INDEX["n_rec"]]
+        self._prefix = prefix
+        self.n = acc[:, ACC_INDEX[prefix + "n_rec"]]
         self.periods = self.n / steps_per_period
         self.omega_pinion = omega_pinion
         self.omega_gear = omega_gear
 
     def __getattr__(self, name: str) -> np.ndarray:
-        if name.startswith("_") or name not in ACC_INDEX:
+        if name.startswith("_") or self._prefix + name not in ACC_INDEX:
             raise AttributeError(name)
-        return self._acc[:, ACC_INDEX[name]]
+        return self._acc[:, ACC_INDEX[self._prefix + name]]
 
     def mean(self, x: str) -> np.ndarray:
         return getattr(self, f"{x}_sum") / self.n
@@ -154,8 +180,17 @@ def _crest(f: Finals) -> np.ndarray:
     return _ratio(peak, f.std("f"))
 
 
+def _hf_crest(f: Finals) -> np.ndarray:
+    return _ratio(f.hf_pk, f.rms("hf_sq"))
+
+
+def _hf_kurtosis(f: Finals) -> np.ndarray:
+    ms = f.hf_sq / f.n
+    return _ratio(f.hf_q4 / f.n, ms * ms)
+
+
 S = Statistic
-STATISTIC_TABLE: tuple[Statistic, ...] = (
+_BASE_TABLE: tuple[Statistic, ...] = (
     S("dte_mean", "m", "mean dynamic transmission error delta", lambda f: f.mean("d")),
     S("dte_rms", "m", "RMS of delta, sqrt(mean(delta^2))", lambda f: f.rms("d_sq")),
     S("dte_min", "m", "minimum of delta", lambda f: f.d_min),
@@ -281,14 +316,107 @@ STATISTIC_TABLE: tuple[Statistic, ...] = (
         "force_hf_rms / force_std (0 where force_std = 0)",
         lambda f: _ratio(f.rms("hf_sq"), f.std("f")),
     ),
-    S("diverged", "bool", "state became non-finite or exceeded divergence_limit; stats are NaN"),
-    S("poincare_period", "periods", "period of the mesh-period Poincare section (0: none found)"),
-    S("poincare_distinct", "-", "distinct points among the last poincare_points strobe points"),
-    S("lle", "1/s", "largest Lyapunov exponent (NaN unless lyapunov = on)"),
-    S("lle_per_period", "1/period", "largest Lyapunov exponent times the mesh period"),
-    S("impact_class", "label", "NC, NI, SSI or DSI (Kahraman & Singh; NC: never in contact)"),
-    S("regime", "label", "periodic-NC/NI/SSI/DSI, subharmonic, chaotic, aperiodic or diverged"),
+    S(
+        "force_hf_crest",
+        "-",
+        "burst measure: crest factor max |y| / sqrt(mean y^2) of the high-passed F_m y "
+        "(0 where y = 0)",
+        _hf_crest,
+    ),
+    S(
+        "force_hf_kurtosis",
+        "-",
+        "burst measure: kurtosis mean(y^4) / mean(y^2)^2 of the high-passed F_m y "
+        "(sine 1.5, Gaussian 3; 0 where y = 0)",
+        _hf_kurtosis,
+    ),
+    S(
+        "omega_gear_lf_rms",
+        "rad/s",
+        "low-frequency swing: RMS of the gear's vibratory angular velocity below "
+        "lf_cutoff_orders x mesh frequency (4th-order Butterworth low-pass)",
+        lambda f: f.rms("lf_sq"),
+    ),
+    S(
+        "settling_time",
+        "s",
+        "time after the ramp (t = ramp_time) until the per-mesh-period envelope "
+        "sqrt(2) x std of the gear's vibratory speed stays within settling_band x its steady "
+        "level sqrt(2) omega_gear_std, through the end of the record (NaN: never settles, or "
+        "startup_periods = 0)",
+        windowed=False,
+    ),
+    S(
+        "diverged",
+        "bool",
+        "state became non-finite or exceeded divergence_limit; stats are NaN",
+        windowed=False,
+    ),
+    S(
+        "poincare_period",
+        "periods",
+        "period of the mesh-period Poincare section (0: none found)",
+        windowed=False,
+    ),
+    S(
+        "poincare_distinct",
+        "-",
+        "distinct points among the last poincare_points strobe points",
+        windowed=False,
+    ),
+    S("lle", "1/s", "largest Lyapunov exponent (NaN unless lyapunov = on)", windowed=False),
+    S(
+        "lle_per_period",
+        "1/period",
+        "largest Lyapunov exponent times the mesh period",
+        windowed=False,
+    ),
+    S(
+        "impact_class",
+        "label",
+        "NC, NI, SSI or DSI (Kahraman & Singh; NC: never in contact)",
+        windowed=False,
+    ),
+    S(
+        "regime",
+        "label",
+        "periodic-NC/NI/SSI/DSI, subharmonic, chaotic, aperiodic or diverged",
+        windowed=False,
+    ),
+    S(
+        "reading_valid",
+        "bool",
+        "the inputs are a physically meaningful reading: the roughness cannot close the "
+        "backlash (see reading_issue)",
+        windowed=False,
+    ),
+    S(
+        "reading_issue",
+        "label",
+        "why the reading is invalid ('' when valid): roughness_closes_backlash "
+        "(max over the flank of the W-M sum >= b_0) or wm_amplitude_exceeds_backlash "
+        "(a W-M amplitude >= b_0)",
+        windowed=False,
+    ),
 )
+
+#: The start-up window's columns: a copy of every windowed statistic, over the steps from
+#: t = 0 through the ramp and startup_periods mesh periods after it (NaN where
+#: startup_periods = 0).
+STARTUP_TABLE: tuple[Statistic, ...] = tuple(
+    S(STARTUP_COLUMN + s.name, s.unit, f"start-up window: {s.doc}", s.rule, windowed=False)
+    for s in _BASE_TABLE
+    if s.windowed and s.rule is not None
+) + (
+    S(
+        "startup_settling_time",
+        "s",
+        "the same value as settling_time (it measures the passage from the start-up window to "
+        "the steady level; listed under both prefixes)",
+        windowed=False,
+    ),
+)
+STATISTIC_TABLE: tuple[Statistic, ...] = _BASE_TABLE + STARTUP_TABLE
 del S
 
 #: Statistic name -> "[unit] meaning", in output order (the Parquet field metadata).
@@ -322,21 +450,70 @@ def finalize(
     steps_per_period: np.ndarray,
     omega_pinion: np.ndarray,
     omega_gear: np.ndarray,
+    envelope: np.ndarray | None = None,
+    mesh_period: np.ndarray | None = None,
+    ramp_time: np.ndarray | None = None,
+    settling_band: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Statistics with a rule (see :data:`STATISTIC_TABLE`) from the final accumulators
-    [N, A]; NaN for diverged instances, plus the ``diverged`` flag."""
-    f = Finals(
-        acc, steps_per_period=steps_per_period, omega_pinion=omega_pinion, omega_gear=omega_gear
-    )
+    [N, A]; NaN for diverged instances, plus the ``diverged`` flag. The start-up columns are
+    NaN where the start-up window is empty (``startup_periods = 0``); ``settling_time`` is
+    computed from the per-period ``envelope`` [N, P] (:func:`settling_time`) where given, else
+    NaN."""
+    kw = dict(steps_per_period=steps_per_period, omega_pinion=omega_pinion, omega_gear=omega_gear)
+    windows = ((Finals(acc, **kw), _BASE_TABLE), (Finals(acc, **kw, prefix=STARTUP_PREFIX), ()))
     diverged = np.asarray(diverged) != 0
     out = {}
     with np.errstate(invalid="ignore", divide="ignore"):
-        for stat in STATISTIC_TABLE:
-            if stat.rule is not None:
-                value = np.array(stat.rule(f), dtype=float)
-                value[diverged] = np.nan
-                out[stat.name] = value
+        for f, table in windows:
+            for stat in table or STARTUP_TABLE:
+                if stat.rule is not None:
+                    value = np.array(stat.rule(f), dtype=float)
+                    value[diverged | (f.n == 0)] = np.nan
+                    out[stat.name] = value
+            if table:
+                level = np.sqrt(2.0) * out["omega_gear_std"]
+                if envelope is None:
+                    out["settling_time"] = np.full(len(diverged), np.nan)
+                else:
+                    out["settling_time"] = settling_time(
+                        envelope, level, settling_band, mesh_period, ramp_time
+                    )
+                out["settling_time"][diverged] = np.nan
+                out["startup_settling_time"] = out["settling_time"].copy()
     out["diverged"] = diverged
+    return {s.name: out[s.name] for s in STATISTIC_TABLE if s.name in out}
+
+
+def settling_time(
+    envelope: np.ndarray,
+    level: np.ndarray,
+    band: np.ndarray,
+    mesh_period: np.ndarray,
+    ramp_time: np.ndarray,
+) -> np.ndarray:
+    """Settling time [s] of N instances from the per-mesh-period envelopes ``envelope`` [N, P]
+    (period j spans [j T, (j + 1) T), T = ``mesh_period``; NaN where not written).
+
+    A period *violates* the band where |E_j - S| > band S (S = ``level``, the steady
+    window's sqrt(2) omega_gear_std) or E_j is NaN; only periods that end after the ramp
+    (t > ``ramp_time``) count. The settling time is the end of the last violating period minus
+    ``ramp_time`` (at least 0; 0 when none violates), NaN when the last period of the record
+    violates (never settled) or S is not finite."""
+    env = np.asarray(envelope, dtype=float)
+    n, p = env.shape
+    level = np.asarray(level, dtype=float)[:, None]
+    band = np.asarray(band, dtype=float)[:, None]
+    t_mesh = np.asarray(mesh_period, dtype=float)[:, None]
+    t_r = np.asarray(ramp_time, dtype=float)[:, None]
+    t_end = (np.arange(p)[None, :] + 1.0) * t_mesh
+    with np.errstate(invalid="ignore"):
+        inside = np.abs(env - level) <= band * level
+    bad = (t_end > t_r * (1.0 + 1e-12)) & ~inside
+    last = np.where(bad.any(axis=1), p - 1 - np.argmax(bad[:, ::-1], axis=1), -1)
+    t_last = (last + 1.0) * t_mesh[:, 0]
+    out = np.where(last < 0, 0.0, np.maximum(t_last - t_r[:, 0], 0.0))
+    out[(last == p - 1) | ~np.isfinite(level[:, 0])] = np.nan
     return out
 
 

@@ -123,6 +123,20 @@ def build(precision: str) -> SimpleNamespace:
         h_c2: f64
         h_d1: f64
         h_d2: f64
+        # 4th-order Butterworth low-pass (two biquads) on the gear's vibratory speed
+        l_b0: f64
+        l_b1: f64
+        l_b2: f64
+        l_a1: f64
+        l_a2: f64
+        l_c0: f64
+        l_c1: f64
+        l_c2: f64
+        l_d1: f64
+        l_d2: f64
+        # start-up window: steps 0 <= k < startup_end (0: none; also switches the per-period
+        # envelope of the settling time on)
+        startup_end: int
 
     @wp.struct
     class State:
@@ -135,6 +149,7 @@ def build(precision: str) -> SimpleNamespace:
         flags: int  # contact flags of the last step
         diverged: int
         hp: wp.vec4d  # delay lines of the high-pass filter (two biquads)
+        lp: wp.vec4d  # delay lines of the low-pass filter (two biquads)
         acc: vecA  # streaming accumulators (outputs.ACCUMULATORS)
 
     @wp.struct

@@ -287,9 +287,18 @@ def _device_chunk(
             wp.zeros((max(len(rows), 1), width, channels), dtype=real, device=device),
             put(hist_row, wp.int32),
             wp.zeros((n, n_strobe, 2), dtype=wp.float64, device=device),
+            _envelope(inputs.params, part, device),
         ],
         "rows": rows,
     }
+
+
+def _envelope(p: np.ndarray, part: slice, device: str):
+    """Per-mesh-period envelopes of the settling time [n, periods] of the chunk ``part`` (NaN
+    until written), or [n, 1] placeholders where no instance has a start-up window."""
+    width = int((p["total"] // p["spp"]).max()) if (p["startup_end"] > 0).any() else 1
+    n = part.stop - part.start
+    return wp.array(np.full((n, width), np.nan), dtype=wp.float64, device=device)
 
 
 def kernel_variant(cols: dict[str, np.ndarray], inputs: ModelInputs, cpu: bool) -> str:
@@ -363,13 +372,25 @@ def _collect(cols, instance, inputs, arrays, wall: float, completed: bool) -> En
     state = np.concatenate([a["inputs"][1].numpy() for a in arrays])
     strobe = np.concatenate([a["inputs"][9].numpy() for a in arrays])
     d = inputs.derived
+    windows = inputs.params["startup_end"] > 0
+    envelope = None
+    if windows.any():
+        envelope = np.concatenate([a["inputs"][10].numpy() for a in arrays])
+        envelope[~windows] = np.nan
     stats = outputs.finalize(
         state["acc"],
         state["diverged"],
         steps_per_period=inputs.params["spp"].astype(float),
         omega_pinion=d["omega_pinion"],
         omega_gear=d["omega_gear"],
+        envelope=envelope,
+        mesh_period=1.0 / d["mesh_frequency"],
+        ramp_time=inputs.params["ramp_time"],
+        settling_band=cols["settling_band"],
     )
+    if envelope is not None:
+        stats["settling_time"][~windows] = np.nan
+        stats["startup_settling_time"][~windows] = np.nan
     stats.update(
         regime.indicators(
             stats,

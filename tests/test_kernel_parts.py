@@ -126,6 +126,7 @@ def _kernels():
         a = acc[0]
         for j in range(sig.shape[0]):
             a = ob.accumulate_step(a, sig[j])
+            a = ob.accumulate_startup(a, sig[j])
             a = ob.accumulate_period(a, sig[j][1])
         acc[0] = a
 
@@ -257,13 +258,14 @@ def test_generated_accumulators_apply_the_outputs_table():
         "min": np.minimum,
         "max": np.maximum,
         "peak": lambda a, x: np.maximum(a, np.abs(x)),
+        "quad": lambda a, x: a + (x * x) * (x * x),
     }
     step = {s.name: k for k, s in enumerate(outputs.STEP_SIGNALS)}
     expected = outputs.initial_accumulators(1)[0]
     for row in sig:
         period = {"one": 1.0, "log_growth": row[1]}
         for k, a in enumerate(outputs.ACCUMULATORS):
-            x = row[step[a.signal]] if a.when == "step" else period[a.signal]
+            x = row[step[a.signal]] if a.when in ("step", "startup") else period[a.signal]
             expected[k] = ops[a.op](expected[k], x)
     np.testing.assert_array_equal(acc.numpy()[0], expected)
 
