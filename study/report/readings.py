@@ -109,6 +109,10 @@ def best_reading(evals: dict[str, pd.DataFrame]) -> str | None:
     return max(evals, key=lambda k: (score(evals[k])[0], -score(evals[k])[1]))
 
 
+def _fmt(v) -> str:
+    return f"{v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)
+
+
 def _settings(d: Data) -> list[tuple[str, pd.DataFrame]]:
     """(label, rows) per value combination of the grid axes that are not case axes."""
     axes = [a for a in d.grid_axes if a not in CASE_AXES and d.frame[a].nunique() > 1]
@@ -117,7 +121,7 @@ def _settings(d: Data) -> list[tuple[str, pd.DataFrame]]:
     out = []
     for key, sub in d.frame.groupby(axes, sort=True):
         key = key if isinstance(key, tuple) else (key,)
-        out.append((", ".join(f"{a}={v:g}" for a, v in zip(axes, key, strict=True)), sub))
+        out.append((", ".join(f"{a}={_fmt(v)}" for a, v in zip(axes, key, strict=True)), sub))
     return out
 
 

@@ -1,0 +1,111 @@
+"""The readings x claims matrix, the reading that reproduces most, invalid readings counted
+with their reasons (never dropped silently, never called diverged), the robustness counts,
+on tiny synthetic instance tables; and the shipped readings / robustness study files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gearsweep.study import paper, studyfile
+from gearsweep.study.report import readings
+from gearsweep.study.report.data import Data
+
+STUDIES = Path(__file__).parent.parent / "study" / "studies"
+STATS = sorted({c.stat for c in paper.CLAIMS} - {"settling_time"})
+
+
+def _data(direction: int, *, n=12, seed=0, extra=None, invalid_low_d=False) -> Data:
+    """The three cases and 150 N / 18,000 r/h; every claim statistic moves by 40 % from
+    D = 1.1 to 1.9 in its claimed direction (``direction`` +1) or against it (-1); case 2
+    halves and case 3 doubles every statistic against case 1."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for (load, speed), scale in (((0, 12000), 1), ((150, 12000), 0.5), ((0, 18000), 2)) + (
+        ((150, 18000), 1),
+    ):
+        for d in paper.PAPER_D:
+            for r in range(n):
+                row = {"D": d, "load": float(load), "speed_rph": float(speed), "replicate": r}
+                row.update(extra or {})
+                rows.append(row)
+                case = next(
+                    k
+                    for k, v in paper.ALL_CASES.items()
+                    if v["load"] == load and v["speed_rph"] == speed
+                )
+                for stat in STATS:
+                    claim = next(
+                        (c for c in paper.CLAIMS if c.stat == stat and c.case == case), None
+                    )
+                    sign = claim.sign if claim else 0
+                    trend = (1 + 0.4 * direction * sign) ** ((d - 1.1) / 0.8)
+                    row[stat] = scale * trend * np.exp(0.02 * rng.normal())
+    frame = pd.DataFrame(rows)
+    frame["diverged"] = False
+    frame["reading_valid"] = ~(invalid_low_d & (frame["D"] < 1.2))
+    frame["reading_issue"] = np.where(frame["reading_valid"], "", "roughness_closes_backlash")
+    content = {"study": {"name": "r", "resolved_model": {"warmup_periods": 75}}}
+    axes = ["D", "load", "speed_rph"] + list(extra or {})
+    return Data(Path("r"), content, frame, None, {}, {}, "", axes, [])
+
+
+def test_matrix_counts_and_best_reading():
+    kw = {"n_boot": 200, "seed": 0, "threshold": 0.1}
+    evals = {
+        "good": readings.evaluate_reading(_data(+1), **kw),
+        "bad": readings.evaluate_reading(_data(-1, seed=1, invalid_low_d=True), **kw),
+    }
+    good = evals["good"].set_index("claim")["verdict"]
+    bad = evals["bad"].set_index("claim")["verdict"]
+    for cid in ("1a", "2b", "3a", "3e", "A2"):
+        assert good[cid] == "reproduced" and bad[cid] == "opposite", cid
+    assert good["X1a"] == "reproduced" and good["X2c"] == "reproduced"  # cross-case
+    mat = readings.matrix(evals)
+    assert list(mat.columns) == ["claim", "good", "bad"]
+    assert mat["claim"].iloc[-1] == "reproduced / tested"
+    rep, opp, n = readings.score(evals["good"])
+    assert rep >= 15 and opp == 0 and mat["good"].iloc[-1].startswith(f"{rep} / {n}")
+    assert readings.best_reading(evals) == "good"
+
+
+def test_invalid_readings_are_counted_with_their_reason():
+    d = _data(+1, invalid_low_d=True)
+    row = readings.instances_row("mb", d)
+    assert row["instances"] == 240 and row["invalid readings"] == 48
+    assert row["reasons"] == "roughness_closes_backlash: 48"
+    assert row["diverged (valid readings)"] == 0 and row["used"] == 192
+
+
+def test_robustness_counts_settings():
+    base = {"rms": readings.evaluate_reading(_data(+1), n_boot=200, seed=0, threshold=0.1)}
+    frames = [_data(+1, extra={"te_amplitude": 2e-6}), _data(-1, extra={"te_amplitude": 6e-6})]
+    both = Data(
+        Path("robust_rms_e1"),
+        {"study": {"name": "robust_rms_e1", "resolved_model": {"warmup_periods": 75}}},
+        pd.concat([f.frame for f in frames], ignore_index=True),
+        None,
+        {},
+        {},
+        "",
+        frames[0].grid_axes,
+        [],
+    )
+    per, counts = readings.robustness({"rms_e1": both}, base, n_boot=200, seed=0, threshold=0.1)
+    assert set(per["setting"]) == {"e1: te_amplitude=2e-06", "e1: te_amplitude=6e-06"}
+    c = counts.set_index("claim").loc["1a"]
+    assert c["settings"] == 3 and c["baseline verdict holds"] == 2 and c["reproduced"] == 2
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted(STUDIES.glob("readings_*.toml")) + sorted(STUDIES.glob("robust_*.toml")),
+    ids=lambda p: p.stem,
+)
+def test_shipped_readings_studies_are_valid_and_small(path):
+    study = studyfile.load(path)
+    assert study.name == path.stem
+    assert study.n_instances <= 480  # minutes on 2 cores
