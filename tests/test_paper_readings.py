@@ -109,3 +109,27 @@ def test_shipped_readings_studies_are_valid_and_small(path):
     study = studyfile.load(path)
     assert study.name == path.stem
     assert study.n_instances <= 480  # minutes on 2 cores
+
+
+def test_never_settled_is_censored_not_dropped():
+    from gearsweep.study.report import claims
+
+    frame = pd.DataFrame(
+        {
+            "D": [1.1, 1.1, 1.9, 1.9],
+            "mesh_frequency": [100.0] * 4,
+            "settling_time": [np.nan, np.nan, 0.05, 0.06],
+            "diverged": [False, True, False, False],
+        }
+    )
+    content = {
+        "study": {
+            "name": "s",
+            "resolved_model": {"warmup_periods": 75, "record_periods": 25, "ramp_time": 0.1},
+        }
+    }
+    d = Data(Path("s"), content, frame, None, {}, {}, "", ["D"], [])
+    out = claims.censor_settling({1: frame}, d)[1]
+    assert out["settling_time"].iloc[0] == pytest.approx(100 / 100.0 - 0.1)  # end of the record
+    assert np.isnan(out["settling_time"].iloc[1])  # diverged stays without a value
+    assert list(out["settling_censored"]) == [True, False, False, False]

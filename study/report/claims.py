@@ -308,3 +308,28 @@ def contradictions_table() -> pd.DataFrame:
     return pd.DataFrame(
         [{"what": w, "one place": a, "another place": b} for w, a, b in seed_claims.CONTRADICTIONS]
     )
+
+
+def censor_settling(frames: dict[int, pd.DataFrame], d: Data) -> dict[int, pd.DataFrame]:
+    """``settling_time`` NaN means "never settled within the record" for a run that did not
+    diverge: such instances are the slowest, so they are censored at the end of the record
+    (``(warmup + record) / f_mesh - ramp_time``) instead of dropping out (which would make a
+    D whose runs rarely settle look fast). The censored count is in ``settling_censored``."""
+    try:
+        periods = int(d.setting("warmup_periods")) + int(d.setting("record_periods"))
+    except (TypeError, ValueError):
+        return frames
+    out = {}
+    for c, f in frames.items():
+        f = f.copy()
+        for col in ("settling_time", "startup_settling_time"):
+            if col not in f or "mesh_frequency" not in f or not np.isfinite(f[col]).any():
+                continue
+            end = periods / f["mesh_frequency"].to_numpy(dtype=float) - d.ramp()
+            miss = ~np.isfinite(f[col].to_numpy(dtype=float))
+            if "diverged" in f:
+                miss &= ~f["diverged"].astype(bool).to_numpy()
+            f.loc[miss, col] = end[miss]
+            f["settling_censored"] = miss
+        out[c] = f
+    return out

@@ -26,7 +26,7 @@ def claims_on_dataset(
     threshold: float = paper.THRESHOLD,
 ) -> pd.DataFrame | None:
     """The paper's claims evaluated on the cells of ``d`` at the paper's operating points."""
-    frames = claims.case_frames(d)
+    frames = claims.censor_settling(claims.case_frames(d), d)
     if not frames:
         return None
     tab = claims.evaluate(
@@ -65,8 +65,8 @@ def claims_on_dataset(
 def _claims(
     rep: Report, sec: Section, cases: dict[int, Data], n_boot: int, seed: int, threshold: float
 ) -> dict:
-    frames = {c: d.frame for c, d in cases.items()}
     first = next(iter(cases.values()))
+    frames = {c: claims.censor_settling({c: d.frame}, d)[c] for c, d in cases.items()}
     units = first.units
     label = claims.steady_label(first)
     tab = claims.evaluate(frames, n_boot=n_boot, seed=seed, threshold=threshold, label=label)

@@ -51,7 +51,7 @@ def instances_row(name: str, d: Data) -> dict:
 
 def evaluate_reading(d: Data, *, n_boot: int, seed: int, threshold: float) -> pd.DataFrame:
     """The claims (per D and cross-case) on one reading's dataset, one verdict per claim."""
-    frames = claims.readings_frames(d)
+    frames = claims.censor_settling(claims.readings_frames(d), d)
     label = claims.steady_label(d)
     tab = claims.evaluate(frames, n_boot=n_boot, seed=seed, threshold=threshold, label=label)
     cross = seed_claims.evaluate_cross(
