@@ -10,7 +10,7 @@ for the requested W-M terms, friction without drive coupling, contact ratio out 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import SimpleNamespace
 
 import numpy as np
@@ -43,6 +43,8 @@ class ModelInputs:
     wm_s: np.ndarray  # [N, T] combined sine amplitudes [m]
     wm_rot: np.ndarray  # [N, T, 4] phasor rotation per half step and per step (cos, sin)
     derived: dict[str, np.ndarray]  # reported derived quantities (dt, steps per period, ...)
+    #: reading_valid [bool] and reading_issue [str] per instance (statistics columns)
+    readings: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def wm_table(self) -> np.ndarray:
@@ -120,6 +122,7 @@ def build(
     c = {k: np.asarray(v) for k, v in cols.items()}
     n = len(instance)
     f = {k: v.astype(float) for k, v in c.items() if v.dtype.kind in "fiu"}
+    f["backlash"] = _backlash(c, f)
     m = _mesh(f)
     w = _wm_terms(c, f, instance, m)
     t = _time_step(c, f, m, w, n)
@@ -130,7 +133,54 @@ def build(
     s = _state(precision, c, f, m, w, t, initial_state, instance)
     derived = _derived(f, m, w, t)
     derived["dte_initial"], derived["dte_rate_initial"] = _initial_dte_of(s, f, m)
-    return ModelInputs(precision, p, s, w.wm_w, w.wm_c, w.wm_s, wm_rot, derived)
+    readings = reading_validity(f, w)
+    return ModelInputs(precision, p, s, w.wm_w, w.wm_c, w.wm_s, wm_rot, derived, readings)
+
+
+def _backlash(c, f) -> np.ndarray:
+    """b_0 [m] per instance: the ``backlash`` key (``backlash_model = wm``) or, for
+    ``seed_table``, the seed paper's calculated backlash at D read in um
+    (:data:`geometry.SEED_TABLE`, linear between its rows; both gears' D equal, 1.1 to 1.9)."""
+    table = np.asarray(c.get("backlash_model", np.full(len(f["backlash"]), "wm"))) == "seed_table"
+    if not table.any():
+        return f["backlash"]
+    d1, d2 = f["D_pinion"], f["D_gear"]
+    rows = np.array(geometry.SEED_TABLE)
+    bad = table & ((d1 != d2) | (d1 < rows[0, 0] - 1e-12) | (d1 > rows[-1, 0] + 1e-12))
+    if bad.any():
+        i = np.flatnonzero(bad)[0]
+        raise InputError(
+            f"backlash_model = 'seed_table' with D_pinion = {d1[i]:g}, D_gear = {d2[i]:g}: "
+            f"allowed one D for both gears within the seed table, {rows[0, 0]:g} <= D <= "
+            f"{rows[-1, 0]:g}"
+        )
+    return np.where(table, np.interp(d1, rows[:, 0], rows[:, 1]) * 1e-6, f["backlash"])
+
+
+def reading_validity(f, w: SimpleNamespace) -> dict[str, np.ndarray]:
+    """Whether each instance's inputs are a physically meaningful reading, and why not.
+
+    ``roughness_closes_backlash``: the W-M sum Z_1 + Z_2 reaches b_0 somewhere on the flank
+    (max over one sample length, on a grid of 16 points per shortest W-M wavelength, at least
+    1024 points), so b_m <= 0 there; ``wm_amplitude_exceeds_backlash``: a gear's W-M prefactor
+    A_i is >= b_0 (e.g. ``mb`` with G fixed at low D). Both reasons are joined with ``;``."""
+    b0 = f["backlash"]
+    n = len(b0)
+    w_phys = w.wm_w / w.n_wrap[:, None]
+    zmax = np.full(n, -np.inf)
+    for i in np.flatnonzero(w.n_terms > 0):
+        m = int(min(max(1024, 16 * np.ceil(w_phys[i].max() / (2 * np.pi))), 1 << 18))
+        x = np.arange(m) / m
+        ang = np.outer(x, w_phys[i])
+        zmax[i] = float((np.cos(ang) @ w.wm_c[i] - np.sin(ang) @ w.wm_s[i]).max())
+    closes = zmax >= b0
+    amp = (np.maximum(w.amps[0], w.amps[1]) >= b0) & (w.n_terms > 0)
+    issue = np.full(n, "", dtype=object)
+    issue[closes] = "roughness_closes_backlash"
+    both = closes & amp
+    issue[amp & ~closes] = "wm_amplitude_exceeds_backlash"
+    issue[both] = "roughness_closes_backlash;wm_amplitude_exceeds_backlash"
+    return {"reading_valid": ~(closes | amp), "reading_issue": issue.astype(str)}
 
 
 def _mesh(f: dict[str, np.ndarray]) -> SimpleNamespace:
@@ -215,6 +265,9 @@ def _wm_terms(c, f, instance: np.ndarray, m: SimpleNamespace) -> SimpleNamespace
                 valid=valid,
             )
         )
+    if "backlash_model" in c:
+        table = np.asarray(c["backlash_model"]) == "seed_table"  # constant backlash, no W-M
+        amps = [np.where(table, 0.0, a) for a in amps]
     ph = [
         wm.phases(c["wm_phases"], seed=c["seed"], instance=instance, stream=s, n=nn)
         for s in (rng.STREAM_WM_PHASE_PINION, rng.STREAM_WM_PHASE_GEAR)
@@ -232,6 +285,8 @@ def _wm_terms(c, f, instance: np.ndarray, m: SimpleNamespace) -> SimpleNamespace
     )
     active = (amps[0] != 0.0) | (amps[1] != 0.0)
     n_terms = np.where(active, valid.sum(axis=1), 0)
+    n_wrap = _n_wrap(c, f, m)
+    wm_w = wm_w * n_wrap[:, None]
     b_mean = f["backlash"] - wm.mean_roughness(wm_w, wm_c, wm_s)
     v_roll = m.geo.rb1 * m.omega
     f_wm = np.where(active, v_roll * gamma ** f["n_max"] / m.L, 0.0)
@@ -245,7 +300,28 @@ def _wm_terms(c, f, instance: np.ndarray, m: SimpleNamespace) -> SimpleNamespace
         v_roll=v_roll,
         f_wm=f_wm,
         gamma=gamma,
+        n_wrap=n_wrap,
     )
+
+
+def _n_wrap(c, f, m: SimpleNamespace) -> np.ndarray:
+    """Sample lengths per flank-coordinate wrap: 1 for ``wm_coordinate = wrapped``
+    (f = (R1 Phi1 / L) mod 1); for ``continuous`` the integer n_wrap = ceil(u_max) + 1 with
+    u_max = R1 Omega T_run / L the sample lengths rolled over the whole run at steady speed (an
+    upper bound with a ramp), so f = R1 Phi1 / (L n_wrap) never wraps within the run and the W-M
+    wavenumbers are scaled by n_wrap: the sum is the unwrapped Z(x) at x = R1 Phi1."""
+    n = len(f["backlash"])
+    cont = np.asarray(c.get("wm_coordinate", np.full(n, "wrapped"))) == "continuous"
+    if not cont.any():
+        return np.ones(n)
+    if (cont & (np.asarray(c["precision"]) != "float64")).any():
+        raise InputError(
+            "wm_coordinate = 'continuous' needs precision = 'float64' (the unwrapped W-M phase "
+            "grows over the run): allowed with float32: wm_coordinate = 'wrapped'"
+        )
+    periods = f["warmup_periods"] + f["record_periods"]
+    u_max = m.geo.rb1 * m.omega * (periods * m.t_mesh) / m.L
+    return np.where(cont, np.ceil(u_max) + 1.0, 1.0)
 
 
 def _time_step(c, f, m: SimpleNamespace, w: SimpleNamespace, n: int) -> SimpleNamespace:
@@ -355,7 +431,7 @@ def _params(precision, c, f, m, w, t, history_samples_per_period: int):
     p["ramp_time"] = f["ramp_time"]
     p["z_ratio"] = m.z1 / f["teeth_gear"]
     p["mesh_turns"] = m.z1 / (2.0 * np.pi)
-    p["flank_turns"] = m.geo.rb1 / m.L
+    p["flank_turns"] = m.geo.rb1 / m.L / w.n_wrap
     p["dt"] = t.dt
     p["R1"], p["R2"] = m.geo.rb1, m.geo.rb2
     p["spsi"], p["cpsi"] = np.sin(m.psi), np.cos(m.psi)
@@ -376,14 +452,14 @@ def _params(precision, c, f, m, w, t, history_samples_per_period: int):
     )
     p["mrh_c"], p["mrh_s"] = np.cos(np.pi / t.spp), np.sin(np.pi / t.spp)
     p["mrf_c"], p["mrf_s"] = np.cos(2.0 * np.pi / t.spp), np.sin(2.0 * np.pi / t.spp)
-    # W-M phasor rotation: the flank fraction advances by 1/t.spp per step (L = p_bt)
-    half = w.wm_w / (2.0 * t.spp[:, None])
+    # W-M phasor rotation: the flank fraction advances by 1/(t.spp n_wrap) per step (L = p_bt)
+    half = w.wm_w / (2.0 * t.spp[:, None] * w.n_wrap[:, None])
     wm_rot = np.stack([np.cos(half), np.sin(half), np.cos(2 * half), np.sin(2 * half)], axis=-1)
     p["c_m"] = f["mesh_damping"]
     p["damp_contact_only"] = c["mesh_damping_mode"] == "contact"
     p["b0"] = f["backlash"]
     p["n_terms"] = w.n_terms
-    p["flank_rate"] = m.geo.rb1 / m.L
+    p["flank_rate"] = m.geo.rb1 / m.L / w.n_wrap
     p["contact"] = np.where(t.hertz, integrator.CONTACT_HERTZ, integrator.CONTACT_LINEAR)
     p["hertz_K"], p["hertz_exp"] = m.hertz_K, t.e_h
     p["hertz_cmax"], p["inv_dmax"] = f["hertz_cmax"], 1.0 / f["hertz_dmax"]
@@ -486,6 +562,8 @@ def _derived(f, m, w, t) -> dict[str, np.ndarray]:
         "wm_amplitude_gear": w.amps[1],
         "wm_top_frequency": w.f_wm,
         "backlash_mean": w.b_mean,
+        "backlash_used": f["backlash"],
+        "wm_n_wrap": w.n_wrap,
         "natural_frequency_max": t.omega_max / (2.0 * np.pi),
         "eps_alpha": m.geo.eps_alpha,
         "eps_beta": m.geo.eps_beta,

@@ -88,6 +88,14 @@ DERIVED = {
     "wm_amplitude_gear": ("m", "W-M prefactor A of the gear"),
     "wm_top_frequency": ("Hz", "frequency of the highest W-M term at the rolling speed"),
     "backlash_mean": ("m", "mean backlash b_0 - mean(Z_1 + Z_2) over a sample length"),
+    "backlash_used": (
+        "m",
+        "nominal backlash b_0 used (the seed table's with backlash_model = seed_table)",
+    ),
+    "wm_n_wrap": (
+        "-",
+        "sample lengths per W-M flank-coordinate wrap (1: wrapped; continuous: no wrap in the run)",
+    ),
     "natural_frequency_max": ("Hz", "highest natural frequency of the linearised system"),
     "eps_alpha": ("-", "transverse contact ratio"),
     "eps_beta": ("-", "overlap ratio"),

@@ -401,6 +401,15 @@ def _collect(cols, instance, inputs, arrays, wall: float, completed: bool) -> En
             tol=cols["poincare_tol"],
         )
     )
+    # invalid readings (kernels/inputs.reading_validity): flagged with the reason, run and
+    # reported like any other instance; a runaway of such an instance is labelled
+    # "invalid-reading", not "diverged" (the diverged flag keeps the kernel's fact)
+    stats.update(inputs.readings)
+    if "reading_valid" in stats:
+        invalid = ~np.asarray(stats["reading_valid"], bool) & np.asarray(stats["diverged"], bool)
+        for name in ("regime", "impact_class"):
+            if name in stats:
+                stats[name] = np.where(invalid, "invalid-reading", stats[name])
     histories: dict[int, dict[str, np.ndarray]] = {}
     for a in arrays:
         h = a["inputs"][7].numpy()
