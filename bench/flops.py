@@ -38,8 +38,9 @@ TIMES = 4  # t = k h, t + h/2 (2), (k + 1) h
 WM_TERM = 18  # per W-M term: two complex rotations of Q_n (12), two sums (2), two rates (4)
 WM_TAIL = 8  # b0 - z (1) and -zd * rate * dPhi (3), for both evaluations
 HIGHPASS = 18  # two transposed direct-form-II biquads (float64)
+LOWPASS = 18  # the 4th-order low-pass of the gear speed (omega_gear_lf_rms): two biquads
 #: Flops of one accumulator update per op (``observers.apply_op``; comparisons not counted).
-OP_FLOPS = {"sum": 1, "sq": 2, "min": 0, "max": 0, "peak": 0}
+OP_FLOPS = {"sum": 1, "sq": 2, "min": 0, "max": 0, "peak": 0, "quad": 3}
 SIGNALS = 6  # step signals: squared radial displacements q0^2 + q1^2, q3^2 + q4^2 (3 each)
 #: The per-step accumulators of the outputs table over the recorded window (float64).
 STATISTICS = SIGNALS + sum(OP_FLOPS[a.op] for a in outputs.ACCUMULATORS if a.when == "step")
@@ -62,6 +63,7 @@ def per_step(n_terms: int = 11, steps_per_period: int = 462, lyapunov: bool = Fa
         "excitation at t + h/2 and t + h (2 x)": 2 * EXCITATION + TIMES,
         f"W-M sums by phasor rotation ({n_terms} terms, 2 times)": n_terms * WM_TERM + WM_TAIL,
         "high-pass filter (float64)": HIGHPASS,
+        "low-pass filter (float64)": LOWPASS,
         "statistics (float64)": STATISTICS,
         "divergence test": DIVERGENCE,
     }
