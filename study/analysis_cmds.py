@@ -166,7 +166,7 @@ def cell_map(
     table: pd.DataFrame,
     axes: list[str],
     column: str,
-    path: Path,
+    path: Path | None,
     *,
     text,
     title: str,
@@ -175,7 +175,8 @@ def cell_map(
     limits: tuple[float, float],
 ) -> None:
     """Heat map of ``column`` per grid cell over the first two ``axes`` (further axes as
-    panels), each cell annotated with ``text(row)``."""
+    panels), each cell annotated with ``text(row)``; saved to ``path``, or returned as a
+    matplotlib figure where ``path`` is None."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -213,8 +214,11 @@ def cell_map(
             ax.set_title(", ".join(f"{n} = {v:g}" for n, v in zip(rest, key, strict=True)))
     fig.colorbar(image, ax=panels[0].tolist(), label=label)
     fig.suptitle(title, fontsize=10)
+    if path is None:
+        return fig
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
+    return None
 
 
 # --- export ---------------------------------------------------------------------------------------

@@ -40,9 +40,11 @@ def cell_summary(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path, title: str):
+def basin_figure(
+    frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path | None, title: str
+):
     """Initial delta_0 / b_0 against delta_dot_0 / (b_0 w_m) of one cell's instances, coloured
-    by the attractor each reached."""
+    by the attractor each reached; saved to ``path`` or returned where ``path`` is None."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -55,7 +57,7 @@ def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path, 
     w_m = 2.0 * np.pi * part["mesh_frequency"].to_numpy(dtype=float)
     x = part["dte_initial"].to_numpy(dtype=float) / unit
     y = part["dte_rate_initial"].to_numpy(dtype=float) / (unit * w_m)
-    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    fig, ax = plt.subplots(figsize=(8.6, 4.6), layout="constrained")
     for att in np.unique(label[sel]):
         m = label[sel] == att
         first = part[m].iloc[0]
@@ -63,10 +65,13 @@ def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path, 
         ax.scatter(x[m], y[m], s=18, label=name)
     ax.set_xlabel("initial delta_0 / b_0")
     ax.set_ylabel("initial delta_dot_0 / (b_0 w_m)")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    fig.legend(fontsize=7, loc="outside right upper", frameon=False)
     ax.set_title(title, fontsize=9)
+    if path is None:
+        return fig
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
+    return None
 
 
 def basins_main(args: argparse.Namespace) -> int:

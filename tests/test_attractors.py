@@ -104,6 +104,12 @@ record_periods = 5
     for name in ("attractors.csv", "basins.csv", "n_attractors.png", "safe_basin.png"):
         assert (out / name).exists(), name
     assert list(out.glob("basin_cell*.png"))
+    # the report has the attractor section for such a study
+    rep = tmp_path / "rep"
+    assert cli.main(["report", str(ds), "-o", str(rep), "-q"]) == 0
+    assert "Coexisting attractors" in (rep / "index.html").read_text(encoding="utf-8")
+    for name in ("attractors_count.png", "attractors_safe_basin.png", "attractors_basin.png"):
+        assert (rep / name).exists(), name
     # the drawn initial states are the ones the instances started from
     table = __import__("gearsweep").open_table(ds)
     np.testing.assert_allclose(table["dte_initial"] / 5e-6, table["initial_dte"], rtol=1e-12)

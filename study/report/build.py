@@ -14,6 +14,7 @@ from markupsafe import Markup
 from gearsweep.errors import InputError
 from gearsweep.study import console, maps
 from gearsweep.study.report import output
+from gearsweep.study.report.attractors import attractor_section
 from gearsweep.study.report.bifurcation import bifurcation_section
 from gearsweep.study.report.claims import case_frames
 from gearsweep.study.report.common import parse_facets
@@ -283,6 +284,7 @@ def _build(
         bifurcation_section(rep, data, bifurcation, facets)
         steps.step("time histories and spectra")
         history_stems = history_sections(rep, data, facets=facets)
+        attractor_section(rep, data)
         summary = {"map": map_stem, "histories": history_stems}
         steps.step("paper claims" if cases else "claims")
         if cases:

@@ -1,0 +1,98 @@
+"""Section "Coexisting attractors" (studies whose instances start from random or drawn initial
+states): the number of attractors per cell, the basin stability of the safe attractors, the
+basin of the cell with the most attractors, and the attractor table; the rules are
+:mod:`gearsweep.study.attractors` (docs/analysis.md)."""
+
+from __future__ import annotations
+
+from gearsweep.study import attractors
+from gearsweep.study.analysis_cmds import cell_map
+from gearsweep.study.basins_cmd import basin_figure, cell_summary
+from gearsweep.study.report.data import Data
+from gearsweep.study.report.render import Report, table
+
+
+def has_initial_states(data: Data) -> bool:
+    """Whether the instances start from random or drawn initial states."""
+    initial = data.setting("initial")
+    return initial in ("random", "set") and "dte_initial" in data.frame
+
+
+def _display(found, axes: list[str]):
+    """The attractor table as shown on the page (the CSV beside it has every column)."""
+    out = found[axes].copy()
+    out["attractor"] = found["attractor"]
+    out["k / n"] = [f"{k} / {n}" for k, n in zip(found["k"], found["n"], strict=True)]
+    out["basin stability [95 %]"] = [
+        f"{b:.3f} [{lo:.3f}, {hi:.3f}]"
+        for b, lo, hi in zip(found["basin"], found["basin_low"], found["basin_high"], strict=True)
+    ]
+    out["period"] = found["poincare_period"]
+    out["impacts"] = found["impact_class"]
+    out["regime"] = found["regime"]
+    out["dte_rms [µm]"] = found["dte_rms"] * 1e6
+    return out
+
+
+def attractor_section(rep: Report, data: Data) -> bool:
+    """Add the section where the study has initial-state draws; whether it did."""
+    if not has_initial_states(data):
+        return False
+    frame = data.frame
+    label = attractors.assign(frame)
+    axes = list(data.grid_axes)
+    found = attractors.basins(frame, label, axes)
+    summary = cell_summary(found, axes)
+    sec = rep.section("Coexisting attractors")
+    maps = {}
+    if axes:
+        n_max = max(2, int(summary["n_attractors"].max()))
+        maps["count"] = rep.figure(
+            cell_map(
+                summary,
+                axes,
+                "n_attractors",
+                None,
+                text=lambda r: f"{int(r['n_attractors'])}",
+                title=f"{data.name}: coexisting attractors per cell (n = {summary['n'].max()})",
+                label="number of attractors",
+                cmap="viridis",
+                limits=(1, n_max),
+            ),
+            "attractors_count",
+        )
+        maps["safe"] = rep.figure(
+            cell_map(
+                summary,
+                axes,
+                "safe_basin",
+                None,
+                text=lambda r: (
+                    f"{r['safe_basin']:.2f}\n[{r['safe_basin_low']:.2f}, "
+                    f"{r['safe_basin_high']:.2f}]"
+                ),
+                title=f"{data.name}: basin stability of the safe attractors",
+                label="basin stability (Wilson 95 %)",
+                cmap="RdYlGn",
+                limits=(0.0, 1.0),
+            ),
+            "attractors_safe_basin",
+        )
+    cell = int(summary.loc[summary["n_attractors"].idxmax(), "cell"])
+    where = ", ".join(f"{ax} = {summary.set_index('cell').loc[cell, ax]:g}" for ax in axes)
+    basin = rep.figure(
+        basin_figure(frame, label, cell, None, f"{data.name}: {where or 'the study'}"),
+        "attractors_basin",
+    )
+    rep.add(
+        sec,
+        "attractors.html",
+        maps=maps,
+        basin=basin,
+        where=where,
+        found=table(_display(found, axes)),
+        csv=rep.csv(found, "attractors"),
+        multistable=int((summary["n_attractors"] > 1).sum()),
+        n_cells=len(summary),
+    )
+    return True
