@@ -193,7 +193,11 @@ def readings_section(
     }
     mat = matrix(evals)
     rep.csv(mat, "paper_readings_matrix")
-    best = best_reading(evals)
+    # the defensible best: among readings whose every instance is a valid reading and ran to
+    # the end (a trend carried by diverged or meaningless inputs is not a reproduction)
+    clean = [r["reading"] for r in inst.to_dict("records") if r["used"] == r["instances"]]
+    overall = best_reading(evals)
+    best = best_reading({k: evals[k] for k in clean}) or overall
     robust = _datasets(first.root.parent, ROBUST)
     per, counts = robustness(robust, evals, n_boot=n_boot, seed=seed, threshold=threshold)
     if len(per):
@@ -209,8 +213,17 @@ def readings_section(
         matrix=table(mat, classes="small"),
         best=best,
         best_score=_score_text(evals[best]) if best else "",
+        overall=overall,
+        overall_score=_score_text(evals[overall]) if overall else "",
+        clean=clean,
         robust=table(counts, classes="small") if len(counts) else None,
         robust_sets=sorted(robust),
         n_settings=per.groupby("reading")["setting"].nunique().to_dict() if len(per) else {},
     )
-    return {"readings": evals, "readings_matrix": mat, "best_reading": best, "robust": counts}
+    return {
+        "readings": evals,
+        "readings_matrix": mat,
+        "best_reading": best,
+        "best_overall": overall,
+        "robust": counts,
+    }
