@@ -160,10 +160,14 @@ def _backlash(c, f) -> np.ndarray:
 def reading_validity(f, w: SimpleNamespace) -> dict[str, np.ndarray]:
     """Whether each instance's inputs are a physically meaningful reading, and why not.
 
-    ``roughness_closes_backlash``: the W-M sum Z_1 + Z_2 reaches b_0 somewhere on the flank
-    (max over one sample length, on a grid of 16 points per shortest W-M wavelength, at least
-    1024 points), so b_m <= 0 there; ``wm_amplitude_exceeds_backlash``: a gear's W-M prefactor
-    A_i is >= b_0 (e.g. ``mb`` with G fixed at low D). Both reasons are joined with ``;``."""
+    ``wm_amplitude_exceeds_backlash`` makes a reading invalid: a gear's W-M prefactor A_i is
+    >= b_0 (e.g. ``mb`` with G fixed at low D: millimetres of "roughness" on a micrometre
+    backlash, physically meaningless). ``roughness_closes_backlash`` is a note, not invalid:
+    the W-M sum Z_1 + Z_2 reaches b_0 somewhere on the flank (max over one sample length, on a
+    grid of 16 points per shortest W-M wavelength, at least 1024 points), so the backlash closes
+    locally (b_m <= 0: interference, both flanks can touch) -- a state the model describes
+    (``frac_interference``), which a sizeable roughness reaches at its peaks, and dropping such
+    instances would select by D. Both reasons are joined with ``;``."""
     b0 = f["backlash"]
     n = len(b0)
     w_phys = w.wm_w / w.n_wrap[:, None]
@@ -180,7 +184,7 @@ def reading_validity(f, w: SimpleNamespace) -> dict[str, np.ndarray]:
     both = closes & amp
     issue[amp & ~closes] = "wm_amplitude_exceeds_backlash"
     issue[both] = "roughness_closes_backlash;wm_amplitude_exceeds_backlash"
-    return {"reading_valid": ~(closes | amp), "reading_issue": issue.astype(str)}
+    return {"reading_valid": ~amp, "reading_issue": issue.astype(str)}
 
 
 def _mesh(f: dict[str, np.ndarray]) -> SimpleNamespace:

@@ -386,16 +386,16 @@ _BASE_TABLE: tuple[Statistic, ...] = (
     S(
         "reading_valid",
         "bool",
-        "the inputs are a physically meaningful reading: the roughness cannot close the "
+        "the inputs are a physically meaningful reading: no W-M amplitude reaches the "
         "backlash (see reading_issue)",
         windowed=False,
     ),
     S(
         "reading_issue",
         "label",
-        "why the reading is invalid ('' when valid): roughness_closes_backlash "
-        "(max over the flank of the W-M sum >= b_0) or wm_amplitude_exceeds_backlash "
-        "(a W-M amplitude >= b_0)",
+        "reading notes ('' when none): wm_amplitude_exceeds_backlash (a W-M amplitude "
+        ">= b_0: invalid) and roughness_closes_backlash (max over the flank of the W-M sum "
+        ">= b_0: the backlash closes locally; kept, counted)",
         windowed=False,
     ),
 )

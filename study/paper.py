@@ -335,8 +335,9 @@ def _has_values(col: pd.Series) -> bool:
 
 def usable(frame: pd.DataFrame) -> tuple[pd.DataFrame, int, dict[str, int]]:
     """(the rows whose reading is valid, how many are not, their count per ``reading_issue``):
-    an invalid reading (roughness exceeding or closing the backlash) is counted, never dropped
-    silently and never called diverged."""
+    an invalid reading (a W-M amplitude exceeding the backlash) is counted, never dropped
+    silently and never called diverged. (A roughness that only closes the backlash locally
+    is a note in ``reading_issue``; those rows stay.)"""
     if "reading_valid" not in frame:
         return frame, 0, {}
     ok = frame["reading_valid"].fillna(False).astype(bool).to_numpy()
