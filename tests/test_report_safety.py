@@ -128,12 +128,13 @@ def test_facets_choose_the_combinations(in_dir, capsys):
 
 
 def test_plot_one_kept_instance_and_a_fresh_simulation(in_dir, capsys):
-    assert cli.main(["plot", "data/full", "--instance", "4"]) == 0
+    # replicate 0 of the 4 cells keeps histories: ids 0..3 (instance = replicate * n_cells + cell)
+    assert cli.main(["plot", "data/full", "--instance", "3"]) == 0
     png = Path(capsys.readouterr().out.strip())
-    assert png.name == "plot_full_instance-4.png" and png.stat().st_size > 10_000
+    assert png.name == "plot_full_instance-3.png" and png.stat().st_size > 10_000
     assert cli.main(["plot", "data/full", "--instance", "5"]) == 2
     lines = error_lines(capsys.readouterr().err)
-    assert len(lines) == 1 and "keeps no history of it: allowed 0, 4, 8, 12" in lines[0]
+    assert len(lines) == 1 and "keeps no history of it: allowed 0, 1, 2, 3" in lines[0]
     args = ["plot", "--set", "record_periods=12", "--set", "load=150", "-o", "sim.png"]
     assert cli.main(args) == 0
     assert Path("sim.png").stat().st_size > 10_000 and Path("sim.svg").exists()
