@@ -1099,6 +1099,8 @@ def main(args: argparse.Namespace) -> int:
         print(short_table(res))
         print(f"record: {out}" + (f", raw results: {json_file}" if json_file else ""))
     return 0
+
+
 def short_table(res: dict) -> str:
     """The headline rows (the main N at the most threads, best of the rounds) as a small table;
     the long record is the Markdown file."""
@@ -1118,5 +1120,3 @@ def short_table(res: dict) -> str:
         f"statistics agreement: {'ok' if ok else 'FAIL'}; N = {plan['main_n']}, threads = {top}"
     )
     return "\n".join(lines)
-
-

@@ -40,9 +40,7 @@ def cell_summary(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def basin_figure(
-    frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path | None, title: str
-):
+def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path | None, title: str):
     """Initial delta_0 / b_0 against delta_dot_0 / (b_0 w_m) of one cell's instances, coloured
     by the attractor each reached; saved to ``path`` or returned where ``path`` is None."""
     import matplotlib

@@ -57,8 +57,14 @@ SMOOTH_CASES = {
     "no_load": ({"load": 0.0}, 0.0),  # no flank ever touches
     "hertz_friction": (  # Hertz law, friction and drive coupling, drive flank closed; the
         # kernel's direct harmonics (no phasor rotation)
-        {"load": 5000.0, "contact": "hertz", "mu": 0.05, "drive_stiffness": 1e5,
-         "drive_damping": 10.0, "wm_evaluation": "direct"},
+        {
+            "load": 5000.0,
+            "contact": "hertz",
+            "mu": 0.05,
+            "drive_stiffness": 1e5,
+            "drive_damping": 10.0,
+            "wm_evaluation": "direct",
+        },
         1.0,
     ),
 }
@@ -81,18 +87,37 @@ def test_nonchaotic_final_state_matches_warp_float64(case):
         print(f"{case} {name}: max relative final-state deviation {err:.2e}")
         assert err < 1e-9, name
         assert out["instance_steps"] == ref.instance_steps
-        for stat in ("dte_mean", "dte_rms", "force_mean", "force_std", "frac_drive",
-                     "frac_back", "frac_gap", "omega_pinion_std", "accel_pinion_rms"):
-            np.testing.assert_allclose(out["stats"][stat], ref.stats[stat], rtol=1e-8,
-                                       atol=1e-12 * np.abs(ref.stats[stat]).max(), err_msg=stat)
+        for stat in (
+            "dte_mean",
+            "dte_rms",
+            "force_mean",
+            "force_std",
+            "frac_drive",
+            "frac_back",
+            "frac_gap",
+            "omega_pinion_std",
+            "accel_pinion_rms",
+        ):
+            np.testing.assert_allclose(
+                out["stats"][stat],
+                ref.stats[stat],
+                rtol=1e-8,
+                atol=1e-12 * np.abs(ref.stats[stat]).max(),
+                err_msg=stat,
+            )
 
 
 @needs_numba
 def test_nonchaotic_final_state_matches_warp_float32():
     n = 8
     cols = keys.resolve(
-        {"load": 5000.0, "wm_phases": "random", "warmup_periods": 2, "record_periods": 2,
-         "precision": "float32"},
+        {
+            "load": 5000.0,
+            "wm_phases": "random",
+            "warmup_periods": 2,
+            "record_periods": 2,
+            "precision": "float32",
+        },
         n=n,
     )
     ids = np.arange(n)
@@ -121,6 +146,8 @@ def test_rattling_ensemble_statistics_agree():
             a, b = out["stats"][stat], ref.stats[stat]
             se = np.sqrt((a.var(ddof=1) + b.var(ddof=1)) / n)
             diff = abs(a.mean() - b.mean())
-            print(f"150 N {name} {stat}: mean {a.mean():.6g} vs Warp {b.mean():.6g}, "
-                  f"|diff| {diff:.3g}, 3 SE {3 * se:.3g}")
+            print(
+                f"150 N {name} {stat}: mean {a.mean():.6g} vs Warp {b.mean():.6g}, "
+                f"|diff| {diff:.3g}, 3 SE {3 * se:.3g}"
+            )
             assert diff <= 3.0 * se + 1e-12 * abs(b.mean()), (name, stat)

@@ -16,9 +16,16 @@ def test_quick_benchmark_writes_report(tmp_path, capsys):
     out, raw = tmp_path / "bench.md", tmp_path / "bench.json"
     assert cli.main(["bench", "--quick", "--out", str(out), "--json", str(raw)]) == 0
     text = out.read_text()
-    for section in ("## Machine", "## Throughput", "## Scaling in N", "## Statistics agreement",
-                    "## Peak memory", "## Compile time", "## Floating-point work",
-                    "## Goal check"):
+    for section in (
+        "## Machine",
+        "## Throughput",
+        "## Scaling in N",
+        "## Statistics agreement",
+        "## Peak memory",
+        "## Compile time",
+        "## Floating-point work",
+        "## Goal check",
+    ):
         assert section in text, section
     res = json.loads(raw.read_text())
     impls = {c["impl"] for c in res["configs"]}
@@ -45,5 +52,6 @@ def test_flop_count_matches_the_kernel_source():
     """bench/flops.py's per-piece counts are those of the current kernel source."""
     assert flops.source_counts() == {"dte": flops.DTE, "wm_term": flops.WM_TERM}
     table = flops.per_step()
-    assert table["total"] == sum(v for k, v in table.items() if k not in ("total",)
-                                 and not k.startswith("once"))
+    assert table["total"] == sum(
+        v for k, v in table.items() if k not in ("total",) and not k.startswith("once")
+    )

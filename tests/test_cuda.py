@@ -11,8 +11,14 @@ wp.init()
 HAS_CUDA = wp.is_cuda_available()
 pytestmark = [pytest.mark.cuda, pytest.mark.skipif(not HAS_CUDA, reason="no CUDA device")]
 
-SETTINGS = {"load": 5000.0, "wm_phases": "random", "seed": 9, "warmup_periods": 20,
-            "record_periods": 10, "lyapunov": "on"}
+SETTINGS = {
+    "load": 5000.0,
+    "wm_phases": "random",
+    "seed": 9,
+    "warmup_periods": 20,
+    "record_periods": 10,
+    "lyapunov": "on",
+}
 
 
 @pytest.mark.parametrize(("precision", "tol"), [("float64", 1e-9), ("float32", 1e-3)])
@@ -28,6 +34,7 @@ def test_cuda_matches_cpu(precision, tol):
 def test_cuda_histories_and_strobes():
     gpu = run(dict(SETTINGS), n=8, device="cuda:0", history_ids=[3])
     cpu = run(dict(SETTINGS), n=8, history_ids=[3])
-    assert np.allclose(gpu.histories[3]["mesh_force"], cpu.histories[3]["mesh_force"],
-                       rtol=1e-6, atol=1e-6)
+    assert np.allclose(
+        gpu.histories[3]["mesh_force"], cpu.histories[3]["mesh_force"], rtol=1e-6, atol=1e-6
+    )
     assert np.allclose(gpu.strobes, cpu.strobes, rtol=1e-6, atol=1e-15)
