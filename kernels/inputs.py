@@ -162,28 +162,13 @@ def reading_validity(f, w: SimpleNamespace) -> dict[str, np.ndarray]:
 
     ``wm_amplitude_exceeds_backlash`` makes a reading invalid: a gear's W-M prefactor A_i is
     >= b_0 (e.g. ``mb`` with G fixed at low D: millimetres of "roughness" on a micrometre
-    backlash, physically meaningless). ``roughness_closes_backlash`` is a note, not invalid:
-    the W-M sum Z_1 + Z_2 reaches b_0 somewhere on the flank (max over one sample length, on a
-    grid of 16 points per shortest W-M wavelength, at least 1024 points), so the backlash closes
-    locally (b_m <= 0: interference, both flanks can touch) -- a state the model describes
-    (``frac_interference``), which a sizeable roughness reaches at its peaks, and dropping such
-    instances would select by D. Both reasons are joined with ``;``."""
-    b0 = f["backlash"]
-    n = len(b0)
-    w_phys = w.wm_w / w.n_wrap[:, None]
-    zmax = np.full(n, -np.inf)
-    for i in np.flatnonzero(w.n_terms > 0):
-        m = int(min(max(1024, 16 * np.ceil(w_phys[i].max() / (2 * np.pi))), 1 << 18))
-        x = np.arange(m) / m
-        ang = np.outer(x, w_phys[i])
-        zmax[i] = float((np.cos(ang) @ w.wm_c[i] - np.sin(ang) @ w.wm_s[i]).max())
-    closes = zmax >= b0
-    amp = (np.maximum(w.amps[0], w.amps[1]) >= b0) & (w.n_terms > 0)
-    issue = np.full(n, "", dtype=object)
-    issue[closes] = "roughness_closes_backlash"
-    both = closes & amp
-    issue[amp & ~closes] = "wm_amplitude_exceeds_backlash"
-    issue[both] = "roughness_closes_backlash;wm_amplitude_exceeds_backlash"
+    backlash, physically meaningless). The engine adds the note ``roughness_closes_backlash``
+    after the run where the backlash closed locally (b_m < 0 at a recorded step, i.e.
+    ``frac_interference`` > 0): interference, both flanks can touch -- a state the model
+    describes and that a sizeable roughness reaches at its peaks; such readings stay valid
+    (excluding them would select by D). Reasons are joined with ``;``."""
+    amp = (np.maximum(w.amps[0], w.amps[1]) >= f["backlash"]) & (w.n_terms > 0)
+    issue = np.where(amp, "wm_amplitude_exceeds_backlash", "")
     return {"reading_valid": ~amp, "reading_issue": issue.astype(str)}
 
 

@@ -394,8 +394,8 @@ _BASE_TABLE: tuple[Statistic, ...] = (
         "reading_issue",
         "label",
         "reading notes ('' when none): wm_amplitude_exceeds_backlash (a W-M amplitude "
-        ">= b_0: invalid) and roughness_closes_backlash (max over the flank of the W-M sum "
-        ">= b_0: the backlash closes locally; kept, counted)",
+        ">= b_0: invalid) and roughness_closes_backlash (b_m < 0 at a recorded step, "
+        "frac_interference > 0: the backlash closes locally; kept, counted)",
         windowed=False,
     ),
 )

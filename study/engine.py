@@ -405,6 +405,10 @@ def _collect(cols, instance, inputs, arrays, wall: float, completed: bool) -> En
     # reported like any other instance; a runaway of such an instance is labelled
     # "invalid-reading", not "diverged" (the diverged flag keeps the kernel's fact)
     stats.update(inputs.readings)
+    closes = np.nan_to_num(np.asarray(stats["frac_interference"], dtype=float)) > 0.0
+    issue = np.asarray(stats["reading_issue"], dtype=object)
+    note = np.where(issue == "", "roughness_closes_backlash", "roughness_closes_backlash;" + issue)
+    stats["reading_issue"] = np.where(closes, note, issue).astype(str)
     if "reading_valid" in stats:
         invalid = ~np.asarray(stats["reading_valid"], bool) & np.asarray(stats["diverged"], bool)
         for name in ("regime", "impact_class"):

@@ -65,13 +65,10 @@ def test_invalid_readings_are_flagged_with_the_reason():
     assert ok.readings["reading_valid"][0] and ok.readings["reading_issue"][0] == ""
     a = 3e-6  # 2 A >= b_0 > A: the backlash closes locally -- a note, the reading is valid
     closes = _build(G=(a**2), D=1.5, **one)
-    assert closes.readings["reading_valid"][0]
-    assert closes.readings["reading_issue"][0] == "roughness_closes_backlash"
+    assert closes.readings["reading_valid"][0] and closes.readings["reading_issue"][0] == ""
     mb = _build(wm_amplitude="mb", D=1.1)  # the issue's example: A ~ 2 mm against 5 um
     assert not mb.readings["reading_valid"][0]
-    assert mb.readings["reading_issue"][0] == (
-        "roughness_closes_backlash;wm_amplitude_exceeds_backlash"
-    )
+    assert mb.readings["reading_issue"][0] == "wm_amplitude_exceeds_backlash"
     # reported, never dropped: the engine puts the flags in the statistics
     cols = keys.resolve({"G": a**2, "D": 1.5, **one, "warmup_periods": 1, "record_periods": 2}, 1)
     s = engine.run_ensemble(cols, np.arange(1)).stats
