@@ -40,6 +40,43 @@ def cell_summary(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def basin_maps(summary: pd.DataFrame, axes: list[str], name: str) -> dict:
+    """The two per-cell maps (matplotlib figures by file stem): the number of coexisting
+    attractors and the summed basin stability of the safe attractors with its interval."""
+    return {
+        "n_attractors": cell_map(
+            summary,
+            axes,
+            "n_attractors",
+            None,
+            text=lambda r: f"{int(r['n_attractors'])}",
+            title=f"{name}: coexisting attractors per cell (n = {summary['n'].max()})",
+            label="number of attractors",
+            cmap="viridis",
+            limits=(1, max(2, int(summary["n_attractors"].max()))),
+        ),
+        "safe_basin": cell_map(
+            summary,
+            axes,
+            "safe_basin",
+            None,
+            text=lambda r: (
+                f"{r['safe_basin']:.2f}\n[{r['safe_basin_low']:.2f}, {r['safe_basin_high']:.2f}]"
+            ),
+            title=f"{name}: basin stability of the safe attractors (NC, NI, SSI; not chaotic)",
+            label="basin stability (Wilson 95 %)",
+            cmap="RdYlGn",
+            limits=(0.0, 1.0),
+        ),
+    }
+
+
+def matplotlib_close(fig) -> None:
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
 def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path | None, title: str):
     """Initial delta_0 / b_0 against delta_dot_0 / (b_0 w_m) of one cell's instances, coloured
     by the attractor each reached; saved to ``path`` or returned where ``path`` is None."""
@@ -92,30 +129,9 @@ def basins_main(args: argparse.Namespace) -> int:
     table.to_csv(out / "attractors.csv", index=False)
     summary.to_csv(out / "basins.csv", index=False)
     if axes:
-        cell_map(
-            summary,
-            axes,
-            "n_attractors",
-            out / "n_attractors.png",
-            text=lambda r: f"{int(r['n_attractors'])}",
-            title=f"{data.name}: coexisting attractors per cell (n = {summary['n'].max()})",
-            label="number of attractors",
-            cmap="viridis",
-            limits=(1, max(2, int(summary["n_attractors"].max()))),
-        )
-        cell_map(
-            summary,
-            axes,
-            "safe_basin",
-            out / "safe_basin.png",
-            text=lambda r: (
-                f"{r['safe_basin']:.2f}\n[{r['safe_basin_low']:.2f}, {r['safe_basin_high']:.2f}]"
-            ),
-            title=f"{data.name}: basin stability of the safe attractors (NC, NI, SSI; not chaotic)",
-            label="basin stability (Wilson 95 %)",
-            cmap="RdYlGn",
-            limits=(0.0, 1.0),
-        )
+        for stem, fig in basin_maps(summary, axes, data.name).items():
+            fig.savefig(out / f"{stem}.png", dpi=120, bbox_inches="tight")
+            matplotlib_close(fig)
     cell = (
         args.cell
         if args.cell is not None

@@ -6,8 +6,7 @@ basin of the cell with the most attractors, and the attractor table; the rules a
 from __future__ import annotations
 
 from gearsweep.study import attractors
-from gearsweep.study.analysis_cmds import cell_map
-from gearsweep.study.basins_cmd import basin_figure, cell_summary
+from gearsweep.study.basins_cmd import basin_figure, basin_maps, cell_summary
 from gearsweep.study.report.data import Data
 from gearsweep.study.report.render import Report, table
 
@@ -46,38 +45,9 @@ def attractor_section(rep: Report, data: Data) -> bool:
     sec = rep.section("Coexisting attractors")
     maps = {}
     if axes:
-        n_max = max(2, int(summary["n_attractors"].max()))
-        maps["count"] = rep.figure(
-            cell_map(
-                summary,
-                axes,
-                "n_attractors",
-                None,
-                text=lambda r: f"{int(r['n_attractors'])}",
-                title=f"{data.name}: coexisting attractors per cell (n = {summary['n'].max()})",
-                label="number of attractors",
-                cmap="viridis",
-                limits=(1, n_max),
-            ),
-            "attractors_count",
-        )
-        maps["safe"] = rep.figure(
-            cell_map(
-                summary,
-                axes,
-                "safe_basin",
-                None,
-                text=lambda r: (
-                    f"{r['safe_basin']:.2f}\n[{r['safe_basin_low']:.2f}, "
-                    f"{r['safe_basin_high']:.2f}]"
-                ),
-                title=f"{data.name}: basin stability of the safe attractors",
-                label="basin stability (Wilson 95 %)",
-                cmap="RdYlGn",
-                limits=(0.0, 1.0),
-            ),
-            "attractors_safe_basin",
-        )
+        figs = basin_maps(summary, axes, data.name)
+        maps["count"] = rep.figure(figs["n_attractors"], "attractors_count")
+        maps["safe"] = rep.figure(figs["safe_basin"], "attractors_safe_basin")
     cell = int(summary.loc[summary["n_attractors"].idxmax(), "cell"])
     where = ", ".join(f"{ax} = {summary.set_index('cell').loc[cell, ax]:g}" for ax in axes)
     basin = rep.figure(
