@@ -372,22 +372,15 @@ def _time_step(c, f, m: SimpleNamespace, w: SimpleNamespace, n: int) -> SimpleNa
         raise InputError(
             "warmup_periods + record_periods give more than 2**31 steps: lower them or dt"
         )
-    lf_nyquist = f["lf_cutoff_orders"] * dt / m.t_mesh >= 0.45
-    if lf_nyquist.any():
-        i = np.flatnonzero(lf_nyquist)[0]
-        raise InputError(
-            f"lf_cutoff_orders = {f['lf_cutoff_orders'][i]:g} is above 0.45 x the sampling rate "
-            f"of dt = {dt[i]:.4g} s ({spp[i]} steps per mesh period): allowed lf_cutoff_orders "
-            f"< {0.45 * spp[i]:.4g}, or a smaller dt"
-        )
-    nyquist = f["hf_cutoff_orders"] * dt / m.t_mesh >= 0.45
-    if nyquist.any():
-        i = np.flatnonzero(nyquist)[0]
-        raise InputError(
-            f"hf_cutoff_orders = {f['hf_cutoff_orders'][i]:g} is above 0.45 x the sampling rate "
-            f"of dt = {dt[i]:.4g} s ({spp[i]} steps per mesh period): allowed hf_cutoff_orders "
-            f"< {0.45 * spp[i]:.4g}, or a smaller dt"
-        )
+    for key in ("lf_cutoff_orders", "hf_cutoff_orders"):  # the two Butterworth filters
+        above = f[key] * dt / m.t_mesh >= 0.45
+        if above.any():
+            i = np.flatnonzero(above)[0]
+            raise InputError(
+                f"{key} = {f[key][i]:g} is above 0.45 x the sampling rate of dt = {dt[i]:.4g} s "
+                f"({spp[i]} steps per mesh period): allowed {key} < {0.45 * spp[i]:.4g}, or a "
+                "smaller dt"
+            )
     return SimpleNamespace(
         hertz=hertz, load_mesh=load_mesh, e_h=e_h, omega_max=omega_max, spp=spp, dt=dt
     )

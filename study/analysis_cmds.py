@@ -214,8 +214,16 @@ def cell_map(
             ax.set_title(", ".join(f"{n} = {v:g}" for n, v in zip(rest, key, strict=True)))
     fig.colorbar(image, ax=panels[0].tolist(), label=label)
     fig.suptitle(title, fontsize=10)
+    return save_or_return(fig, path)
+
+
+def save_or_return(fig, path: Path | None):
+    """Save ``fig`` as ``path`` (PNG, 120 dpi) and close it; or return it where ``path`` is
+    None (the report saves it)."""
     if path is None:
         return fig
+    import matplotlib.pyplot as plt
+
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return None

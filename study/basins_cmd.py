@@ -15,7 +15,7 @@ import pandas as pd
 
 from gearsweep.errors import InputError
 from gearsweep.study import attractors, console, maps
-from gearsweep.study.analysis_cmds import _out_dir, _print, cell_map
+from gearsweep.study.analysis_cmds import _out_dir, _print, cell_map, save_or_return
 
 
 def cell_summary(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
@@ -71,12 +71,6 @@ def basin_maps(summary: pd.DataFrame, axes: list[str], name: str) -> dict:
     }
 
 
-def matplotlib_close(fig) -> None:
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-
-
 def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path | None, title: str):
     """Initial delta_0 / b_0 against delta_dot_0 / (b_0 w_m) of one cell's instances, coloured
     by the attractor each reached; saved to ``path`` or returned where ``path`` is None."""
@@ -102,11 +96,7 @@ def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path |
     ax.set_ylabel("initial delta_dot_0 / (b_0 w_m)")
     fig.legend(fontsize=7, loc="outside right upper", frameon=False)
     ax.set_title(title, fontsize=9)
-    if path is None:
-        return fig
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    return None
+    return save_or_return(fig, path)
 
 
 def basins_main(args: argparse.Namespace) -> int:
@@ -130,8 +120,7 @@ def basins_main(args: argparse.Namespace) -> int:
     summary.to_csv(out / "basins.csv", index=False)
     if axes:
         for stem, fig in basin_maps(summary, axes, data.name).items():
-            fig.savefig(out / f"{stem}.png", dpi=120, bbox_inches="tight")
-            matplotlib_close(fig)
+            save_or_return(fig, out / f"{stem}.png")
     cell = (
         args.cell
         if args.cell is not None
