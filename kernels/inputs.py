@@ -112,12 +112,14 @@ def build(
     *,
     precision: str,
     history_samples_per_period: int = HISTORY_SAMPLES_PER_PERIOD,
+    history_from_start: bool = False,
     initial_state: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> ModelInputs:
     """Derive the kernel inputs for N instances (ids ``instance``) from validated settings.
 
     ``history_samples_per_period`` sets the decimation of time histories (for the instances
-    a run keeps); ``initial_state`` = ``(q, v)`` [N, 6] replaces the static equilibrium. Every
+    a run keeps), ``history_from_start`` makes them start at t = 0 instead of the end of the
+    warm-up; ``initial_state`` = ``(q, v)`` [N, 6] replaces the static equilibrium. Every
     consistency check runs here, before anything is packed."""
     c = {k: np.asarray(v) for k, v in cols.items()}
     n = len(instance)
@@ -130,6 +132,7 @@ def build(
     if history_samples_per_period < 1:
         raise InputError(f"history_samples_per_period = {history_samples_per_period}: allowed >= 1")
     p, wm_rot = _params(precision, c, f, m, w, t, history_samples_per_period)
+    p["hist_from"] = 0 if history_from_start else p["warmup"]
     s = _state(precision, c, f, m, w, t, initial_state, instance)
     derived = _derived(f, m, w, t)
     derived["dte_initial"], derived["dte_rate_initial"] = _initial_dte_of(s, f, m)

@@ -125,15 +125,13 @@ def build(precision: str):
                         envelope[i, jp] = wp.sqrt(f64(2.0) * ev)
                     e_sum = f64(0.0)
                     e_sq = f64(0.0)
+            if row >= 0 and k >= p.hist_from:
+                write_history(history, row, k - p.hist_from, tk, ex0, v, a1, force, torque2, d, p)
             steady = k >= p.warmup
             if steady or k < p.startup_end:
                 sig = step_signals(q, v, a1, force, torque2, d, flags, st.flags, ex0, hf, lf)
                 if steady:
                     st.acc = accumulate_step(st.acc, sig)
-                    if row >= 0:
-                        write_history(
-                            history, row, k - p.warmup, tk, ex0, v, a1, force, torque2, d, p
-                        )
                 if k < p.startup_end:
                     st.acc = accumulate_startup(st.acc, sig)
             st.flags = flags

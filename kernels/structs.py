@@ -107,6 +107,7 @@ def build(precision: str) -> SimpleNamespace:
         total: int  # warm-up + recorded steps
         div_limit: real  # runaway limit on |delta| and bearing displacements [m]
         hist_stride: int  # steps between history samples
+        hist_from: int  # first step of the time histories (warmup, or 0: from t = 0)
         substeps: int  # RK4 substeps for a step in which a flank opens or closes
         lle: int  # 1: integrate the tangent vector for the largest Lyapunov exponent
         tan_wv: real  # velocity weight of the tangent norm, 1 / (mesh angular frequency) [s]

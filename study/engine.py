@@ -107,6 +107,7 @@ def run_ensemble(
     chunks: int | None = None,
     history_ids: Sequence[int] = (),
     history_samples_per_period: int = HISTORY_SAMPLES_PER_PERIOD,
+    history_from_start: bool = False,
     segment_periods: int | None = None,
     initial_state: tuple[np.ndarray, np.ndarray] | None = None,
     progress: Callable[[int, int], None] | None = None,
@@ -122,6 +123,8 @@ def run_ensemble(
         chunks: number of chunks (default: one per thread on the CPU, one on CUDA).
         history_ids: instance ids whose decimated time histories are kept.
         history_samples_per_period: history samples per mesh period.
+        history_from_start: histories from t = 0 (warm-up included) instead of from the end
+            of the warm-up (the recorded window only).
         segment_periods: mesh periods per launch (default: about 20 segments per run).
         initial_state: optional ``(q, v)`` arrays [N, 6] replacing the static equilibrium.
         progress: called after each segment with (instance-steps done, total).
@@ -135,6 +138,7 @@ def run_ensemble(
         instance,
         precision=str(cols["precision"][0]),
         history_samples_per_period=history_samples_per_period,
+        history_from_start=history_from_start,
         initial_state=initial_state,
     )
     device = check_device(device)
@@ -253,8 +257,9 @@ def _unbuildable(cols: dict[str, np.ndarray], err: Exception) -> str:
 
 
 def _history_length(p: np.ndarray, rows: Sequence[int]) -> np.ndarray:
-    """History samples of each of ``rows`` (recorded steps / stride, rounded up)."""
-    rec = (p["total"] - p["warmup"])[list(rows)]
+    """History samples of each of ``rows`` (steps from the history's first / stride, rounded
+    up)."""
+    rec = (p["total"] - p["hist_from"])[list(rows)]
     return -(-rec // p["hist_stride"][list(rows)])
 
 

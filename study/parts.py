@@ -34,6 +34,7 @@ class PartTask:
     n_cells: int
     history_ids: list[int]
     samples_per_period: int
+    history_from_start: bool
     study_hash: str
     device: str
     lock_token: str = ""  # the run's lock holding (Dask: checked before computing and writing)
@@ -69,6 +70,7 @@ def part_task(
         n_cells=plan.study.n_cells,
         history_ids=[int(i) for i in hist[np.isin(hist, inst)]],
         samples_per_period=plan.study.histories.samples_per_period,
+        history_from_start=plan.study.histories.from_start,
         study_hash=plan.hash,
         device=device,
         lock_token=lock_token,
@@ -199,6 +201,7 @@ def compute(
         threads=threads,
         history_ids=task.history_ids,
         history_samples_per_period=task.samples_per_period,
+        history_from_start=task.history_from_start,
         progress=progress,
         should_stop=should_stop,
     )

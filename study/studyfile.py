@@ -48,7 +48,7 @@ TOP_LEVEL = (
     "histories",
 )
 SAMPLING_OPTIONS = ("method", "scramble", "strength", "optimization")
-HISTORY_OPTIONS = ("instances", "cells", "replicates", "samples_per_period")
+HISTORY_OPTIONS = ("instances", "cells", "replicates", "samples_per_period", "from_start")
 #: Largest study (instances) accepted.
 MAX_INSTANCES = 100_000_000
 #: Largest total number of history samples (instances x samples) accepted.
@@ -69,6 +69,7 @@ class HistorySpec:
     cells: list[int] | None = None
     replicates: list[int] | None = None
     samples_per_period: int = 64
+    from_start: bool = False  # from t = 0 (warm-up included), not only the recorded window
 
     def select(self, n_cells: int, n_replicates: int) -> list[int]:
         """Sorted instance ids whose histories are kept (replicate-major ids, ``replicate *
@@ -136,6 +137,8 @@ class Study:
                 "cells": self.histories.cells,
                 "replicates": self.histories.replicates,
                 "samples_per_period": self.histories.samples_per_period,
+                # written only where set, so the hash of a study without it is unchanged
+                **({"from_start": True} if self.histories.from_start else {}),
             },
         }
 
@@ -243,10 +246,14 @@ def from_data(data: dict, source: str = "<study>") -> Study:
     histories = _histories(ck, ck.table(data, "histories"), n_cells, replicates)
     n_hist = len(histories.select(n_cells, replicates))
     rec = int(integration.get("record_periods", keys.KEYS["record_periods"].default))
+    what = "record_periods"
+    if histories.from_start:
+        rec += int(integration.get("warmup_periods", keys.KEYS["warmup_periods"].default))
+        what = "warmup_periods + record_periods"
     if n_hist * rec * histories.samples_per_period > MAX_HISTORY_SAMPLES:
         raise ck.fail(
             "[histories]",
-            f"{n_hist} instances x {rec} record_periods x "
+            f"{n_hist} instances x {rec} {what} x "
             f"{histories.samples_per_period} samples_per_period is more than "
             f"{MAX_HISTORY_SAMPLES} samples: keep fewer histories or fewer samples",
         )
@@ -485,6 +492,9 @@ def _histories(ck: _Checker, table: dict, n_cells: int, replicates: int) -> Hist
     spec.samples_per_period = ck.integer(
         "[histories] samples_per_period", table.get("samples_per_period", 64), 1, 4096
     )
+    spec.from_start = table.get("from_start", False)
+    if not isinstance(spec.from_start, bool):
+        raise ck.fail("[histories] from_start", f"{spec.from_start!r} is not true or false")
     return spec
 
 

@@ -7,7 +7,9 @@ automatic time step and the initial state (``instance_from_keys``); nothing is i
 ``gearsweep.kernels``. The configurations are the shipped study files
 study/studies/paper_case{1,2,3}.toml, instance for instance (``study.design`` columns and
 instance ids): start-up ramp of 0.1 s through the drive coupling, 12,000 / 18,000 r/h, 0 /
-150 N, n_max = 10, e_1 = 4 um, R_q = 2 um, random phases, recording from t = 0.
+150 N, n_max = 10, e_1 = 4 um, R_q = 2 um, random phases. The shipped studies discard a
+warm-up (their steady window) and keep a start-up window (``startup_periods``); sections 2 and
+3 compare what the reference integrates, the record from t = 0 (``FROM_START``).
 
 1. Derived quantities: two implementations of the same formulas, compared to 1e-12.
 2. Start-up: every paper case is chaotic (docs/study.md: 318-320 of 320 instances), but the
@@ -45,6 +47,11 @@ CASES = ("paper_case1", "paper_case2", "paper_case3")
 
 def _design(case: str) -> design.Design:
     return design.build_design(studyfile.load(STUDIES / f"{case}.toml"))
+
+
+#: Overrides that make a shipped paper case record from t = 0 without windows (the reference
+#: integrates from rest and has no start-up window).
+FROM_START = {"warmup_periods": 0, "startup_periods": 0}
 
 
 def _columns(case: str, instance: int, **override) -> dict:
@@ -159,6 +166,13 @@ def _compare_derived(cols: dict, instance: int) -> dict:
     assert int(inp.params["spp"][0]) == ref["derived"]["steps_per_period"]
     assert int(inp.params["warmup"][0]) == ref["warmup_steps"]
     assert int(inp.params["total"][0]) == ref["warmup_steps"] + ref["record_steps"]
+    # start-up window (docs/study.md): ceil(ramp_time / dt) steps and startup_periods mesh
+    # periods, at most the run; from the reference's own dt and steps per period
+    periods = int(cols["startup_periods"][0])
+    ramp_steps = math.ceil(float(cols["ramp_time"][0]) / ref["derived"]["dt"] - 1e-9)
+    spp = ref["derived"]["steps_per_period"]
+    end = min(ramp_steps + periods * spp, int(inp.params["total"][0]))
+    assert int(inp.params["startup_end"][0]) == (end if periods > 0 else 0)
     # W-M combined coefficients from the reference's own amplitudes and phases
     n = np.arange(ref["n_min"], ref["n_max"] + 1, dtype=float)
     c = np.zeros(n.size)
@@ -242,7 +256,7 @@ STARTUP_TOL = 2e-5
 
 @pytest.mark.parametrize("case,instance,periods", STARTUP)
 def test_startup_time_history_matches_reference(case, instance, periods):
-    cols = _columns(case, instance, record_periods=periods)
+    cols = _columns(case, instance, record_periods=periods, **FROM_START)
     assert float(cols["ramp_time"][0]) == 0.1 and float(cols["drive_stiffness"][0]) > 0.0
     inst = instance_from_keys(cols, 0, instance=instance)
     spp = inst["derived"]["steps_per_period"]
@@ -323,7 +337,7 @@ def rattle_runs():
         d = _design(case)
         r = d.study.replicates
         for rep in reps:
-            cols = _columns(case, cell * r + rep, record_periods=periods)
+            cols = _columns(case, cell * r + rep, record_periods=periods, **FROM_START)
             jobs.append((case, instance_from_keys(cols, 0, instance=cell * r + rep)))
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as pool:
@@ -345,7 +359,8 @@ def test_rattling_statistics_agree_with_reference(rattle_runs, case, cell, reps,
     r = d.study.replicates
     ids = np.arange(cell * r, (cell + 1) * r)
     cols = d.columns(int(ids[0]), int(ids[-1]) + 1)
-    cols["record_periods"] = np.full(r, periods, dtype=cols["record_periods"].dtype)
+    for name, value in dict(FROM_START, record_periods=periods).items():
+        cols[name] = np.full(r, value, dtype=cols[name].dtype)
     got = engine.run_ensemble(cols, ids)
     assert not np.any(got.stats["diverged"])
     ref = rattle_runs[case]

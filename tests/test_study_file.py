@@ -91,6 +91,11 @@ MISTAKES = [
         "[histories] instances: 16 is out of range: allowed 0 <= value <= 15",
     ),
     (
+        "history from_start not a boolean",
+        _edit("replicates = [0]", 'replicates = [0]\nfrom_start = "yes"'),
+        "[histories] from_start: 'yes' is not true or false",
+    ),
+    (
         "integer key drawn",
         BASE + '[random.teeth]\ndist = "uniform"\nlow = 80\nhigh = 90\n',
         "'teeth' is an integer key: random draws are for real-valued keys",
@@ -282,6 +287,10 @@ def test_study_hash_ignores_description_only():
         )
     )
     assert a.hash == b.hash == d.hash != c.hash
+    # an option left at its default is not written: older studies keep their hash
+    e = make_plan(loads(BASE.replace("replicates = [0]", "replicates = [0]\nfrom_start = false")))
+    f = make_plan(loads(BASE.replace("replicates = [0]", "replicates = [0]\nfrom_start = true")))
+    assert e.hash == a.hash != f.hash
     assert a.content["study"]["resolved_model"]["load"] == 150.0
     assert a.content["study"]["varied"]["D_gear"] == "grid D"
 

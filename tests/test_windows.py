@@ -168,6 +168,12 @@ def test_windows_off_by_default_and_scalar_kernel_for_windows():
         engine.kernel_variant(dict(on, kernel_variant=np.array(["lanes"])), built, True)
     off = keys.resolve({**SHORT, "startup_periods": 0}, 1)
     assert engine.kernel_variant(off, inputs.build(off, np.arange(1), precision=P), True) == "lanes"
+    # histories from t = 0 past a warm-up: scalar kernel (with no warm-up nothing differs)
+    warm = dict(off, warmup_periods=np.array([2]))
+    from_start = inputs.build(warm, np.arange(1), precision=P, history_from_start=True)
+    assert engine.kernel_variant(warm, from_start, True) == "scalar"
+    from_start = inputs.build(off, np.arange(1), precision=P, history_from_start=True)
+    assert engine.kernel_variant(off, from_start, True) == "lanes"
 
 
 def test_startup_window_covers_the_ramp_and_the_periods_after_it():
@@ -176,3 +182,29 @@ def test_startup_window_covers_the_ramp_and_the_periods_after_it():
     )
     p = inputs.build(cols, np.arange(1), precision=P).params
     assert p["startup_end"][0] == np.ceil(0.01 / p["dt"][0] - 1e-9) + 3 * p["spp"][0]
+
+
+def test_histories_from_start_cover_the_warm_up_and_change_nothing_else():
+    """``history_from_start`` (``[histories] from_start``): the history starts at t = 0 and
+    holds every step of the warm-up; where its samples meet those of a history of the
+    recorded window they are equal bit for bit, and every statistic is unchanged (the
+    windows of the statistics do not depend on where a history starts)."""
+    cols = keys.resolve({**SHORT, "warmup_periods": 4, "record_periods": 3}, 2)
+    spp = int(inputs.build(cols, np.arange(2), precision=P).params["spp"][0])
+    runs = [
+        engine.run_ensemble(
+            cols,
+            np.arange(2),
+            history_ids=[1],
+            history_samples_per_period=spp,
+            history_from_start=start,
+        )
+        for start in (False, True)
+    ]
+    rec, full = runs[0].histories[1], runs[1].histories[1]
+    assert len(rec["t"]) == 3 * spp and len(full["t"]) == 7 * spp and full["t"][0] == 0.0
+    for name in rec:
+        assert np.array_equal(full[name][4 * spp :], rec[name]), name
+    for name, value in runs[0].stats.items():
+        a, b = np.asarray(value), np.asarray(runs[1].stats[name])
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
