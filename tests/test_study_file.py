@@ -11,6 +11,7 @@ import pytest
 from test_study_common import ROOT, TINY, error_lines, write_study
 
 from gearsweep.errors import InputError
+from gearsweep.kernels import inputs
 from gearsweep.study import cli, keys
 from gearsweep.study.design import build_design
 from gearsweep.study.runner import Progress, Shard, make_plan, parse_shard
@@ -194,6 +195,12 @@ def test_shipped_studies_cover_default_and_paper_cases():
         assert study.histories.select(study.n_cells, study.replicates) == [
             0 * study.n_cells + c for c in range(5)
         ]
+        # two disjoint windows: the start-up window (ramp + startup_periods) ends before the
+        # steady window starts; the kept histories start at t = 0, as the paper's figures
+        assert study.histories.from_start
+        cols = build_design(study).columns(0, study.n_instances)
+        p = inputs.build(cols, np.arange(study.n_instances), precision="float64").params
+        assert np.all(p["startup_end"] > 0) and np.all(p["startup_end"] <= p["warmup"])
 
 
 def test_instance_order_and_grid():

@@ -50,6 +50,7 @@ HEADER_KEYS = (
     "drive_stiffness",
     "drive_damping",
     "warmup_periods",
+    "startup_periods",
     "record_periods",
     "lyapunov",
     "poincare_points",
