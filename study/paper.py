@@ -445,6 +445,52 @@ def _effects(frame: pd.DataFrame, col: str, n_boot: int, seed: int) -> dict:
     return out
 
 
+def replicate_spread(d: np.ndarray, s: np.ndarray) -> str:
+    """How the finite values ``s`` vary: "constant" (one value at every D and replicate),
+    "single" (the replicates of each D are identical: one distinct run per D, e.g. a
+    deterministic reading), else "spread"."""
+    ok = np.isfinite(s)
+    d, s = d[ok], s[ok]
+    if len(s) and np.all(s == s[0]):
+        return "constant"
+    if len(s) and all(len(np.unique(s[d == level])) == 1 for level in np.unique(d)):
+        return "single"
+    return "spread"
+
+
+def _spread_verdict(spread: str, eff: dict) -> tuple[str, str] | None:
+    """The effect rule's answer where the values do not vary between replicates."""
+    if spread == "constant":
+        return "no effect", "the statistic has the same value at every D and replicate"
+    if spread == "single":
+        return "inconclusive", (
+            "replicates identical (one distinct run per D): no sampling interval; "
+            f"single-run change {eff['effect']:+.0%}"
+        )
+    return None
+
+
+#: Columns whose never-settled values are censored at the end of the record
+#: (``settling_censored``, see ``report.claims.censor_settling``).
+CENSORED_COLUMNS = ("settling_time", "startup_settling_time")
+
+
+def censored_median(frame: pd.DataFrame, col: str, d_ref: float, d_cmp: float) -> str | None:
+    """Why the median ratio of a censored column says nothing, or None: where half or more of
+    the runs at D_ref or D_cmp never settled, their median is the censoring value itself (a
+    ratio of 1 would read as "no effect")."""
+    if col not in CENSORED_COLUMNS or "settling_censored" not in frame:
+        return None
+    if not (math.isfinite(d_ref) and math.isfinite(d_cmp)):
+        return None
+    cen = frame["settling_censored"].astype(bool)
+    share = {d: float(cen[np.isclose(frame["D"], d)].mean()) for d in (d_ref, d_cmp)}
+    if max(share.values()) < 0.5:
+        return None
+    parts = ", ".join(f"{v:.0%} at D = {d:g}" for d, v in share.items())
+    return f"median censored: {parts} never settle within the record"
+
+
 def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label) -> dict:
     d = frame["D"].to_numpy(dtype=float)
     s = frame[col].to_numpy(dtype=float)
@@ -453,7 +499,14 @@ def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label
     flo, fhi = fisher_ci(rho, n)
     rv, rwhy = verdict(lo, hi, claim.sign, band)
     eff = _effects(frame, col, n_boot, seed + 7919 * (k + 1))
-    ev, ewhy = effect_verdict((lo, hi), (eff["effect_lo"], eff["effect_hi"]), claim.sign, threshold)
+    spread = replicate_spread(d, s)
+    censored = censored_median(frame, col, eff["D_ref"], eff["D_cmp"])
+    if censored:
+        ev, ewhy = "inconclusive", censored
+    else:
+        ev, ewhy = _spread_verdict(spread, eff) or effect_verdict(
+            (lo, hi), (eff["effect_lo"], eff["effect_hi"]), claim.sign, threshold
+        )
     med = medians_by_d(frame, col)
     return {
         "claim": claim.id,
@@ -468,6 +521,7 @@ def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label
         "sign": claim.sign,
         "n": n,
         "n_nonfinite": int(len(s) - n),
+        "spread": spread,
         "rho": rho,
         "rho_lo": lo,
         "rho_hi": hi,

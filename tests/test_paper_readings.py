@@ -133,3 +133,26 @@ def test_never_settled_is_censored_not_dropped():
     assert out["settling_time"].iloc[0] == pytest.approx(100 / 100.0 - 0.1)  # end of the record
     assert np.isnan(out["settling_time"].iloc[1])  # diverged stays without a value
     assert list(out["settling_censored"]) == [True, False, False, False]
+
+
+def test_identical_replicates_are_counted_per_reading():
+    """A deterministic reading's replicates repeat one run: counted per cell."""
+    frame = pd.DataFrame(
+        {
+            "cell": [0, 0, 0, 1, 1, 1],
+            "dte_rms": [1.0, 1.0, 1.0, 2.0, 2.5, 2.0],
+            "force_std": [3.0, 3.0, 3.0, 4.0, 4.0, 4.0],
+        }
+    )
+    assert readings.identical_cells(frame) == (1, 2)
+    frame.loc[4, "dte_rms"] = 2.0
+    assert readings.identical_cells(frame) == (2, 2)
+
+
+def test_seed_table_readings_draw_the_te_phase():
+    """The seed-table reading has no W-M term, so its Monte Carlo is over the TE phase (with
+    random W-M phases alone every replicate would be the same run)."""
+    for path in sorted(STUDIES.glob("*seed_table*.toml")):
+        study = studyfile.load(path)
+        assert study.model["backlash_model"] == "seed_table"
+        assert set(study.random) == {"te_phase"}, path.name

@@ -80,6 +80,46 @@ def test_effect_verdict_rule_directly():
     assert ev((math.nan, 0.1), (0.0, 0.1), 1, 0.1)[0] == "inconclusive"
 
 
+def test_identical_replicates_get_no_interval_based_verdict():
+    """A deterministic reading (every replicate of a D the same run) has no sampling interval:
+    a 40 % single-run change is inconclusive, not reproduced, and says so; a statistic with one
+    value everywhere is exactly no effect."""
+    frame = _case(-0.40, noise=0.0)
+    assert paper.replicate_spread(frame["D"].to_numpy(), frame["omega_gear_std"].to_numpy()) == (
+        "single"
+    )
+    r = _verdict(frame)
+    assert r["spread"] == "single" and r["verdict"] == "inconclusive"
+    assert "replicates identical" in r["reason"] and "-40%" in r["reason"]
+    assert r["rank_verdict"] == "reproduced"  # the rank rule alone would have called it
+    frame["omega_gear_std"] = 0.0
+    r = _verdict(frame)
+    assert r["spread"] == "constant" and r["verdict"] == "no effect"
+    # one replicate that differs is enough for the interval rule to apply
+    frame = _case(-0.40, noise=0.0)
+    frame.loc[0, "omega_gear_std"] *= 1.001
+    assert _verdict(frame)["spread"] == "spread"
+
+
+def test_a_censored_median_settling_time_is_inconclusive_not_no_effect():
+    """Where half or more of the runs at D = 1.1 or 1.9 never settle (censored at the end of
+    the record), both medians are the censoring value: ratio 1, which must not read as "no
+    effect"; with few censored runs the effect rule applies as usual."""
+    claim = paper.Claim("s", 1, "settles faster at high D", "settling_time", -1, window="startup")
+    frame = _case(-0.40, cols=("settling_time",))
+    end = float(frame["settling_time"].max()) * 1.5
+    rng = np.random.default_rng(3)
+    cen = rng.random(len(frame)) < 0.7
+    frame["settling_censored"] = cen
+    frame.loc[cen, "settling_time"] = end
+    r = _verdict(frame, claim)
+    assert r["verdict"] == "inconclusive" and r["reason"].startswith("median censored"), r["reason"]
+    frame["settling_censored"] = rng.random(len(frame)) < 0.1
+    frame["settling_time"] = _case(-0.40, cols=("settling_time",))["settling_time"]
+    frame.loc[frame["settling_censored"], "settling_time"] = end
+    assert _verdict(frame, claim)["verdict"] == "reproduced"
+
+
 def test_hodges_lehmann_known_shift():
     rng = np.random.default_rng(5)
     a = rng.normal(10.0, 1.0, 200)

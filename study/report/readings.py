@@ -7,6 +7,7 @@ of each verdict over one-at-a-time settings (``robust_<reading>_<factor>`` datas
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -34,10 +35,27 @@ def _datasets(parent: Path, prefix: str) -> dict[str, Data]:
     return out
 
 
+#: Statistics compared to tell whether a cell's replicates are one and the same run.
+RUN_SIGNATURE = ("dte_rms", "force_std", "omega_gear_std")
+
+
+def identical_cells(frame: pd.DataFrame) -> tuple[int, int]:
+    """(cells whose replicates all gave the same run, cells with more than one replicate): the
+    replicates of a deterministic reading repeat one run, so their intervals say nothing."""
+    cols = [c for c in RUN_SIGNATURE if c in frame]
+    if "cell" not in frame or not cols:
+        return 0, 0
+    groups = [g for _, g in frame.groupby("cell") if len(g) > 1]
+    same = sum(all(g[c].nunique(dropna=False) == 1 for c in cols) for g in groups)
+    return int(same), len(groups)
+
+
 def instances_row(name: str, d: Data) -> dict:
-    """Instances, invalid readings (with their reasons) and diverged among the valid ones."""
+    """Instances, invalid readings (with their reasons), diverged among the valid ones, and
+    the cells whose replicates are identical runs."""
     valid, n_bad, issues = paper.usable(d.frame)
     div = int(valid["diverged"].astype(bool).sum()) if "diverged" in valid else 0
+    same, cells = identical_cells(valid)
     return {
         "reading": name,
         "dataset": str(d.root),
@@ -46,6 +64,7 @@ def instances_row(name: str, d: Data) -> dict:
         "reasons": "; ".join(f"{k}: {v}" for k, v in issues.items()) or "–",
         "diverged (valid readings)": div,
         "used": len(valid) - div,
+        "cells with identical replicates (valid rows)": f"{same} of {cells}",
     }
 
 
@@ -76,15 +95,18 @@ def matrix(evals: dict[str, pd.DataFrame]) -> pd.DataFrame:
         row = {"claim": cid}
         for name, ev in evals.items():
             hit = ev[ev["claim"] == cid]
-            row[name] = (
-                "–"
-                if hit.empty
-                else f"{hit['verdict'].iloc[0]} (ρ {hit['rho'].iloc[0]:+.2f}, "
-                f"{hit['effect'].iloc[0]:+.0%})"
-            )
+            row[name] = "–" if hit.empty else _cell_text(hit.iloc[0])
         rows.append(row)
     rows.append({"claim": "reproduced / tested"} | {k: _score_text(v) for k, v in evals.items()})
     return pd.DataFrame(rows)
+
+
+def _cell_text(hit: pd.Series) -> str:
+    """``verdict (ρ, effect)``; a statistic with one value everywhere has neither."""
+    rho, eff = float(hit["rho"]), float(hit["effect"])
+    if not (math.isfinite(rho) and math.isfinite(eff)):
+        return f"{hit['verdict']} (constant)" if hit["verdict"] == "no effect" else hit["verdict"]
+    return f"{hit['verdict']} (ρ {rho:+.2f}, {eff:+.0%})"
 
 
 def score(ev: pd.DataFrame) -> tuple[int, int, int]:
