@@ -525,18 +525,24 @@ def nominal_speed(t: np.ndarray, omega: float, ramp_time: float) -> np.ndarray:
     return omega * u * u * (3.0 - 2.0 * u)
 
 
+#: Shading of the statistics' time windows in the history figures (start-up, steady).
+WINDOW_COLOURS = ("#f6c89f", "#b9e3b2")
+
+
 def history_figure(
     columns: list[tuple[str, pd.DataFrame]],
     *,
     title: str,
     ramp_time: float = 0.0,
     nominal: list[float] | None = None,
+    windows: dict[str, tuple[float, float]] | None = None,
 ):
     """Paper-like time histories: one column per entry of ``columns`` (label, history rows
     of one instance), rows gear angular velocity, angular acceleration, mesh force and
     driven-gear torque against time (shared y per row). With ``nominal`` (the nominal gear
     speed [rad/s] of each column) a second row shows the velocity fluctuation about the
-    nominal motion (ramp included)."""
+    nominal motion (ramp included). ``windows`` (label -> (start, end) [s]) shades the time
+    windows the statistics cover."""
     pyplot = plt()
     n = len(columns)
     rows = list(HISTORY_ROWS)
@@ -559,6 +565,8 @@ def history_figure(
                 y = h["omega_gear"].to_numpy() - nominal_speed(t, nominal[c], ramp_time)
             else:
                 y = h[col].to_numpy()
+            for k, (label, (t0, t1)) in enumerate((windows or {}).items()):
+                ax.axvspan(t0, t1, color=WINDOW_COLOURS[k % 2], alpha=0.35, lw=0, label=label)
             ax.plot(t, y, lw=0.35, color="C0", rasterized=True)
             if ramp_time > 0 and t.min() < ramp_time:
                 ax.axvline(ramp_time, color="0.5", lw=0.6, ls="--")
@@ -569,6 +577,8 @@ def history_figure(
             if r == 0:
                 ax.set_title(name, fontsize=9)
         axes[-1, c].set_xlabel("time t [s]", fontsize=8)
+    if windows:
+        axes[0, 0].legend(loc="lower right", fontsize=6, framealpha=0.9)
     suptitle(fig, title)
     return fig
 

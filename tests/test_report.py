@@ -330,3 +330,45 @@ def test_unstable_definition():
         }
     )
     assert list(maps.unstable(frame)) == [True, True, True, False, False, False]
+
+
+def test_history_windows_follow_the_study_settings():
+    """The shaded windows of a history figure: start-up from t = 0 through the ramp and
+    startup_periods, steady after the warm-up; none where the history is the recorded window."""
+    from gearsweep.study.report.data import Data
+    from gearsweep.study.report.histories import windows
+
+    model = {"warmup_periods": 75, "record_periods": 100, "startup_periods": 30, "ramp_time": 0.1}
+    d = Data(
+        Path("s"),
+        {"study": {"name": "s", "resolved_model": model}},
+        pd.DataFrame(),
+        None,
+        {},
+        {},
+        "",
+        ["D"],
+        [],
+    )
+    fm = 200.0
+    got = windows(d, fm, 0.0)
+    assert got["start-up window"] == pytest.approx((0.0, 0.1 + 30 / fm))
+    assert got["steady window"] == pytest.approx((75 / fm, 175 / fm))
+    assert windows(d, fm, 75 / fm) == {}  # a history of the recorded window only
+    model["startup_periods"] = 0
+    assert list(windows(d, fm, 0.0)) == ["steady window"]
+    fig = figures.history_figure(
+        [
+            (
+                "D = 1.1",
+                pd.DataFrame(
+                    {c: np.zeros(8) for c in ("t", *(r[0] for r in figures.HISTORY_ROWS))}
+                ),
+            )
+        ],
+        title="t",
+        windows=windows(d, fm, 0.0),
+    )
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert labels == ["steady window"]
+    figures.plt().close(fig)

@@ -57,29 +57,60 @@ def _columns(data: Data, rows: pd.DataFrame, col_axis: str | None) -> _Columns:
     return got
 
 
+def windows(data: Data, f_mesh: float, t_min: float) -> dict[str, tuple[float, float]]:
+    """The statistics' time windows [s] that a history starting at ``t_min`` shows: start-up
+    (t = 0 through the ramp and ``startup_periods`` mesh periods) and steady (after the
+    warm-up); none where the history is the recorded window only."""
+    try:
+        warm, rec = int(data.setting("warmup_periods")), int(data.setting("record_periods"))
+        start = int(data.setting("startup_periods") or 0)
+    except (TypeError, ValueError):
+        return {}
+    if warm == 0 or t_min >= warm / f_mesh:
+        return {}
+    end = (warm + rec) / f_mesh
+    out = {}
+    if start > 0:
+        out["start-up window"] = (0.0, min(data.ramp() + start / f_mesh, end))
+    out["steady window"] = (warm / f_mesh, end)
+    return out
+
+
 def _figures(rep: Report, data: Data, cols: _Columns, stem: str, head: str, where: str) -> dict:
     """The time-history and spectrum figures of one combination."""
     ramp = data.ramp()
     on = f" — {where}" if where else ""
-    in_ramp = ramp > 0 and float(cols.columns[0][1]["t"].min()) < ramp
+    t_min = float(cols.columns[0][1]["t"].min())
+    fm = cols.spectra[0][2]
+    shown = windows(data, fm, t_min)
+    in_ramp = ramp > 0 and t_min < ramp
     fig = figures.history_figure(
         cols.columns,
         ramp_time=ramp,
         nominal=cols.nominal if in_ramp else None,
+        windows=shown,
         title=f"{head}: time histories{on} ({len(cols.columns)} kept histories of "
         f"{data.n} instances)",
     )
     history = rep.figure(fig, stem)
-    t_min = float(cols.columns[0][1]["t"].min())
-    fm = cols.spectra[0][2]
+    # the spectra cover the steady window where the history shows it, else the history from
+    # SETTLE_PERIODS after the ramp
     t0 = max(t_min, ramp + SETTLE_PERIODS / fm if ramp > 0 else t_min)
+    if "steady window" in shown:
+        t0 = shown["steady window"][0]
     fig = figures.spectrum_figure(
         cols.spectra,
         t0=t0,
         title=f"{head}: amplitude spectra in mesh orders{on} (t ≥ {t0:.3f} s, Welch)",
     )
     spectrum = rep.figure(fig, stem.replace("history", "spectrum", 1))
-    return {"history": history, "spectrum": spectrum, "in_ramp": in_ramp, "t0": t0}
+    return {
+        "history": history,
+        "spectrum": spectrum,
+        "in_ramp": in_ramp,
+        "t0": t0,
+        "windows": shown,
+    }
 
 
 def history_sections(
