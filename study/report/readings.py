@@ -199,6 +199,14 @@ def _robust_counts(per: pd.DataFrame, base: dict[str, pd.DataFrame]) -> pd.DataF
     return pd.DataFrame(out)
 
 
+def _replicates(datasets: dict[str, Data]) -> str:
+    """"n (names)" per distinct replicate count of ``datasets``."""
+    by: dict[int, list[str]] = {}
+    for name, d in datasets.items():
+        by.setdefault(int(d.content.get("study", {}).get("replicates", 0)), []).append(name)
+    return "; ".join(f"{n} ({', '.join(sorted(v))})" for n, v in sorted(by.items()))
+
+
 def readings_section(
     rep: Report, sec: Section, first: Data, *, n_boot: int, seed: int, threshold: float
 ) -> dict:
@@ -240,6 +248,7 @@ def readings_section(
         clean=clean,
         robust=table(counts, classes="small") if len(counts) else None,
         robust_sets=sorted(robust),
+        replicates=_replicates({**ok, **{k: d for k, d in robust.items() if d is not None}}),
         n_settings=per.groupby("reading")["setting"].nunique().to_dict() if len(per) else {},
     )
     return {
