@@ -200,7 +200,7 @@ def _robust_counts(per: pd.DataFrame, base: dict[str, pd.DataFrame]) -> pd.DataF
 
 
 def _replicates(datasets: dict[str, Data]) -> str:
-    """"n (names)" per distinct replicate count of ``datasets``."""
+    """ "n (names)" per distinct replicate count of ``datasets``."""
     by: dict[int, list[str]] = {}
     for name, d in datasets.items():
         by.setdefault(int(d.content.get("study", {}).get("replicates", 0)), []).append(name)
