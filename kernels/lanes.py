@@ -31,8 +31,7 @@ from types import SimpleNamespace
 import numpy as np
 import warp as wp
 
-from gearsweep.kernels import contact, excitation, observers, outputs, stepping, structs
-from gearsweep.kernels.excitation import BOUNDARY_TOL
+from gearsweep.kernels import excitation, lane_stepping, lane_types, observers, outputs, structs
 from gearsweep.kernels.structs import CONTACT_LINEAR, FLAG_BACK, FLAG_DRIVE
 
 __all__ = ["DEFAULT_LANES", "build", "pack", "plan", "unsupported"]
@@ -98,282 +97,25 @@ def pack(lane_params_dtype: np.dtype, params: np.ndarray, table: np.ndarray, idx
 
 @functools.cache
 def build(precision: str, lanes: int) -> SimpleNamespace:
-    """``LaneParams`` and the ``advance_lanes`` kernel for ``precision`` and K = ``lanes``."""
+    """``LaneParams`` and the ``advance_lanes`` kernel for ``precision`` and K = ``lanes``
+    (types and helpers from :mod:`~gearsweep.kernels.lane_types`, the contact law and step from
+    :mod:`~gearsweep.kernels.lane_stepping`)."""
     K = lanes
     t = structs.build(precision)
-    real, f64, vec6, Params, State, Exc = t.real, t.f64, t.vec6, t.Params, t.State, t.Exc
-    vK = wp.types.vector(length=K, dtype=real)
-    vD = wp.types.vector(length=K, dtype=f64)
-    vI = wp.types.vector(length=K, dtype=wp.int32)
-    M6 = wp.types.matrix(shape=(6, K), dtype=real)
+    real, f64, vec6, Params, State = t.real, t.f64, t.vec6, t.Params, t.State
+    lt = lane_types.build(precision, K)
+    vK, vD, vI, M6, LaneParams = lt.vK, lt.vD, lt.vI, lt.M6, lt.LaneParams
+    LExc, LConst = lt.LExc, lt.LConst
+    gt, put_d, lane_exc, apply_op = lt.gt, lt.put_d, lt.lane_exc, lt.apply_op
+    scalar_exc, rotate, at_boundary = lt.scalar_exc, lt.rotate, lt.at_boundary
+    ls = lane_stepping.build(precision, K)
+    accel_l, rk4_l, substeps = ls.accel_l, ls.rk4_l, ls.substeps
     n_acc = len(outputs.ACCUMULATORS)
-    lane_of = {wp.float32: vK if real == wp.float32 else None, wp.float64: vD, wp.int32: vI}
-    fields = {name: lane_of[var.type] for name, var in Params.vars.items()}
-    LaneParams = wp.struct(
-        type("LaneParams", (), {"__annotations__": fields, "__module__": __name__})
-    )
-
     evaluate = excitation.build(precision).excitation
     boundary_frac = excitation.build(precision).boundary_frac
-    accel = contact.build(precision).accel
-    rk4_step = stepping.build(precision).rk4_step
     s_acc, s_op, s_sig = observers._program("step", outputs.STEP_SIGNALS)
     # wp.static values inside unrolled loops are not in Warp's cache key (see observers.py)
     program = zlib.crc32(repr((K, s_acc, s_op, s_sig, GROUP_FIELDS)).encode())
-
-    @wp.struct
-    class LExc:
-        km: vK
-        e: vK
-        edot: vK
-        bm: vK
-        mzc: vK
-        mzs: vK
-
-    @wp.struct
-    class LConst:
-        gx: vK
-        gy: vK
-        arm1: vK
-        arm2: vK
-        rom: vK  # real(omega)
-        z1dphi: vK
-        h: vK  # real(dt)
-        half: vK
-        sixth: vK
-
-    @wp.func(inline=True)
-    def bc(h: vK) -> M6:
-        """A 6 x K matrix whose every row is ``h`` (per-lane scale of a state matrix)."""
-        one = real(1.0)
-        return wp.outer(vec6(one, one, one, one, one, one), h)
-
-    @wp.func(inline=True)
-    def gt(a: vK, b: vK) -> vK:
-        """1 per lane where a > b, else 0."""
-        r = vK()
-        for l in range(wp.static(K)):
-            r[l] = wp.where(a[l] > b[l], real(1.0), real(0.0))
-        return r
-
-    @wp.func(inline=True)
-    def sel(m: vK, a: vK, b: vK) -> vK:
-        """``a`` where the mask ``m`` is non-zero, else ``b``, per lane."""
-        r = vK()
-        for l in range(wp.static(K)):
-            r[l] = wp.where(m[l] != real(0.0), a[l], b[l])
-        return r
-
-    @wp.func(inline=True)
-    def put(u: vK, l: int, x: real) -> vK:
-        r = u
-        r[l] = x
-        return r
-
-    @wp.func(inline=True)
-    def put_d(u: vD, l: int, x: f64) -> vD:
-        r = u
-        r[l] = x
-        return r
-
-    @wp.func(inline=True)
-    def lane_exc(x: Exc, ex: LExc, l: int) -> LExc:
-        out = LExc()
-        out.km = put(ex.km, l, x.km)
-        out.e = put(ex.e, l, x.e)
-        out.edot = put(ex.edot, l, x.edot)
-        out.bm = put(ex.bm, l, x.bm)
-        out.mzc = put(ex.mzc, l, x.mzc)
-        out.mzs = put(ex.mzs, l, x.mzs)
-        return out
-
-    @wp.func(inline=True)
-    def apply_op(op: int, a: vD, x: vD) -> vD:
-        """:func:`observers.apply_op` per lane (``op`` a compile-time constant)."""
-        if op == 0:
-            return a + x
-        if op == 1:
-            return a + wp.cw_mul(x, x)
-        if op == 2:
-            return wp.min(a, x)
-        if op == 3:
-            return wp.max(a, x)
-        if op == 4:
-            return wp.max(a, wp.abs(x))
-        x2 = wp.cw_mul(x, x)
-        return a + wp.cw_mul(x2, x2)
-
-    @wp.func
-    def scalar_exc(ex: LExc, c: LConst, l: int) -> Exc:
-        """The scalar Exc of lane ``l`` (steady, no friction: ddphi = 0, lam = fr = 0)."""
-        x = Exc()
-        x.km = ex.km[l]
-        x.e = ex.e[l]
-        x.edot = ex.edot[l]
-        x.bm = ex.bm[l]
-        x.mzc = ex.mzc[l]
-        x.mzs = ex.mzs[l]
-        x.gx = c.gx[l]
-        x.gy = c.gy[l]
-        x.arm1 = c.arm1[l]
-        x.arm2 = c.arm2[l]
-        return x
-
-    @wp.func(inline=True)
-    def rotate(mzc: vK, mzs: vK, rc: vK, rs: vK, p: LaneParams, c: LConst, ex: LExc) -> LExc:
-        """Mesh harmonics of excitation() modes 1 / 2: the phasor rotated by (rc, rs)."""
-        x = ex
-        cm = wp.cw_mul(mzc, rc) - wp.cw_mul(mzs, rs)
-        sm = wp.cw_mul(mzc, rs) + wp.cw_mul(mzs, rc)
-        x.mzc = cm
-        x.mzs = sm
-        one = vK(real(1.0))
-        x.km = wp.cw_mul(
-            p.k_mean, one + wp.cw_mul(p.kappa, wp.cw_mul(cm, p.cpk) - wp.cw_mul(sm, p.spk))
-        )
-        x.e = wp.cw_mul(p.e1, wp.cw_mul(sm, p.cpe) + wp.cw_mul(cm, p.spe))
-        x.edot = wp.cw_mul(wp.cw_mul(p.e1, wp.cw_mul(cm, p.cpe) - wp.cw_mul(sm, p.spe)), c.z1dphi)
-        return x
-
-    @wp.func(inline=True)
-    def at_boundary(t: vD, p: LaneParams):
-        """1 in the lanes whose mesh or flank phase at ``t`` sits on a wrap (boundary_frac's
-        test |u - round(u)| < tol, as min(f, 1 - f) < tol with f = u - floor(u): the same
-        truth value, floor only)."""
-        hit = vI()
-        n = int(0)  # noqa: UP018
-        for l in range(wp.static(K)):
-            phi = p.omega[l] * t[l]
-            um = p.mesh_turns[l] * phi
-            uf = p.flank_turns[l] * phi
-            fm = um - wp.floor(um)
-            ff = uf - wp.floor(uf)
-            am = wp.min(fm, f64(1.0) - fm) < f64(BOUNDARY_TOL)
-            af = wp.min(ff, f64(1.0) - ff) < f64(BOUNDARY_TOL)
-            if am or af:
-                hit[l] = 1
-                n = n + 1
-        return hit, n
-
-    @wp.func(inline=True)
-    def accel_l(q: M6, v: M6, x: LExc, p: LaneParams, c: LConst):
-        """:func:`contact.accel` per lane (linear contact): accelerations, force, gear
-        torque, delta, its rate and the drive / back contact masks."""
-        d = (
-            wp.cw_mul(p.R1, q[2])
-            - wp.cw_mul(p.R2, q[5])
-            + wp.cw_mul(q[0] - q[3], p.spsi)
-            + wp.cw_mul(q[1] - q[4], p.cpsi)
-            - x.e
-        )
-        dd = (
-            wp.cw_mul(p.R1, v[2])
-            - wp.cw_mul(p.R2, v[5])
-            + wp.cw_mul(v[0] - v[3], p.spsi)
-            + wp.cw_mul(v[1] - v[4], p.cpsi)
-            - x.edot
-        )
-        drive = gt(d, x.bm)
-        back = gt(-d, x.bm)
-        zero = vK()
-        fp = wp.max(d - x.bm, zero) + wp.min(d + x.bm, zero)
-        fk = wp.cw_mul(x.km, fp)
-        force = fk + wp.cw_mul(p.c_m, dd)
-        if p.damp_contact_only[0] != 0:
-            force = sel(drive + back, force, fk)
-        torque2 = wp.cw_mul(wp.cw_mul(p.R2, force), c.arm2)
-        nf = -force
-        a = wp.matrix_from_rows(
-            wp.cw_mul(
-                wp.cw_mul(nf, c.gx) - wp.cw_mul(p.cx1, v[0]) - wp.cw_mul(p.kx1, q[0]), p.inv_m1
-            ),
-            wp.cw_mul(
-                wp.cw_mul(nf, c.gy) - wp.cw_mul(p.cy1, v[1]) - wp.cw_mul(p.ky1, q[1]), p.inv_m1
-            ),
-            wp.cw_mul(
-                p.T1
-                - wp.cw_mul(wp.cw_mul(p.R1, force), c.arm1)
-                - wp.cw_mul(p.k_in, q[2])
-                - wp.cw_mul(p.c_in, v[2]),
-                p.inv_I1,
-            ),
-            wp.cw_mul(
-                wp.cw_mul(force, c.gx) - wp.cw_mul(p.cx2, v[3]) - wp.cw_mul(p.kx2, q[3]), p.inv_m2
-            ),
-            wp.cw_mul(
-                wp.cw_mul(force, c.gy) - wp.cw_mul(p.cy2, v[4]) - wp.cw_mul(p.ky2, q[4]), p.inv_m2
-            ),
-            wp.cw_mul(torque2 - p.T2, p.inv_I2),
-        )
-        # (the scalar code subtracts ddphi1 = ddphi2 = +0 here: x - 0 is x, bit for bit)
-        return a, force, torque2, d, dd, drive, back
-
-    @wp.func(inline=True)
-    def rk4_l(
-        q: M6,
-        v: M6,
-        a1: M6,
-        drive: vK,
-        back: vK,
-        exh: LExc,
-        ex1: LExc,
-        p: LaneParams,
-        c: LConst,
-    ):
-        """:func:`stepping.rk4_step` per lane (no tangent vector); ``crossed`` is 1 in the
-        lanes where a stage saw another contact state than (drive, back)."""
-        hh = bc(c.half)
-        q2 = q + wp.cw_mul(hh, v)
-        v2 = v + wp.cw_mul(hh, a1)
-        a2, f2, t2, d2, e2, dr2, bk2 = accel_l(q2, v2, exh, p, c)
-        q3 = q + wp.cw_mul(hh, v2)
-        v3 = v + wp.cw_mul(hh, a2)
-        a3, f3, t3, d3, e3, dr3, bk3 = accel_l(q3, v3, exh, p, c)
-        hf = bc(c.h)
-        q4 = q + wp.cw_mul(hf, v3)
-        v4 = v + wp.cw_mul(hf, a3)
-        a4, f4, t4, d4, e4, dr4, bk4 = accel_l(q4, v4, ex1, p, c)
-        hs = bc(c.sixth)
-        qn = q + wp.cw_mul(hs, v + real(2.0) * (v2 + v3) + v4)
-        vn = v + wp.cw_mul(hs, a1 + real(2.0) * (a2 + a3) + a4)
-        change = (
-            wp.abs(dr2 - drive)
-            + wp.abs(bk2 - back)
-            + wp.abs(dr3 - drive)
-            + wp.abs(bk3 - back)
-            + wp.abs(dr4 - drive)
-            + wp.abs(bk4 - back)
-        )
-        return qn, vn, change
-
-    @wp.func
-    def substeps(
-        q: vec6,
-        v: vec6,
-        ex0: Exc,
-        t: f64,
-        p: Params,
-        i: int,
-        wm_w: wp.array2d(dtype=real),
-        wm_c: wp.array2d(dtype=real),
-        wm_s: wp.array2d(dtype=real),
-    ):  # noqa: E501
-        """The substep branch of :func:`stepping.impact_step` for one lane (scalar)."""
-        h = p.dt
-        hs = h / f64(p.substeps)
-        qn = q
-        vn = v
-        dqn = vec6()
-        dvn = vec6()
-        exs = ex0
-        for j in range(p.substeps):
-            ts = t + f64(j) * hs
-            exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 0, real(1.0), real(0.0))
-            exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 0, real(1.0), real(0.0))
-            a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
-            qn, vn, dqn, dvn, c_s = rk4_step(qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p)
-            exs = exe
-        return qn, vn
 
     @wp.func
     def write_lane(

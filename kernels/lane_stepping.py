@@ -1,0 +1,149 @@
+"""The lane kernel's physics (:mod:`~gearsweep.kernels.lanes`): the linear contact law and
+the RK4 step for K lanes at once, branch-free (the operations of :func:`contact.accel` and
+:func:`stepping.rk4_step` in the same order, per lane), and the scalar impact-substep branch
+that a lane whose contact state changed inside a step runs on its own.
+"""
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from gearsweep.kernels import contact, excitation, lane_types, stepping, structs
+
+__all__ = ["build"]
+
+
+@functools.cache
+def build(precision: str, lanes: int) -> SimpleNamespace:
+    """``accel_l``, ``rk4_l`` and ``substeps`` for ``precision`` and K = ``lanes``."""
+    t = structs.build(precision)
+    real, f64, vec6, Params, Exc = t.real, t.f64, t.vec6, t.Params, t.Exc
+    lt = lane_types.build(precision, lanes)
+    vK, M6, LaneParams, LExc, LConst = lt.vK, lt.M6, lt.LaneParams, lt.LExc, lt.LConst
+    bc, gt, sel = lt.bc, lt.gt, lt.sel
+    evaluate = excitation.build(precision).excitation
+    accel = contact.build(precision).accel
+    rk4_step = stepping.build(precision).rk4_step
+
+    @wp.func(inline=True)
+    def accel_l(q: M6, v: M6, x: LExc, p: LaneParams, c: LConst):
+        """:func:`contact.accel` per lane (linear contact): accelerations, force, gear
+        torque, delta, its rate and the drive / back contact masks."""
+        d = (
+            wp.cw_mul(p.R1, q[2])
+            - wp.cw_mul(p.R2, q[5])
+            + wp.cw_mul(q[0] - q[3], p.spsi)
+            + wp.cw_mul(q[1] - q[4], p.cpsi)
+            - x.e
+        )
+        dd = (
+            wp.cw_mul(p.R1, v[2])
+            - wp.cw_mul(p.R2, v[5])
+            + wp.cw_mul(v[0] - v[3], p.spsi)
+            + wp.cw_mul(v[1] - v[4], p.cpsi)
+            - x.edot
+        )
+        drive = gt(d, x.bm)
+        back = gt(-d, x.bm)
+        zero = vK()
+        fp = wp.max(d - x.bm, zero) + wp.min(d + x.bm, zero)
+        fk = wp.cw_mul(x.km, fp)
+        force = fk + wp.cw_mul(p.c_m, dd)
+        if p.damp_contact_only[0] != 0:
+            force = sel(drive + back, force, fk)
+        torque2 = wp.cw_mul(wp.cw_mul(p.R2, force), c.arm2)
+        nf = -force
+        a = wp.matrix_from_rows(
+            wp.cw_mul(
+                wp.cw_mul(nf, c.gx) - wp.cw_mul(p.cx1, v[0]) - wp.cw_mul(p.kx1, q[0]), p.inv_m1
+            ),
+            wp.cw_mul(
+                wp.cw_mul(nf, c.gy) - wp.cw_mul(p.cy1, v[1]) - wp.cw_mul(p.ky1, q[1]), p.inv_m1
+            ),
+            wp.cw_mul(
+                p.T1
+                - wp.cw_mul(wp.cw_mul(p.R1, force), c.arm1)
+                - wp.cw_mul(p.k_in, q[2])
+                - wp.cw_mul(p.c_in, v[2]),
+                p.inv_I1,
+            ),
+            wp.cw_mul(
+                wp.cw_mul(force, c.gx) - wp.cw_mul(p.cx2, v[3]) - wp.cw_mul(p.kx2, q[3]), p.inv_m2
+            ),
+            wp.cw_mul(
+                wp.cw_mul(force, c.gy) - wp.cw_mul(p.cy2, v[4]) - wp.cw_mul(p.ky2, q[4]), p.inv_m2
+            ),
+            wp.cw_mul(torque2 - p.T2, p.inv_I2),
+        )
+        # (the scalar code subtracts ddphi1 = ddphi2 = +0 here: x - 0 is x, bit for bit)
+        return a, force, torque2, d, dd, drive, back
+
+    @wp.func(inline=True)
+    def rk4_l(
+        q: M6,
+        v: M6,
+        a1: M6,
+        drive: vK,
+        back: vK,
+        exh: LExc,
+        ex1: LExc,
+        p: LaneParams,
+        c: LConst,
+    ):
+        """:func:`stepping.rk4_step` per lane (no tangent vector); ``crossed`` is 1 in the
+        lanes where a stage saw another contact state than (drive, back)."""
+        hh = bc(c.half)
+        q2 = q + wp.cw_mul(hh, v)
+        v2 = v + wp.cw_mul(hh, a1)
+        a2, f2, t2, d2, e2, dr2, bk2 = accel_l(q2, v2, exh, p, c)
+        q3 = q + wp.cw_mul(hh, v2)
+        v3 = v + wp.cw_mul(hh, a2)
+        a3, f3, t3, d3, e3, dr3, bk3 = accel_l(q3, v3, exh, p, c)
+        hf = bc(c.h)
+        q4 = q + wp.cw_mul(hf, v3)
+        v4 = v + wp.cw_mul(hf, a3)
+        a4, f4, t4, d4, e4, dr4, bk4 = accel_l(q4, v4, ex1, p, c)
+        hs = bc(c.sixth)
+        qn = q + wp.cw_mul(hs, v + real(2.0) * (v2 + v3) + v4)
+        vn = v + wp.cw_mul(hs, a1 + real(2.0) * (a2 + a3) + a4)
+        change = (
+            wp.abs(dr2 - drive)
+            + wp.abs(bk2 - back)
+            + wp.abs(dr3 - drive)
+            + wp.abs(bk3 - back)
+            + wp.abs(dr4 - drive)
+            + wp.abs(bk4 - back)
+        )
+        return qn, vn, change
+
+    @wp.func
+    def substeps(
+        q: vec6,
+        v: vec6,
+        ex0: Exc,
+        t: f64,
+        p: Params,
+        i: int,
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+    ):  # noqa: E501
+        """The substep branch of :func:`stepping.impact_step` for one lane (scalar)."""
+        h = p.dt
+        hs = h / f64(p.substeps)
+        qn = q
+        vn = v
+        dqn = vec6()
+        dvn = vec6()
+        exs = ex0
+        for j in range(p.substeps):
+            ts = t + f64(j) * hs
+            exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 0, real(1.0), real(0.0))
+            exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 0, real(1.0), real(0.0))
+            a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
+            qn, vn, dqn, dvn, c_s = rk4_step(qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p)
+            exs = exe
+        return qn, vn
+
+    return SimpleNamespace(accel_l=accel_l, rk4_l=rk4_l, substeps=substeps)
