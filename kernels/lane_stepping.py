@@ -1,7 +1,7 @@
 """The lane kernel's physics (:mod:`~gearsweep.kernels.lanes`): the linear contact law and
 the RK4 step for K lanes at once, branch-free (the operations of :func:`contact.accel` and
-:func:`stepping.rk4_step` in the same order, per lane), and the scalar impact-substep branch
-that a lane whose contact state changed inside a step runs on its own.
+:func:`stepping.rk4_step` in the same order, per lane). A lane whose contact state changed
+inside a step redoes it with the scalar :func:`stepping.substeps`.
 """
 
 import functools
@@ -9,22 +9,18 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from gearsweep.kernels import contact, excitation, lane_types, stepping, structs
+from gearsweep.kernels import lane_types, structs
 
 __all__ = ["build"]
 
 
 @functools.cache
 def build(precision: str, lanes: int) -> SimpleNamespace:
-    """``accel_l``, ``rk4_l`` and ``substeps`` for ``precision`` and K = ``lanes``."""
-    t = structs.build(precision)
-    real, f64, vec6, Params, Exc = t.real, t.f64, t.vec6, t.Params, t.Exc
+    """``accel_l`` and ``rk4_l`` for ``precision`` and K = ``lanes``."""
+    real = structs.build(precision).real
     lt = lane_types.build(precision, lanes)
     vK, M6, LaneParams, LExc, LConst = lt.vK, lt.M6, lt.LaneParams, lt.LExc, lt.LConst
     bc, gt, sel = lt.bc, lt.gt, lt.sel
-    evaluate = excitation.build(precision).excitation
-    accel = contact.build(precision).accel
-    rk4_step = stepping.build(precision).rk4_step
 
     @wp.func(inline=True)
     def accel_l(q: M6, v: M6, x: LExc, p: LaneParams, c: LConst):
@@ -117,33 +113,4 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         )
         return qn, vn, change
 
-    @wp.func
-    def substeps(
-        q: vec6,
-        v: vec6,
-        ex0: Exc,
-        t: f64,
-        p: Params,
-        i: int,
-        wm_w: wp.array2d(dtype=real),
-        wm_c: wp.array2d(dtype=real),
-        wm_s: wp.array2d(dtype=real),
-    ):  # noqa: E501
-        """The substep branch of :func:`stepping.impact_step` for one lane (scalar)."""
-        h = p.dt
-        hs = h / f64(p.substeps)
-        qn = q
-        vn = v
-        dqn = vec6()
-        dvn = vec6()
-        exs = ex0
-        for j in range(p.substeps):
-            ts = t + f64(j) * hs
-            exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 0, real(1.0), real(0.0))
-            exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 0, real(1.0), real(0.0))
-            a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
-            qn, vn, dqn, dvn, c_s = rk4_step(qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p)
-            exs = exe
-        return qn, vn
-
-    return SimpleNamespace(accel_l=accel_l, rk4_l=rk4_l, substeps=substeps)
+    return SimpleNamespace(accel_l=accel_l, rk4_l=rk4_l)

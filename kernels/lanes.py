@@ -31,7 +31,15 @@ from types import SimpleNamespace
 import numpy as np
 import warp as wp
 
-from gearsweep.kernels import excitation, lane_stepping, lane_types, observers, outputs, structs
+from gearsweep.kernels import (
+    excitation,
+    lane_stepping,
+    lane_types,
+    observers,
+    outputs,
+    stepping,
+    structs,
+)
 from gearsweep.kernels.structs import CONTACT_LINEAR, FLAG_BACK, FLAG_DRIVE
 
 __all__ = ["DEFAULT_LANES", "build", "pack", "plan", "unsupported"]
@@ -109,7 +117,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     gt, put_d, lane_exc, apply_op = lt.gt, lt.put_d, lt.lane_exc, lt.apply_op
     scalar_exc, rotate, at_boundary = lt.scalar_exc, lt.rotate, lt.at_boundary
     ls = lane_stepping.build(precision, K)
-    accel_l, rk4_l, substeps = ls.accel_l, ls.rk4_l, ls.substeps
+    accel_l, rk4_l = ls.accel_l, ls.rk4_l
+    substeps = stepping.build(precision).substeps
     n_acc = len(outputs.ACCUMULATORS)
     evaluate = excitation.build(precision).excitation
     boundary_frac = excitation.build(precision).boundary_frac
@@ -409,9 +418,11 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                 for l in range(nl):
                     if change[l] != real(0.0) and alive[l] != 0:
                         i = idx[l]
-                        qs_, vs_ = substeps(
+                        qs_, vs_, dqs_, dvs_ = substeps(
                             vec6(q[0, l], q[1, l], q[2, l], q[3, l], q[4, l], q[5, l]),
                             vec6(v[0, l], v[1, l], v[2, l], v[3, l], v[4, l], v[5, l]),
+                            vec6(),
+                            vec6(),
                             scalar_exc(ex0, c, l),
                             tk[l],
                             params[i],
@@ -419,6 +430,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                             wm_w,
                             wm_c,
                             wm_s,
+                            real(1.0),
+                            real(0.0),
                         )
                         for c6 in range(6):
                             qn[c6, l] = qs_[c6]

@@ -70,6 +70,40 @@ def build(precision: str) -> SimpleNamespace:
         return qn, vn, dqn, dvn, crossed
 
     @wp.func
+    def substeps(
+        q: vec6,
+        v: vec6,
+        dq: vec6,
+        dv: vec6,
+        ex0: Exc,
+        t: f64,
+        p: Params,
+        i: int,
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+        mzc: real,
+        mzs: real,
+    ):
+        """The step of ``p.dt`` from ``t`` (state at its start) redone in ``p.substeps`` RK4
+        substeps with directly evaluated excitations: the branch of :func:`impact_step` where a
+        flank opened or closed, and the lane kernel's per-lane fallback."""
+        hs = p.dt / f64(p.substeps)
+        qn = q
+        vn = v
+        dqn = dq
+        dvn = dv
+        exs = ex0
+        for j in range(p.substeps):
+            ts = t + f64(j) * hs
+            exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 0, mzc, mzs)
+            exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 0, mzc, mzs)
+            a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
+            qn, vn, dqn, dvn, c_s = rk4_step(qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p)
+            exs = exe
+        return qn, vn, dqn, dvn
+
+    @wp.func
     def impact_step(
         q: vec6,
         v: vec6,
@@ -95,21 +129,7 @@ def build(precision: str) -> SimpleNamespace:
         h = p.dt
         qn, vn, dqn, dvn, crossed = rk4_step(q, v, a1, flags, dq, dv, ex0, exh, ex1, real(h), p)
         if crossed and p.substeps > 1:
-            hs = h / f64(p.substeps)
-            qn = q
-            vn = v
-            dqn = dq
-            dvn = dv
-            exs = ex0
-            for j in range(p.substeps):
-                ts = t + f64(j) * hs
-                exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 0, mzc, mzs)
-                exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 0, mzc, mzs)
-                a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
-                qn, vn, dqn, dvn, c_s = rk4_step(
-                    qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p
-                )
-                exs = exe
+            qn, vn, dqn, dvn = substeps(q, v, dq, dv, ex0, t, p, i, wm_w, wm_c, wm_s, mzc, mzs)
         return qn, vn, dqn, dvn
 
     @wp.func
@@ -128,4 +148,6 @@ def build(precision: str) -> SimpleNamespace:
                 fin = False
         return not fin or wp.abs(dn) > lim or size > lim
 
-    return SimpleNamespace(rk4_step=rk4_step, impact_step=impact_step, runaway=runaway)
+    return SimpleNamespace(
+        rk4_step=rk4_step, substeps=substeps, impact_step=impact_step, runaway=runaway
+    )
