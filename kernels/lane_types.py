@@ -101,6 +101,33 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         return out
 
     @wp.func(inline=True)
+    def biquads_l(
+        x: vD,
+        s0: vD,
+        s1: vD,
+        s2: vD,
+        s3: vD,
+        b0: vD,
+        b1: vD,
+        b2: vD,
+        a1: vD,
+        a2: vD,
+        c0: vD,
+        c1: vD,
+        c2: vD,
+        d1: vD,
+        d2: vD,
+    ):
+        """:func:`observers.biquads` per lane: the output and the four new delay lines."""
+        y1 = wp.cw_mul(b0, x) + s0
+        z0 = wp.cw_mul(b1, x) - wp.cw_mul(a1, y1) + s1
+        z1 = wp.cw_mul(b2, x) - wp.cw_mul(a2, y1)
+        y2 = wp.cw_mul(c0, y1) + s2
+        z2 = wp.cw_mul(c1, y1) - wp.cw_mul(d1, y2) + s3
+        z3 = wp.cw_mul(c2, y1) - wp.cw_mul(d2, y2)
+        return y2, z0, z1, z2, z3
+
+    @wp.func(inline=True)
     def apply_op(op: int, a: vD, x: vD) -> vD:
         """:func:`observers.apply_op` per lane (``op`` a compile-time constant)."""
         if op == 0:
@@ -184,6 +211,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         put_d=put_d,
         lane_exc=lane_exc,
         apply_op=apply_op,
+        biquads_l=biquads_l,
         scalar_exc=scalar_exc,
         rotate=rotate,
         at_boundary=at_boundary,

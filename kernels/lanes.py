@@ -115,6 +115,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     vK, vD, vI, M6, LaneParams = lt.vK, lt.vD, lt.vI, lt.M6, lt.LaneParams
     LExc, LConst = lt.LExc, lt.LConst
     gt, put_d, lane_exc, apply_op = lt.gt, lt.put_d, lt.lane_exc, lt.apply_op
+    biquads_l = lt.biquads_l
     scalar_exc, rotate, at_boundary = lt.scalar_exc, lt.rotate, lt.at_boundary
     ls = lane_stepping.build(precision, K)
     accel_l, rk4_l = ls.accel_l, ls.rk4_l
@@ -341,30 +342,17 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                         strobe[idx[l], slot, 0] = f64(d[l])
                         strobe[idx[l], slot, 1] = f64(dd[l])
                         strobes[l] = strobes[l] + 1
-            # high-pass filter (float64)
+            # high-pass filter of the mesh force and low-pass filter of the gear's vibratory
+            # speed (float64, observers.highpass / lowpass)
             fx = vD(force)
-            y1 = wp.cw_mul(p.h_b0, fx) + hp0
-            z0n = wp.cw_mul(p.h_b1, fx) - wp.cw_mul(p.h_a1, y1) + hp1
-            z1n = wp.cw_mul(p.h_b2, fx) - wp.cw_mul(p.h_a2, y1)
-            y2 = wp.cw_mul(p.h_c0, y1) + hp2
-            z2n = wp.cw_mul(p.h_c1, y1) - wp.cw_mul(p.h_d1, y2) + hp3
-            z3n = wp.cw_mul(p.h_c2, y1) - wp.cw_mul(p.h_d2, y2)
-            hp0 = z0n
-            hp1 = z1n
-            hp2 = z2n
-            hp3 = z3n
-            # low-pass filter of the gear's vibratory speed (float64, observers.lowpass)
-            wx = vD(v[5])
-            u1 = wp.cw_mul(p.l_b0, wx) + lp0
-            w0n = wp.cw_mul(p.l_b1, wx) - wp.cw_mul(p.l_a1, u1) + lp1
-            w1n = wp.cw_mul(p.l_b2, wx) - wp.cw_mul(p.l_a2, u1)
-            u2 = wp.cw_mul(p.l_c0, u1) + lp2
-            w2n = wp.cw_mul(p.l_c1, u1) - wp.cw_mul(p.l_d1, u2) + lp3
-            w3n = wp.cw_mul(p.l_c2, u1) - wp.cw_mul(p.l_d2, u2)
-            lp0 = w0n
-            lp1 = w1n
-            lp2 = w2n
-            lp3 = w3n
+            hf, hp0, hp1, hp2, hp3 = biquads_l(
+                fx, hp0, hp1, hp2, hp3,
+                p.h_b0, p.h_b1, p.h_b2, p.h_a1, p.h_a2, p.h_c0, p.h_c1, p.h_c2, p.h_d1, p.h_d2,
+            )  # fmt: skip
+            lf, lp0, lp1, lp2, lp3 = biquads_l(
+                vD(v[5]), lp0, lp1, lp2, lp3,
+                p.l_b0, p.l_b1, p.l_b2, p.l_a1, p.l_a2, p.l_c0, p.l_c1, p.l_c2, p.l_d1, p.l_d2,
+            )  # fmt: skip
             if k >= warmup:
                 one = vK(real(1.0))
                 sig = wp.matrix_from_rows(
@@ -384,8 +372,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                     vD(torque2),
                     vD(wp.cw_mul(q[0], q[0]) + wp.cw_mul(q[1], q[1])),
                     vD(wp.cw_mul(q[3], q[3]) + wp.cw_mul(q[4], q[4])),
-                    y2,
-                    u2,
+                    hf,
+                    lf,
                 )
                 for j in range(wp.static(len(s_acc))):
                     ka = wp.static(s_acc[j])

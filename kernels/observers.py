@@ -62,28 +62,45 @@ def build(precision: str) -> SimpleNamespace:
     )
 
     @wp.func
-    def highpass(fx: f64, z: wp.vec4d, p: Params):
-        """One sample of the 4th-order Butterworth high-pass (two biquads, transposed direct
-        form II); ``z`` holds the delay lines. Returns the output [N] and the new delays."""
-        y1 = p.h_b0 * fx + z[0]
-        z0 = p.h_b1 * fx - p.h_a1 * y1 + z[1]
-        z1 = p.h_b2 * fx - p.h_a2 * y1
-        y2 = p.h_c0 * y1 + z[2]
-        z2 = p.h_c1 * y1 - p.h_d1 * y2 + z[3]
-        z3 = p.h_c2 * y1 - p.h_d2 * y2
+    def biquads(
+        x: f64,
+        z: wp.vec4d,
+        b0: f64,
+        b1: f64,
+        b2: f64,
+        a1: f64,
+        a2: f64,
+        c0: f64,
+        c1: f64,
+        c2: f64,
+        d1: f64,
+        d2: f64,
+    ):
+        """One sample of two cascaded biquads (transposed direct form II; numerators b, c,
+        denominators 1, a and 1, d); ``z`` holds the delay lines. Returns the output and the
+        new delays."""
+        y1 = b0 * x + z[0]
+        z0 = b1 * x - a1 * y1 + z[1]
+        z1 = b2 * x - a2 * y1
+        y2 = c0 * y1 + z[2]
+        z2 = c1 * y1 - d1 * y2 + z[3]
+        z3 = c2 * y1 - d2 * y2
         return y2, wp.vec4d(z0, z1, z2, z3)
 
     @wp.func
+    def highpass(fx: f64, z: wp.vec4d, p: Params):
+        """One sample of the 4th-order Butterworth high-pass of the mesh force [N]."""
+        return biquads(
+            fx, z, p.h_b0, p.h_b1, p.h_b2, p.h_a1, p.h_a2, p.h_c0, p.h_c1, p.h_c2, p.h_d1, p.h_d2
+        )
+
+    @wp.func
     def lowpass(x: f64, z: wp.vec4d, p: Params):
-        """One sample of the 4th-order Butterworth low-pass of the gear's vibratory speed (two
-        biquads, transposed direct form II, as :func:`highpass`)."""
-        y1 = p.l_b0 * x + z[0]
-        z0 = p.l_b1 * x - p.l_a1 * y1 + z[1]
-        z1 = p.l_b2 * x - p.l_a2 * y1
-        y2 = p.l_c0 * y1 + z[2]
-        z2 = p.l_c1 * y1 - p.l_d1 * y2 + z[3]
-        z3 = p.l_c2 * y1 - p.l_d2 * y2
-        return y2, wp.vec4d(z0, z1, z2, z3)
+        """One sample of the 4th-order Butterworth low-pass of the gear's vibratory speed
+        [rad/s]."""
+        return biquads(
+            x, z, p.l_b0, p.l_b1, p.l_b2, p.l_a1, p.l_a2, p.l_c0, p.l_c1, p.l_c2, p.l_d1, p.l_d2
+        )
 
     @wp.func
     def indicator(c: bool) -> f64:
