@@ -16,30 +16,31 @@ __all__ = ["build"]
 
 @functools.cache
 def build(precision: str, lanes: int) -> SimpleNamespace:
-    """``accel_l`` and ``rk4_l`` for ``precision`` and K = ``lanes``."""
+    """``along_loa``, ``accel_l`` and ``rk4_l`` for ``precision`` and K = ``lanes``."""
     real = structs.build(precision).real
     lt = lane_types.build(precision, lanes)
     vK, M6, LaneParams, LExc, LConst = lt.vK, lt.M6, lt.LaneParams, lt.LExc, lt.LConst
     bc, gt, sel = lt.bc, lt.gt, lt.sel
 
     @wp.func(inline=True)
-    def accel_l(q: M6, v: M6, x: LExc, p: LaneParams, c: LConst):
-        """:func:`contact.accel` per lane (linear contact): accelerations, force, gear
-        torque, delta, its rate and the drive / back contact masks."""
-        d = (
+    def along_loa(q: M6, e: vK, p: LaneParams) -> vK:
+        """Per lane: the mesh displacement along the line of action minus ``e`` (with the
+        positions and e, delta [m]; with the velocities and de/dt, its rate [m/s]), as
+        :func:`contact.dte`."""
+        return (
             wp.cw_mul(p.R1, q[2])
             - wp.cw_mul(p.R2, q[5])
             + wp.cw_mul(q[0] - q[3], p.spsi)
             + wp.cw_mul(q[1] - q[4], p.cpsi)
-            - x.e
+            - e
         )
-        dd = (
-            wp.cw_mul(p.R1, v[2])
-            - wp.cw_mul(p.R2, v[5])
-            + wp.cw_mul(v[0] - v[3], p.spsi)
-            + wp.cw_mul(v[1] - v[4], p.cpsi)
-            - x.edot
-        )
+
+    @wp.func(inline=True)
+    def accel_l(q: M6, v: M6, x: LExc, p: LaneParams, c: LConst):
+        """:func:`contact.accel` per lane (linear contact): accelerations, force, gear
+        torque, delta, its rate and the drive / back contact masks."""
+        d = along_loa(q, x.e, p)
+        dd = along_loa(v, x.edot, p)
         drive = gt(d, x.bm)
         back = gt(-d, x.bm)
         zero = vK()
@@ -113,4 +114,4 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         )
         return qn, vn, change
 
-    return SimpleNamespace(accel_l=accel_l, rk4_l=rk4_l)
+    return SimpleNamespace(along_loa=along_loa, accel_l=accel_l, rk4_l=rk4_l)

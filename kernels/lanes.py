@@ -118,7 +118,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     biquads_l = lt.biquads_l
     scalar_exc, rotate, at_boundary = lt.scalar_exc, lt.rotate, lt.at_boundary
     ls = lane_stepping.build(precision, K)
-    accel_l, rk4_l = ls.accel_l, ls.rk4_l
+    along_loa, accel_l, rk4_l = ls.along_loa, ls.accel_l, ls.rk4_l
     substeps = stepping.build(precision).substeps
     n_acc = len(outputs.ACCUMULATORS)
     evaluate = excitation.build(precision).excitation
@@ -452,13 +452,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                         )
                         ex0 = lane_exc(x, ex0, l)
             # runaway test (stepping.runaway) per lane
-            dn = (
-                wp.cw_mul(p.R1, q[2])
-                - wp.cw_mul(p.R2, q[5])
-                + wp.cw_mul(q[0] - q[3], p.spsi)
-                + wp.cw_mul(q[1] - q[4], p.cpsi)
-                - ex0.e
-            )
+            dn = along_loa(q, ex0.e, p)
             size = wp.max(wp.max(wp.abs(q[0]), wp.abs(q[1])), wp.max(wp.abs(q[3]), wp.abs(q[4])))
             # 0 |x| is NaN exactly where x is not finite (the scalar test |x| < inf)
             fin = vK()
