@@ -315,14 +315,14 @@ def censor_settling(frames: dict[int, pd.DataFrame], d: Data) -> dict[int, pd.Da
     diverge: such instances are the slowest, so they are censored at the end of the record
     (``(warmup + record) / f_mesh - ramp_time``) instead of dropping out (which would make a
     D whose runs rarely settle look fast). The censored count is in ``settling_censored``."""
-    try:
-        periods = int(d.setting("warmup_periods")) + int(d.setting("record_periods"))
-    except (TypeError, ValueError):
+    windows = d.periods()
+    if windows is None:
         return frames
+    periods = windows[0] + windows[1]
     out = {}
     for c, f in frames.items():
         f = f.copy()
-        for col in ("settling_time", "startup_settling_time"):
+        for col in paper.CENSORED_COLUMNS:
             if col not in f or "mesh_frequency" not in f or not np.isfinite(f[col]).any():
                 continue
             end = periods / f["mesh_frequency"].to_numpy(dtype=float) - d.ramp()

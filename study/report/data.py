@@ -66,6 +66,18 @@ class Data:
         except (TypeError, ValueError):
             return 0.0
 
+    def periods(self) -> tuple[int, int, int] | None:
+        """(warm-up, recorded, start-up) mesh periods of the windows, or None where the study
+        does not give them as single integers (e.g. swept)."""
+        try:
+            return (
+                int(self.setting("warmup_periods")),
+                int(self.setting("record_periods")),
+                int(self.setting("startup_periods") or 0),
+            )
+        except (TypeError, ValueError):
+            return None
+
     def convention(self) -> str:
         """The W-M amplitude convention(s) of the dataset."""
         return str(

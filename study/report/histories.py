@@ -61,11 +61,10 @@ def windows(data: Data, f_mesh: float, t_min: float) -> dict[str, tuple[float, f
     """The statistics' time windows [s] that a history starting at ``t_min`` shows: start-up
     (t = 0 through the ramp and ``startup_periods`` mesh periods) and steady (after the
     warm-up); none where the history is the recorded window only."""
-    try:
-        warm, rec = int(data.setting("warmup_periods")), int(data.setting("record_periods"))
-        start = int(data.setting("startup_periods") or 0)
-    except (TypeError, ValueError):
+    periods = data.periods()
+    if periods is None:
         return {}
+    warm, rec, start = periods
     if warm == 0 or t_min >= warm / f_mesh:
         return {}
     end = (warm + rec) / f_mesh
