@@ -459,7 +459,6 @@ def _params(precision, c, f, m, w, t, history_samples_per_period: int):
     p["hist_stride"] = np.maximum(1, np.round(t.spp / history_samples_per_period))
     p["substeps"] = c["impact_substeps"]
     p["lle"] = c["lyapunov"] == "on"
-    p["tan_wv"] = m.t_mesh / (2.0 * np.pi)
     I1, I2 = f["inertia_pinion"], f["inertia_gear"]
     free = f["drive_stiffness"] <= 0.0
     denom = I1 / m.geo.rb1**2 + I2 / m.geo.rb2**2

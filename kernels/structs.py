@@ -110,7 +110,6 @@ def build(precision: str) -> SimpleNamespace:
         hist_from: int  # first step of the time histories (warmup, or 0: from t = 0)
         substeps: int  # RK4 substeps for a step in which a flank opens or closes
         lle: int  # 1: integrate the tangent vector for the largest Lyapunov exponent
-        tan_wv: real  # velocity weight of the tangent norm, 1 / (mesh angular frequency) [s]
         rig_a: real  # rigid-body projection coefficients (0 with drive coupling)
         rig_b: real
         # 4th-order Butterworth high-pass (two biquads) on F_m

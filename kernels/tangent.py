@@ -73,8 +73,8 @@ def build(precision: str) -> SimpleNamespace:
     @wp.func
     def renormalise(dq: vec6, dv: vec6, p: Params):
         """Benettin step, once per mesh period: remove the neutral rigid-body rotation (no drive
-        coupling), then scale the tangent vector to unit weighted norm. Returns the new vector
-        and the norm it had (its growth over the period)."""
+        coupling), then scale the tangent vector to unit energy norm (docs/model.md section 8).
+        Returns the new vector and the norm it had (its growth over the period)."""
         if p.rig_a != real(0.0) or p.rig_b != real(0.0):
             cq = p.rig_a * dq[2] + p.rig_b * dq[5]
             cv = p.rig_a * dv[2] + p.rig_b * dv[5]
@@ -88,10 +88,22 @@ def build(precision: str) -> SimpleNamespace:
             )
             dq = dq - cq * rig
             dv = dv - cv * rig
-        wq = vec6(real(1.0), real(1.0), p.R1, real(1.0), real(1.0), p.R2)
-        sq = wp.cw_mul(wq, dq)
-        sv = wp.cw_mul(wq, dv) * p.tan_wv
-        norm = wp.sqrt(wp.dot(sq, sq) + wp.dot(sv, sv))
+        # twice the energy of the perturbation in the mean linear system [J]: bearing springs,
+        # drive coupling and the mean mesh spring (weight cos beta, MODEL.md section 7), masses
+        # and inertias; a lightly damped mode keeps its norm over its cycle
+        dl = p.R1 * dq[2] - p.R2 * dq[5] + (dq[0] - dq[3]) * p.spsi + (dq[1] - dq[4]) * p.cpsi
+        kq = vec6(p.kx1, p.ky1, p.k_in, p.kx2, p.ky2, real(0.0))
+        mv = vec6(
+            real(1.0) / p.inv_m1,
+            real(1.0) / p.inv_m1,
+            real(1.0) / p.inv_I1,
+            real(1.0) / p.inv_m2,
+            real(1.0) / p.inv_m2,
+            real(1.0) / p.inv_I2,
+        )
+        energy = wp.dot(wp.cw_mul(kq, dq), dq) + p.cb * p.k_mean * dl * dl
+        energy += wp.dot(wp.cw_mul(mv, dv), dv)
+        norm = wp.sqrt(energy)
         return dq / norm, dv / norm, norm
 
     return SimpleNamespace(

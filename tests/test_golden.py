@@ -1,6 +1,10 @@
 """Nothing a user sees changes in a refactor: the golden tables of ``tests/data`` (written by
 the code before the package refactor, see ``tests/golden_cases.py``) are reproduced bit for
-bit. Columns added since (new statistics) are allowed; every golden column must be equal."""
+bit. Columns added since (new statistics) are allowed; every golden column must be equal.
+
+One deliberate re-base: the Lyapunov columns (``lle``, ``lle_per_period``) of the three tables
+were rewritten when the tangent vector's norm became the energy norm (docs/model.md section 8;
+the regime labels did not change); every other column is still the pre-refactor value."""
 
 from __future__ import annotations
 

@@ -144,3 +144,28 @@ def test_labels_rules():
         ["NI"] * 5,
     )
     assert list(lab) == ["periodic-NI", "subharmonic", "chaotic", "aperiodic", "diverged"]
+
+
+def test_periodic_orbits_have_no_positive_exponent_on_a_short_record():
+    """The noise floor of the chaos threshold: stable periodic orbits of the default-study
+    pair at 72,000 r/h (a 40 Hz drive-line mode against a 1760 Hz mesh) must have a negative
+    exponent even on the default 50-period record. With the old norm (velocities over the
+    mesh angular frequency) the same orbits read +0.019 per period in the median and up to
+    +0.059; with the energy norm -0.0078 ... -0.0064 (docs/model.md section 8)."""
+    settings = dict(
+        wm_phases="random",
+        lyapunov="on",
+        te_amplitude=4e-6,
+        roughness_rms=2e-6,
+        drive_stiffness=5e4,
+        drive_damping=20.0,
+        speed_rph=72000.0,
+        D=1.5,
+        warmup_periods=400,
+        record_periods=50,
+    )
+    r = run(settings, n=6)
+    periodic = r.stats["poincare_period"] >= 1
+    assert periodic.sum() >= 4
+    lle = r.stats["lle_per_period"][periodic]
+    assert (lle < 0.0).all() and (lle > -0.05).all(), lle
