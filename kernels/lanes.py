@@ -133,8 +133,10 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     s_acc, s_op, s_sig = zip(*observers.program("step"), strict=True)
     write_history = observers.build(precision).write_history
     n_acc = len(outputs.ACCUMULATORS)
-    # wp.static values inside unrolled loops are not in Warp's cache key: a digest of them
-    program = zlib.crc32(repr((K, precision, n_acc, s_acc, s_op, s_sig)).encode())
+    # wp.static values inside unrolled loops are not in Warp's cache key: a digest of them,
+    # kept to 31 bits so the generated C++ constant fits an int32 (the full CRC-32 drew a
+    # truncation warning; the constant is unused, so no result depended on it)
+    program = zlib.crc32(repr((K, precision, n_acc, s_acc, s_op, s_sig)).encode()) & 0x7FFFFFFF
 
     @wp.func
     def gather(
