@@ -14,6 +14,7 @@ from golden_cases import golden_table
 
 import gearsweep
 from gearsweep.study.cli import main
+from gearsweep.study.dataset.schema import field_units
 
 DATA = Path(__file__).parent / "data"
 
@@ -52,9 +53,13 @@ def test_study_dataset_is_bit_identical(tmp_path):
     parts = sorted((out / "instances").glob("part-*.parquet"))
     new = pq.read_table(parts[0]).replace_schema_metadata(None)
     old = pq.read_table(DATA / "golden_study.parquet")
-    # the units and descriptions of every golden column are kept too
+    # the units and descriptions of every golden column are kept too (the golden file spells
+    # the units' key ``unit``, today's parts ``units``)
     for fld in old.schema:
-        assert new.schema.field(fld.name).metadata == fld.metadata, fld.name
+        got = new.schema.field(fld.name)
+        assert set(got.metadata) == {b"units", b"description"}, fld.name
+        assert field_units(got) == field_units(fld) == fld.metadata[b"unit"].decode(), fld.name
+        assert got.metadata[b"description"] == fld.metadata[b"description"], fld.name
     _assert_same(_by_cell_replicate(new.to_pandas()), _by_cell_replicate(old.to_pandas()))
 
 

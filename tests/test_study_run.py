@@ -30,6 +30,7 @@ from test_study_common import (
 
 from gearsweep.kernels.outputs import HISTORY_CHANNELS, STATISTICS
 from gearsweep.study.cli import main
+from gearsweep.study.config import keys
 
 #: A study slow enough on one thread to be killed in the middle: 48 instances in 16 parts.
 SLOW = dict(warmup=20, record=240, part_size=3)
@@ -76,8 +77,8 @@ def test_end_to_end_dataset_opens_in_three_readers(tiny):
         assert name in frame.columns, name
     assert (frame["frac_drive"] > 0).all() and not frame["diverged"].any()
     schema = ds.dataset(out).schema
-    assert schema.field("dte_rms").metadata[b"unit"] == b"m"
-    assert schema.field("speed_rph").metadata[b"unit"] == b"r/h"
+    assert schema.field("dte_rms").metadata[b"units"] == b"m"
+    assert schema.field("speed_rph").metadata[b"units"] == b"r/h"
     meta = {k.decode(): v.decode() for k, v in schema.metadata.items()}
     # the resolved study once, in _study.json; each part carries only its hash (issue 11)
     record = json.loads((out / "_study.json").read_text())
@@ -106,8 +107,14 @@ def test_every_column_is_documented_with_a_unit(tiny):
     _, out, _ = tiny
     doc = (ROOT / "docs" / "schema.md").read_text()
     params = {"D", "speed_rph", "mesh_damping", "te_amplitude"}
+    record = json.loads((out / "_study.json").read_text())
+    fixed = set(record["study"]["resolved_model"])  # constant columns, as `gearsweep keys`
+    assert fixed and fixed <= set(keys.column_names())
     for field in ds.dataset(out).schema:
-        assert field.metadata[b"unit"] and field.metadata[b"description"], field.name
+        assert field.metadata[b"units"] and field.metadata[b"description"], field.name
+        if field.name.removesuffix("_requested") in fixed:
+            assert field.metadata[b"description"].startswith(b"fixed setting: "), field.name
+            continue
         assert field.name in params or f"| `{field.name}` |" in doc, field.name
     for field in ds.dataset(out / "_histories", format="parquet").schema:
         assert f"| `{field.name}` |" in doc, field.name

@@ -6,6 +6,7 @@ import argparse
 
 
 def run(args: argparse.Namespace) -> int:
+    from gearsweep.study.cli.common import parse_sets
     from gearsweep.study.run import context, local
 
     options = context.RunOptions(
@@ -16,7 +17,7 @@ def run(args: argparse.Namespace) -> int:
         dask=args.dask,
         threads=args.threads,
     )
-    return local.run(args.study, options)
+    return local.run(args.study, options, sets=parse_sets(args.set), dry_run=args.dry_run)
 
 
 def add_parser(sub) -> None:
@@ -25,7 +26,7 @@ def add_parser(sub) -> None:
         "run",
         help="run (or resume) a study file into a Parquet dataset",
         description="Run a TOML study file into data/<name>/ (docs/study.md); "
-        "running it again resumes.",
+        "running it again resumes, and with a higher `replicates` appends the new replicates.",
     )
     r.add_argument(
         "study", metavar="STUDY.toml", help="study file, e.g. study/studies/default.toml"
@@ -53,5 +54,20 @@ def add_parser(sub) -> None:
         type=int,
         metavar="N",
         help="CPU threads of a local run (default: every core this process may use)",
+    )
+    r.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override the study file: a [model] or [integration] key (fixes it where it was "
+        "swept), name / seed / replicates / description, or TABLE.KEY (e.g. sampling.method); "
+        "VALUE as TOML reads it; repeatable",
+    )
+    r.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the plan and its cost (instances, instance-steps, parts, and what is left "
+        "to compute); write nothing",
     )
     r.set_defaults(func=run)

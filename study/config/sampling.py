@@ -229,6 +229,19 @@ def _engine(options: dict, d: int, gen: np.random.Generator):
         return cls(d, seed=gen, **kw)
 
 
+#: The qmc-only options with the values a study file means when it leaves them out.
+QMC_DEFAULTS = {"scramble": True, "strength": 1, "optimization": "none"}
+
+
+def as_written(options: dict) -> dict:
+    """The ``[sampling]`` table a study file would hold for the resolved ``options``: a
+    record fills in every option, and for ``method = 'random'`` (which takes no qmc option)
+    the filled-in defaults are left out again, so that the record reads back."""
+    if options.get("method", "random") != "random":
+        return dict(options)
+    return {k: v for k, v in options.items() if QMC_DEFAULTS.get(k, object()) != v}
+
+
 def growth_refusal(options: dict, d: int) -> str | None:
     """Why a cell's design cannot take more points, or None where it can: for ``random``,
     ``sobol`` and ``halton`` (without ``optimization``) the first n points of a design of

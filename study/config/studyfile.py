@@ -21,6 +21,7 @@ from gearsweep.study.config.sampling import (
     DISTRIBUTIONS,
     METHODS,
     Distribution,
+    as_written,
     check_design,
     make_distribution,
 )
@@ -211,6 +212,8 @@ def from_record(resolved: dict, source: str) -> Study:
     data["histories"] = {k: v for k, v in resolved.get("histories", {}).items() if v is not None}
     if not data.get("random"):  # the record writes [sampling]'s defaults even without draws
         data.pop("sampling", None)
+    elif "sampling" in data:  # and for method = 'random' the qmc options it does not take
+        data["sampling"] = as_written(data["sampling"])
     return from_data(data, source)
 
 

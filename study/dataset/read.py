@@ -12,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 
 from gearsweep.errors import InputError
-from gearsweep.study.dataset import layout, record, verify
+from gearsweep.study.dataset import layout, record, schema, verify
 
 
 @dataclass
@@ -117,7 +117,7 @@ def load(path: str | Path) -> Data:
     got = verify.readable(root, content)
     table = got.table()
     frame = table.to_pandas().sort_values("instance").reset_index(drop=True)
-    units = {fld.name: (fld.metadata or {}).get(b"unit", b"").decode() for fld in table.schema}
+    units = {fld.name: schema.field_units(fld) for fld in table.schema}
     meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
     try:
         versions = json.loads(meta.get("gearsweep.versions", "{}"))

@@ -1,5 +1,6 @@
 """The dataset's schema: formats, identifier and derived columns with units, and the
-Arrow tables of instances and histories (units in the field metadata)."""
+Arrow tables of instances and histories (units in the field metadata, key ``units``; datasets
+written before used ``unit``, still read by :func:`field_units`)."""
 
 from __future__ import annotations
 
@@ -82,8 +83,30 @@ def stat_unit(name: str) -> tuple[str, str]:
     return "", text
 
 
+#: Field-metadata key of a column's unit (the CF / xarray / pandas-attrs spelling) ...
+UNITS_KEY = "units"
+#: ... and the key the datasets written before used (still read).
+OLD_UNITS_KEY = "unit"
+
+
+def field_units(fld: pa.Field) -> str:
+    """The unit of a column from its field metadata (``units``, or the older ``unit``)."""
+    meta = fld.metadata or {}
+    return meta.get(UNITS_KEY.encode(), meta.get(OLD_UNITS_KEY.encode(), b"")).decode()
+
+
 def _field(name: str, typ: pa.DataType, unit: str, doc: str) -> pa.Field:
-    return pa.field(name, typ, nullable=False, metadata={"unit": unit, "description": doc})
+    return pa.field(name, typ, nullable=False, metadata={UNITS_KEY: unit, "description": doc})
+
+
+def _constant(value: object, n: int) -> pa.Array:
+    """``n`` copies of one value (Parquet stores such a column dictionary/RLE encoded: a few
+    bytes per part)."""
+    if isinstance(value, (bool, np.bool_)):
+        return pa.array(np.full(n, bool(value)))
+    if isinstance(value, str):
+        return pa.array([value] * n, pa.string())
+    return pa.array(np.full(n, value))
 
 
 def param_column(name: str, taken: set[str]) -> str:
@@ -123,24 +146,39 @@ def instance_table(
     derived: dict[str, np.ndarray],
     param_units: dict[str, tuple[str, str]],
     poincare_dte: np.ndarray | None = None,
+    *,
+    settings: dict[str, tuple[object, str, str]] | None = None,
+    classes: dict[str, tuple[np.ndarray, str, str]] | None = None,
 ) -> pa.Table:
-    """The instance table of a part: ids, parameters, statistics, derived quantities and
-    (``poincare_dte`` [N, K], optional) the Poincare-section DTE samples as a list column."""
+    """The instance table of a part: ids, parameters, the study's fixed ``settings`` as
+    constant columns ((value, unit, meaning) per column), statistics, the map ``classes``
+    ((bool per instance, unit, meaning)), derived quantities and (``poincare_dte`` [N, K],
+    optional) the Poincare-section DTE samples as a list column."""
     arrays, fields = [], []
+    n = len(ids[0])
     for (name, (unit, doc)), values in zip(ID_COLUMNS.items(), ids, strict=True):
         arrays.append(pa.array(values, pa.int64()))
         fields.append(_field(name, pa.int64(), unit, doc))
-    taken = set(stats) | set(derived) | set(ID_COLUMNS)
+    classes = classes or {}
+    taken = set(stats) | set(derived) | set(ID_COLUMNS) | set(classes)
     for name, values in params.items():
         arr, typ = _arrow(np.asarray(values))
         unit, doc = param_units[name]
         arrays.append(arr)
         fields.append(_field(param_column(name, taken), typ, unit, doc))
+    taken |= {param_column(name, taken) for name in params}
+    for name, (value, unit, doc) in (settings or {}).items():
+        arr = _constant(value, n)
+        arrays.append(arr)
+        fields.append(_field(param_column(name, taken), arr.type, unit, f"fixed setting: {doc}"))
     for name, values in stats.items():
         arr, typ = _arrow(np.asarray(values))
         unit, doc = stat_unit(name)
         arrays.append(arr)
         fields.append(_field(name, typ, unit, doc))
+    for name, (values, unit, doc) in classes.items():
+        arrays.append(pa.array(np.asarray(values, dtype=bool)))
+        fields.append(_field(name, pa.bool_(), unit, doc))
     for name, values in derived.items():
         arr, typ = _arrow(np.asarray(values))
         unit, doc = DERIVED.get(name, ("", "derived quantity reported by the engine"))

@@ -185,9 +185,11 @@ class Verified:
 
 
 def concat_tables(tables: list[pa.Table]) -> pa.Table:
+    """The tables one after the other; a column that older parts lack (a dataset resumed
+    or refined by a later version) reads as null there."""
     first = tables[0].schema.metadata
     return pa.concat_tables(
-        [t.replace_schema_metadata(None) for t in tables]
+        [t.replace_schema_metadata(None) for t in tables], promote_options="default"
     ).replace_schema_metadata(first)
 
 

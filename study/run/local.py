@@ -8,8 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from gearsweep.errors import InputError
-from gearsweep.study.config.studyfile import load
+from gearsweep.errors import DatasetError, InputError
 from gearsweep.study.dataset import layout as dataset_layout
 from gearsweep.study.dataset import locks as dataset_locks
 from gearsweep.study.dataset import record, verify
@@ -27,7 +26,16 @@ from gearsweep.study.run.context import (
     log_interval,
 )
 from gearsweep.study.run.parts import PartResult, compute, cores
-from gearsweep.study.run.plan import Plan, Shard, env_seconds, make_plan, parse_shard
+from gearsweep.study.run.plan import (
+    Plan,
+    Shard,
+    env_seconds,
+    grown,
+    load_study,
+    make_plan,
+    parse_shard,
+    summary,
+)
 
 __all__ = ["Progress", "RunOptions", "Shard", "make_plan", "parse_shard", "run", "status"]
 
@@ -63,27 +71,49 @@ def _validation_progress(err: TextIO):
     return report
 
 
-def run(study_path: str, options: RunOptions, out=None, err=None) -> int:
-    """Run (or resume) a study; returns the exit code."""
+def run(
+    study_path: str,
+    options: RunOptions,
+    out=None,
+    err=None,
+    *,
+    sets: dict[str, str] | None = None,
+    dry_run: bool = False,
+) -> int:
+    """Run (or resume, or grow) a study; returns the exit code. ``sets``: ``--set`` overrides
+    of the study file (:func:`gearsweep.study.run.plan.with_sets`); ``dry_run``: print the
+    plan and its cost (:func:`gearsweep.study.run.plan.summary`), write nothing."""
     out = out or sys.stdout
     err = err or sys.stderr
     t0 = time.perf_counter()
     check_environment()
-    study = load(study_path)
+    study = load_study(study_path, sets)
     shard = parse_shard(options.shard)
     if options.threads is not None and options.threads < 1:
         raise InputError(f"--threads {options.threads}: allowed --threads >= 1")
     plan = make_plan(study, progress=_validation_progress(err))
-    if options.dask is None:
+    if options.dask is None and not dry_run:
         engine.check_device(options.device)
     root = Path(options.output or Path("data") / study.name)
     if options.dask:
         root = root.absolute()  # the workers write there: a path on a shared file system
+    bigger = None if options.overwrite else _grown(study, plan, root)
+    if bigger is not None:
+        if shard.count > 1:
+            raise InputError(
+                f"dataset '{root}' grows to replicates = {study.replicates}: run it once "
+                f"without --shard (it records the new replicates), then the shards"
+            )
+        plan = bigger
     mode = record.check_output(root, plan.content, options.overwrite)
-    if mode == "resume":  # a refined dataset: its rounds are part of it
+    if mode == "resume" and bigger is None:  # a refined dataset: its rounds are part of it
         rounds = (record.read_study_file(root) or {}).get("rounds")
         if rounds:
             plan = make_plan(study, rounds=rounds)
+    if bigger is not None:
+        mode = "grow"
+    if dry_run:
+        return _dry_run(plan, root, shard, mode, out)
     client = connect_dask(options.dask) if options.dask else None
     layout = dataset_layout.Layout(root, plan.n_parts)
     ctx = RunContext(plan, layout, shard, options, client, out, err, t0)
@@ -92,6 +122,42 @@ def run(study_path: str, options: RunOptions, out=None, err=None) -> int:
     finally:
         if client is not None:
             client.close()
+
+
+def _grown(study, plan: Plan, root: Path) -> Plan | None:
+    """The plan growing the dataset in ``root`` to the study's higher replicate count, or
+    None (no dataset there, the same study, or another one: :func:`record.check_output`
+    decides)."""
+    try:
+        old = record.read_study_file(root) if root.is_dir() else None
+    except DatasetError:
+        return None  # check_output says what is wrong with it
+    if old is None or old.get("hash") == plan.hash:
+        return None
+    return grown(study, plan, old, root)
+
+
+def _dry_run(plan: Plan, root: Path, shard: Shard, mode: str, out: TextIO) -> int:
+    """Print what the run would compute (nothing is written)."""
+    s = summary(plan, root if mode in ("resume", "grow") else None, shard.parts(plan.n_parts))
+    what = {
+        "new": "a new dataset",
+        "resume": "resume",
+        "replace": "replace (--overwrite)",
+        "grow": f"grow to {s['replicates_max']} replicates per cell",
+    }
+    print(
+        f"study {s['study']} (hash {s['hash']}) into {root}: {what.get(mode, mode)}\n"
+        f"  plan: {s['instances']} instances ({s['cells']} cells x {s['replicates_min']}"
+        + (f" .. {s['replicates_max']}" if s["replicates_max"] != s["replicates_min"] else "")
+        + f" replicates), {s['instance_steps']} instance-steps, {s['parts']} parts of up to "
+        f"{s['part_size']}\n"
+        f"  to compute{'' if shard.count == 1 else f' ({shard.name})'}: {s['todo_instances']} "
+        f"instances, {s['todo_instance_steps']} instance-steps, {s['todo_parts']} parts\n"
+        "  dry run: nothing written",
+        file=out,
+    )
+    return 0
 
 
 def _lock(ctx: RunContext, mode: str) -> dataset_locks.RunLock:
@@ -124,7 +190,10 @@ def _run_prepared(ctx: RunContext, mode: str) -> int:
     try:
         if mode == "replace":
             record.clear(root)
-        record.write_study_file(root, ctx.plan.content)
+        if mode == "grow":  # the new replicates, as a round, before their parts are computed
+            record.update_study_file(root, ctx.plan.content)
+        else:
+            record.write_study_file(root, ctx.plan.content)
         move_aside_strays(ctx)
         tmp = ctx.layout.tmp_dir(ctx.shard.name)
         if tmp.exists():

@@ -10,11 +10,13 @@ import socket
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
+from gearsweep.study.analysis import maps
 from gearsweep.study.dataset import layout as dataset_layout
 from gearsweep.study.dataset import schema
 from gearsweep.study.run import engine
@@ -40,6 +42,7 @@ class PartTask:
     study_hash: str
     device: str
     lock_token: str = ""  # the run's lock holding (Dask: checked before computing and writing)
+    settings: dict[str, tuple[object, str, str]] = field(default_factory=dict)  # fixed columns
 
 
 @dataclass
@@ -76,6 +79,7 @@ def part_task(
         study_hash=plan.hash,
         device=device,
         lock_token=lock_token,
+        settings=plan.settings(),
     )
 
 
@@ -129,6 +133,13 @@ def _write(w: _Written, table, path: Path) -> bool:
     return dataset_layout.write_atomic(table, path, w.tmp, w.may_write)
 
 
+def map_classes(stats: dict[str, np.ndarray]) -> dict[str, tuple[np.ndarray, str, str]]:
+    """The map's classification of every instance as the parts store it: ``irregular``
+    (:func:`gearsweep.study.analysis.maps.irregular`), with unit and meaning."""
+    frame = pd.DataFrame({k: stats[k] for k in ("regime", "impact_class", "settled") if k in stats})
+    return {"irregular": (maps.irregular(frame), "-", maps.IRREGULAR_DEFINITION)}
+
+
 def _write_part(w: _Written, k: int, lo: int, hi: int) -> PartResult | None:
     """Write part ``k``, rows ``lo:hi`` of the task (history file first); None where
     ``w.may_write`` stopped it."""
@@ -140,7 +151,14 @@ def _write_part(w: _Written, k: int, lo: int, hi: int) -> PartResult | None:
     stats = {n: v[rows] for n, v in result.stats.items()}
     derived = {n: v[rows] for n, v in result.derived.items()}
     table = schema.instance_table(
-        ids, params, stats, derived, task.param_units, result.strobes[rows, :, 0]
+        ids,
+        params,
+        stats,
+        derived,
+        task.param_units,
+        result.strobes[rows, :, 0],
+        settings=task.settings,
+        classes=map_classes(stats),
     )
     mine = set(int(i) for i in inst)
     hist = {i: h for i, h in result.histories.items() if int(i) in mine}

@@ -9,20 +9,24 @@ interruptions cannot change a result. See ``docs/study.md``.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import math
 import os
+import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from gearsweep.errors import InputError, StudyError
-from gearsweep.study.config import keys
+from gearsweep.errors import DatasetError, InputError, StudyError
+from gearsweep.study.config import keys, studyfile
 from gearsweep.study.config.design import Design, build_design
+from gearsweep.study.config.sampling import growth_refusal
 from gearsweep.study.config.studyfile import Study
-from gearsweep.study.dataset import layout
+from gearsweep.study.dataset import layout, verify
 from gearsweep.study.run import engine
 
 #: Automatic part size: about this many instance-steps per part (~5 s on 2 cores).
@@ -167,6 +171,16 @@ class Plan:
         """Instance-steps of part ``k``."""
         return int(self.steps[self.offsets[k] : self.offsets[k + 1]].sum())
 
+    def settings(self) -> dict[str, tuple[object, str, str]]:
+        """The study's fixed settings as every part stores them (constant columns): column ->
+        (value, unit, meaning), the columns of ``resolved_model`` with their resolved values
+        (NaN for ``auto``)."""
+        out = {}
+        for col in self.content["study"]["resolved_model"]:
+            key, _ = keys.lookup(col)
+            out[col] = (self.design.cell_cols[col][0], key.unit, key.doc)
+        return out
+
 
 def _validate_block(design: Design, inst: np.ndarray, precision: str) -> np.ndarray:
 
@@ -292,3 +306,131 @@ def make_plan(
         units[name] = (key.unit, key.doc)
     offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(np.int64)
     return Plan(study, design, part_size, steps, content, units, parts, offsets)
+
+
+# --- a study file with --set, growth of a dataset, the dry run --------------------------------
+
+#: Top-level names of a study file that ``--set NAME=VALUE`` sets (a name with a dot,
+#: ``section.name``, sets that table's entry; any other name is a [model] or [integration] key).
+SET_TOP_LEVEL = ("name", "description", "seed", "replicates")
+#: Tables ``--set section.name=VALUE`` may write into.
+SET_TABLES = ("model", "integration", "sampling", "histories")
+
+
+def _set_value(text: str) -> object:
+    """A ``--set`` value as TOML reads it (``200`` an integer, ``1e-6`` a float, ``true`` a
+    boolean, ``[1, 2]`` a list), else the text itself (``contact=hertz``)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def with_sets(data: dict, sets: dict[str, str]) -> dict:
+    """The parsed tables of a study file with ``--set NAME=VALUE`` applied (a copy): top-level
+    names (``SET_TOP_LEVEL``), ``section.name`` entries, else a key of ``[integration]`` or
+    ``[model]``; a key set so that was on the grid or drawn is fixed instead."""
+    data = copy.deepcopy(data)
+    for name, text in sets.items():
+        value = _set_value(text)
+        section, dot, entry = name.partition(".")
+        if dot:
+            if section not in SET_TABLES or not entry:
+                raise InputError(
+                    f"--set {name}={text}: '{section}' is not a table --set writes: allowed "
+                    f"{', '.join(SET_TABLES)} (e.g. --set sampling.method=sobol)"
+                )
+            data.setdefault(section, {})[entry] = value
+        elif name in SET_TOP_LEVEL:
+            data[name] = value
+        else:
+            integration = name in studyfile.INTEGRATION_KEYS or name == "part_size"
+            for swept in ("grid", "random"):
+                data.get(swept, {}).pop(name, None)
+            data.setdefault("integration" if integration else "model", {})[name] = value
+    return data
+
+
+def load_study(path: str | Path, sets: dict[str, str] | None = None) -> Study:
+    """A study file, validated, with ``--set`` overrides (:func:`with_sets`) applied."""
+    study = studyfile.load(path)
+    if not sets:
+        return study
+    data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    return studyfile.from_data(with_sets(data, sets), f"{path} (with --set)")
+
+
+def _comparable(resolved: dict) -> dict:
+    """What must be equal for a dataset to grow into a study: the hashed content of the
+    resolved study without its replicate count (and part size, compared apart)."""
+    skip = ("description", "model", "integration", "replicates")
+    return {k: v for k, v in resolved.items() if k not in skip}
+
+
+def grown(study: Study, plan: Plan, old: dict, root: Path) -> Plan | None:
+    """The plan that grows the dataset of ``_study.json`` content ``old`` to ``study`` (whose
+    plan is ``plan``) where the two differ only by a higher ``replicates``: a refinement round
+    bringing every cell to ``study.replicates`` (so the ids are appended, docs/study.md), on
+    the dataset's own study and hash; None where the studies differ otherwise. Refused in one
+    line where the design cannot grow."""
+    if old.get("format") != layout.FORMAT or not isinstance(old.get("replicates"), int):
+        return None
+    if study.replicates <= old["replicates"]:
+        return None
+    if _comparable(plan.content["study"]) != _comparable(old["study"]):
+        return None
+    if study.part_size is not None and study.part_size != old["part_size"]:
+        return None
+    before = studyfile.from_record(old["study"], str(root / layout.STUDY_FILE))
+    why = growth_refusal(before.sampling, len(before.random))
+    if why:
+        raise DatasetError(
+            f"dataset '{root}': replicates {before.replicates} -> {study.replicates}: {why}: "
+            "use --overwrite to recompute it, or another --output"
+        )
+    rounds = [dict(r) for r in old.get("rounds", [])]
+    last = rounds[-1]["counts"] if rounds else [before.replicates] * before.n_cells
+    counts = [max(int(c), study.replicates) for c in last]
+    if counts != last:
+        rounds.append({"counts": counts})
+    bigger = make_plan(before, rounds=rounds)
+    if bigger.hash != old["hash"]:
+        raise DatasetError(
+            f"dataset '{root}': its study resolves to hash {bigger.hash} with this gearsweep, "
+            f"not {old['hash']} (another version made it): grow it with that version"
+        )
+    return bigger
+
+
+def summary(plan: Plan, root: Path | None = None, parts: list[int] | None = None) -> dict:
+    """The cost of a plan (strict JSON): instances, grid cells, replicates, instance-steps and
+    parts in all, and of those the ``parts`` to run (default all) still to compute in
+    ``root`` (parts whose files read back complete from their footers are not counted);
+    nothing is written."""
+    parts = list(range(plan.n_parts)) if parts is None else parts
+    counts = layout.cell_counts(plan.content)
+    todo = parts
+    if root is not None and (Path(root) / layout.INSTANCES).is_dir():
+        lay = layout.Layout(Path(root), plan.n_parts)
+        hist = np.asarray(plan.content["history_instances"], dtype=np.int64)
+        todo = [
+            k
+            for k in parts
+            if verify.check_part(lay, k, plan.part_ids(k), plan.hash, hist, full=False).state
+            != "complete"
+        ]
+    return {
+        "study": plan.study.name,
+        "hash": plan.hash,
+        "instances": plan.n,
+        "cells": plan.study.n_cells,
+        "replicates_min": int(counts.min()),
+        "replicates_max": int(counts.max()),
+        "rounds": len(plan.content.get("rounds", [])),
+        "instance_steps": int(plan.steps.sum()),
+        "parts": plan.n_parts,
+        "part_size": plan.part_size,
+        "todo_instances": sum(plan.part_rows(k) for k in todo),
+        "todo_instance_steps": sum(plan.part_steps(k) for k in todo),
+        "todo_parts": len(todo),
+    }

@@ -1,0 +1,226 @@
+"""The dataset as a product (issue 23): self-describing rows read by duckdb, pandas and polars
+without gearsweep; ``refine`` of a plain-random study; ``run --set`` and ``--dry-run``; a
+raised ``replicates`` appended bit for bit."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import duckdb
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+import gearsweep
+from gearsweep.study.analysis import maps
+from gearsweep.study.cli import main
+from gearsweep.study.dataset import layout, schema
+
+DATA = Path(__file__).parent / "data"
+
+#: Two cells x 4 plain-random replicates (no [sampling] table: the default design).
+STUDY = """\
+name = "plain"
+seed = 3
+replicates = {replicates}
+
+[model]
+load = 100.0
+n_max = 6
+
+[grid]
+D = [1.3, 1.7]
+
+[random.mesh_damping]
+dist = "uniform"
+low = 2000.0
+high = 3000.0
+
+[integration]
+warmup_periods = 3
+record_periods = 3
+part_size = 4
+
+[histories]
+replicates = [0]
+samples_per_period = 8
+"""
+
+
+def _bits(value) -> bytes | str:
+    arr = np.asarray(value)
+    return arr.tobytes() if arr.dtype.kind in "fiub" else repr(value)
+
+
+def _same(a: pd.DataFrame, b: pd.DataFrame) -> None:
+    assert list(a.columns) == list(b.columns) and len(a) == len(b)
+    for name in a.columns:
+        same = [_bits(x) == _bits(y) for x, y in zip(a[name], b[name], strict=True)]
+        assert all(same), name
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    """The study at load 100 N (its file) and at 200 N (``--set load=200``)."""
+    tmp = tmp_path_factory.mktemp("product")
+    study = tmp / "plain.toml"
+    study.write_text(STUDY.format(replicates=4))
+    a, b = tmp / "a", tmp / "b"
+    assert main.main(["-q", "run", str(study), "--output", str(a)]) == 0
+    assert main.main(["-q", "run", str(study), "-o", str(b), "--set", "load=200"]) == 0
+    return tmp, study, a, b
+
+
+def test_two_datasets_told_apart_by_load_and_irregular_counted_without_the_tool(pair):
+    """The recipes of docs/analysis.md: duckdb, pandas and polars on the instance files of
+    two folders; ``load`` is a column, ``irregular`` is the map's class."""
+    _, _, a, b = pair
+    globs = [str(a / "instances" / "*.parquet"), str(b / "instances" / "*.parquet")]
+    truth = {}
+    for load, root in ((100.0, a), (200.0, b)):
+        frame = gearsweep.open_table(root)
+        assert frame["load"].unique().tolist() == [load]
+        truth[load] = (len(frame), int(maps.irregular(frame).sum()))
+        assert frame["irregular"].tolist() == maps.irregular(frame).tolist()
+        assert frame["regime"].notna().all()  # the label stays beside the class
+    sql = (
+        "select load, count(*) as n, sum(irregular::int) as k from read_parquet({}) "
+        "group by load order by load"
+    ).format("[" + ", ".join(f"'{g}'" for g in globs) + "]")
+    got_duckdb = {r[0]: (r[1], int(r[2])) for r in duckdb.sql(sql).fetchall()}
+    frame = pd.concat([pd.read_parquet(a), pd.read_parquet(b)])
+    agg = frame.groupby("load")["irregular"].agg(["size", "sum"])
+    got_pandas = {float(k): (int(r["size"]), int(r["sum"])) for k, r in agg.iterrows()}
+    assert got_duckdb == got_pandas == truth
+    pl = pytest.importorskip("polars")
+    out = (
+        pl.scan_parquet(globs)
+        .group_by("load")
+        .agg(pl.len().alias("n"), pl.col("irregular").sum().alias("k"))
+        .collect()
+    )
+    got_polars = {r["load"]: (r["n"], r["k"]) for r in out.iter_rows(named=True)}
+    assert got_polars == truth
+
+
+def test_fixed_settings_are_constant_dictionary_encoded_columns_with_units(pair):
+    _, _, a, _ = pair
+    record = json.loads((a / layout.STUDY_FILE).read_text())
+    fixed = record["study"]["resolved_model"]
+    part = sorted((a / "instances").glob("*.parquet"))[0]
+    table = pq.read_table(part)
+    assert len(fixed) > 50
+    for col, value in fixed.items():
+        name = f"{col}_requested" if col == "dt" else col  # dt: the step used
+        values = table.column(name).to_pylist()
+        assert len(set(map(repr, values))) == 1, name
+        if value == "auto" and isinstance(values[0], float):  # a float key left at 'auto'
+            assert np.isnan(values[0]), name
+        else:
+            assert values[0] == value, name
+    meta = pq.ParquetFile(part).metadata.row_group(0)
+    chunks = {meta.column(i).path_in_schema: meta.column(i) for i in range(meta.num_columns)}
+    assert "RLE_DICTIONARY" in chunks["load"].encodings
+    assert table.schema.field("load").metadata[b"units"] == b"N"
+    assert table.schema.field("irregular").type == "bool"
+    units = gearsweep.open_table(a).attrs["units"]
+    assert units["load"] == "N" and units["dte_rms"] == "m" and units["irregular"] == "-"
+
+
+def test_datasets_with_the_old_unit_key_still_read_their_units(tmp_path):
+    """A part written with the field-metadata key ``unit`` (the golden table's spelling)."""
+    table = pq.read_table(DATA / "golden_study.parquet")
+    assert table.schema.field("dte_rms").metadata[b"unit"] == b"m"
+    assert schema.field_units(table.schema.field("dte_rms")) == "m"
+    from gearsweep.study.config.studyfile import load
+    from gearsweep.study.run.plan import make_plan
+
+    plan = make_plan(load(DATA / "golden_study.toml"))
+    table = table.sort_by([("cell", "ascending"), ("replicate", "ascending")])  # stored order
+    content = dict(plan.content, n_parts=1, part_size=16)
+    part = {"index": 0, "start": 0, "stop": 16, "rows": 16, "checksum": schema.digest(table)}
+    meta = {"gearsweep.study_hash": content["hash"], "gearsweep.part": part}
+    root = tmp_path / "old"
+    (root / "instances").mkdir(parents=True)
+    pq.write_table(layout.with_metadata(table, meta), root / "instances" / "part-00000.parquet")
+    (root / layout.STUDY_FILE).write_text(json.dumps(content))
+    frame = gearsweep.open_table(root)
+    assert len(frame) == 16 and frame.attrs["units"]["dte_rms"] == "m"
+    assert frame.attrs["units"]["load"] == "N" and frame.attrs["units"]["D"] == "-"
+
+
+def test_refine_of_a_study_without_sampling_table(pair, capsys):
+    """Regression: the record's filled-in [sampling] defaults were refused on re-reading."""
+    tmp, _, a, _ = pair
+    root = tmp / "refined"
+    shutil.copytree(a, root)
+    assert "sampling" not in STUDY
+    args = ["refine", str(root), "--target-width", "0.6", "--max-instances", "12"]
+    assert main.main(args) == 0, capsys.readouterr().err
+    frame = gearsweep.open_table(root)
+    assert 8 < len(frame) <= 12
+    assert json.loads((root / layout.STUDY_FILE).read_text())["rounds"]
+
+
+def test_dry_run_says_the_cost_and_writes_nothing(pair, capsys):
+    tmp, study, a, _ = pair
+    out = tmp / "never"
+    args = ["run", str(study), "-o", str(out), "--dry-run", "--set", "replicates=8"]
+    assert main.main(args) == 0
+    text = capsys.readouterr().out
+    assert "16 instances (2 cells x 8 replicates)" in text and "4 parts of up to 4" in text
+    assert "to compute: 16 instances" in text and "nothing written" in text
+    assert not out.exists()
+    before = sorted(p.relative_to(a) for p in a.rglob("*"))
+    assert main.main(["run", str(study), "-o", str(a), "--dry-run"]) == 0
+    assert "to compute: 0 instances, 0 instance-steps, 0 parts" in capsys.readouterr().out
+    assert sorted(p.relative_to(a) for p in a.rglob("*")) == before
+
+
+def test_set_errors_name_the_key(pair, capsys):
+    _, study, a, _ = pair
+    for pair_text, words in (
+        ("replicates=x", "replicates: 'x' is not an integer"),
+        ("no_such_key=1", "unknown key 'no_such_key'"),
+        ("grid.D=1", "'grid' is not a table --set writes"),
+    ):
+        args = ["run", str(study), "-o", str(a), "--dry-run", "--set", pair_text]
+        assert main.main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and words in err, err
+
+
+def test_raising_replicates_appends_bit_identically(pair, capsys):
+    """replicates 4 -> 8 in the study file: the rerun computes only the new replicates, and the
+    dataset equals a plain run with 8 replicates in every column."""
+    tmp, _, a, _ = pair
+    grown = tmp / "grown"
+    shutil.copytree(a, grown)
+    bigger = tmp / "plain8.toml"
+    bigger.write_text(STUDY.format(replicates=8))
+    assert main.main(["-q", "run", str(bigger), "-o", str(grown)]) == 0
+    assert "8 instances run now, 8 already done" in capsys.readouterr().out
+    plain = tmp / "plain8"
+    assert main.main(["-q", "run", str(bigger), "-o", str(plain)]) == 0
+    _same(gearsweep.open_table(grown), gearsweep.open_table(plain))
+    record = json.loads((grown / layout.STUDY_FILE).read_text())
+    assert record["hash"] == json.loads((a / layout.STUDY_FILE).read_text())["hash"]
+    assert record["rounds"] == [{"counts": [8, 8]}]
+    assert main.main(["-q", "run", str(bigger), "-o", str(grown)]) == 0  # nothing more
+    assert "0 instances run now, 16 already done" in capsys.readouterr().out
+
+
+def test_growth_of_a_design_that_cannot_grow_is_refused(tmp_path, capsys):
+    lhs = STUDY.replace("[integration]", '[sampling]\nmethod = "lhs"\n\n[integration]')
+    study = tmp_path / "lhs.toml"
+    study.write_text(lhs.format(replicates=2))
+    root = tmp_path / "lhs"
+    assert main.main(["-q", "run", str(study), "-o", str(root)]) == 0
+    capsys.readouterr()
+    args = ["run", str(study), "-o", str(root), "--set", "replicates=4"]
+    assert main.main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "replicates 2 -> 4" in err and "cannot be added" in err and len(err.splitlines()) == 1
