@@ -109,10 +109,10 @@ def test_every_column_is_documented_with_a_unit(tiny):
     params = {"D", "speed_rph", "mesh_damping", "te_amplitude"}
     record = json.loads((out / "_study.json").read_text())
     fixed = set(record["study"]["resolved_model"])  # constant columns, as `gearsweep keys`
-    assert fixed and fixed <= set(keys.column_names())
+    assert fixed and fixed <= set(keys.column_names()) and "dt" in fixed  # dt: dt_requested
     for field in ds.dataset(out).schema:
         assert field.metadata[b"units"] and field.metadata[b"description"], field.name
-        if field.name.removesuffix("_requested") in fixed:
+        if field.name in {"dt_requested" if c == "dt" else c for c in fixed}:
             assert field.metadata[b"description"].startswith(b"fixed setting: "), field.name
             continue
         assert field.name in params or f"| `{field.name}` |" in doc, field.name
