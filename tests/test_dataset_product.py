@@ -83,18 +83,20 @@ def test_two_datasets_told_apart_by_load_and_irregular_counted_without_the_tool(
     for load, root in ((100.0, a), (200.0, b)):
         frame = gearsweep.open_table(root)
         assert frame["load"].unique().tolist() == [load]
-        truth[load] = (len(frame), int(maps.irregular(frame).sum()))
+        truth[load] = (len(frame), int(maps.irregular(frame).sum()), int(maps.counted(frame).sum()))
         assert frame["irregular"].tolist() == maps.irregular(frame).tolist()
         assert frame["regime"].notna().all()  # the label stays beside the class
     sql = (
-        "select load, count(*) as n, sum(irregular::int) as k from read_parquet({}) "
-        "group by load order by load"
+        "select load, count(*) as n, sum(irregular::int) as k, "
+        "sum((settled and regime not in ('diverged', 'unsettled'))::int) as m "
+        "from read_parquet({}) group by load order by load"
     ).format("[" + ", ".join(f"'{g}'" for g in globs) + "]")
-    got_duckdb = {r[0]: (r[1], int(r[2])) for r in duckdb.sql(sql).fetchall()}
+    got_duckdb = {r[0]: (r[1], int(r[2]), int(r[3])) for r in duckdb.sql(sql).fetchall()}
+    assert got_duckdb == truth
     frame = pd.concat([pd.read_parquet(a), pd.read_parquet(b)])
     agg = frame.groupby("load")["irregular"].agg(["size", "sum"])
     got_pandas = {float(k): (int(r["size"]), int(r["sum"])) for k, r in agg.iterrows()}
-    assert got_duckdb == got_pandas == truth
+    assert got_pandas == {k: v[:2] for k, v in truth.items()}
     pl = pytest.importorskip("polars")
     out = (
         pl.scan_parquet(globs)
@@ -103,7 +105,7 @@ def test_two_datasets_told_apart_by_load_and_irregular_counted_without_the_tool(
         .collect()
     )
     got_polars = {r["load"]: (r["n"], r["k"]) for r in out.iter_rows(named=True)}
-    assert got_polars == truth
+    assert got_polars == got_pandas
 
 
 def test_fixed_settings_are_constant_dictionary_encoded_columns_with_units(pair):
