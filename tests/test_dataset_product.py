@@ -78,34 +78,31 @@ def test_two_datasets_told_apart_by_load_and_irregular_counted_without_the_tool(
     """The recipes of docs/analysis.md: duckdb, pandas and polars on the instance files of
     two folders; ``load`` is a column, ``irregular`` is the map's class."""
     _, _, a, b = pair
-    globs = [str(a / "instances" / "*.parquet"), str(b / "instances" / "*.parquet")]
+    parts = [str(a / "instances" / "*.parquet"), str(b / "instances" / "*.parquet")]
     truth = {}
     for load, root in ((100.0, a), (200.0, b)):
         frame = gearsweep.open_table(root)
         assert frame["load"].unique().tolist() == [load]
-        truth[load] = (len(frame), int(maps.irregular(frame).sum()), int(maps.counted(frame).sum()))
         assert frame["irregular"].tolist() == maps.irregular(frame).tolist()
         assert frame["regime"].notna().all()  # the label stays beside the class
-    sql = (
-        "select load, count(*) as n, sum(irregular::int) as k, "
-        "sum((settled and regime not in ('diverged', 'unsettled'))::int) as m "
-        "from read_parquet({}) group by load order by load"
-    ).format("[" + ", ".join(f"'{g}'" for g in globs) + "]")
-    got_duckdb = {r[0]: (r[1], int(r[2]), int(r[3])) for r in duckdb.sql(sql).fetchall()}
-    assert got_duckdb == truth
-    frame = pd.concat([pd.read_parquet(a), pd.read_parquet(b)])
-    agg = frame.groupby("load")["irregular"].agg(["size", "sum"])
-    got_pandas = {float(k): (int(r["size"]), int(r["sum"])) for k, r in agg.iterrows()}
-    assert got_pandas == {k: v[:2] for k, v in truth.items()}
+        truth[load] = (len(frame), int(maps.irregular(frame).sum()))
+        counted = int(maps.counted(frame).sum())
+        sql = (  # the denominator of P(irregular), as docs/analysis.md writes it
+            "select sum((settled and regime not in ('diverged', 'unsettled'))::int) "
+            f"from read_parquet('{root}/instances/*.parquet')"
+        )
+        assert duckdb.sql(sql).fetchall() == [(counted,)]
+    assert sum(k for _, k in truth.values()) > 0  # the counts are not all zero
+    # the three recipes of docs/analysis.md, the folders substituted
+    rows = duckdb.sql(
+        f"select load, count(*), sum(irregular::int) from read_parquet({parts}) group by load"
+    ).fetchall()
+    assert {r[0]: (r[1], int(r[2])) for r in rows} == truth
+    agg = pd.concat(map(pd.read_parquet, [a, b])).groupby("load").irregular.agg(["size", "sum"])
+    assert {float(k): (int(r["size"]), int(r["sum"])) for k, r in agg.iterrows()} == truth
     pl = pytest.importorskip("polars")
-    out = (
-        pl.scan_parquet(globs)
-        .group_by("load")
-        .agg(pl.len().alias("n"), pl.col("irregular").sum().alias("k"))
-        .collect()
-    )
-    got_polars = {r["load"]: (r["n"], r["k"]) for r in out.iter_rows(named=True)}
-    assert got_polars == got_pandas
+    out = pl.scan_parquet(parts).group_by("load").agg(pl.len(), pl.col("irregular").sum()).collect()
+    assert {r[0]: (r[1], r[2]) for r in out.iter_rows()} == truth
 
 
 def test_fixed_settings_are_constant_dictionary_encoded_columns_with_units(pair):
