@@ -10,6 +10,12 @@ The public API (imported lazily, so ``import gearsweep`` is cheap and loads no W
   as dimensions, units as attributes; :func:`gearsweep.study.dataset.labelled.open_dataset`);
 * :func:`open_table` -- its instance table as a pandas DataFrame with units and ordered
   categorical labels (:func:`gearsweep.study.dataset.labelled.open_table`);
+* :class:`Study` -- a study file (``Study.from_file(path)``) or a dict of its tables, with
+  ``.plan()`` (its cost, nothing written), ``.run(output=...)`` and ``.status()``
+  (:class:`gearsweep.study.run.notebook.Study`);
+* :func:`maps` -- per map cell k, n, p and the Wilson interval of P(irregular) or a regime, or
+  the median of a statistic, as a pandas DataFrame
+  (:func:`gearsweep.study.analysis.notebook.maps`);
 * :class:`InputError`, :class:`StudyError`, :class:`DatasetError` -- the error types.
 
 Subpackages: :mod:`gearsweep.kernels` (Warp kernels and pure numerics, no I/O),
@@ -33,6 +39,8 @@ _LAZY = {
     "run_ensemble": "gearsweep.study.run.engine",
     "open_dataset": "gearsweep.study.dataset.labelled",
     "open_table": "gearsweep.study.dataset.labelled",
+    "Study": "gearsweep.study.run.notebook",
+    "maps": "gearsweep.study.analysis.notebook",
 }
 
 __all__ = ["DatasetError", "InputError", "StudyError", "__version__", *_LAZY]

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TextIO
 
 from gearsweep.errors import DatasetError, InputError
+from gearsweep.study.config.studyfile import Study
 from gearsweep.study.dataset import layout as dataset_layout
 from gearsweep.study.dataset import locks as dataset_locks
 from gearsweep.study.dataset import record, verify
@@ -80,38 +81,46 @@ def run(
     sets: dict[str, str] | None = None,
     dry_run: bool = False,
 ) -> int:
-    """Run (or resume, or grow) a study; returns the exit code. ``sets``: ``--set`` overrides
-    of the study file (:func:`gearsweep.study.run.plan.with_sets`); ``dry_run``: print the
-    plan and its cost (:func:`gearsweep.study.run.plan.summary`), write nothing."""
-    out = out or sys.stdout
-    err = err or sys.stderr
+    """Run (or resume, or grow) a study file; returns the exit code. ``sets``: ``--set``
+    overrides of the study file (:func:`gearsweep.study.run.plan.with_sets`); ``dry_run``:
+    print the plan and its cost (:func:`gearsweep.study.run.plan.summary`), write nothing."""
     t0 = time.perf_counter()
     check_environment()
     study = load_study(study_path, sets)
+    return run_study(study, options, out, err, dry_run=dry_run, started=t0)
+
+
+def run_study(
+    study: Study,
+    options: RunOptions,
+    out=None,
+    err=None,
+    *,
+    dry_run: bool = False,
+    started: float | None = None,
+) -> int:
+    """Run (or resume, or grow) a validated study (see :func:`run`); ``started``: the
+    :func:`time.perf_counter` time the command started (default now)."""
+    out = out or sys.stdout
+    err = err or sys.stderr
+    t0 = time.perf_counter() if started is None else started
+    check_environment()
     shard = parse_shard(options.shard)
     if options.threads is not None and options.threads < 1:
         raise InputError(f"--threads {options.threads}: allowed --threads >= 1")
-    plan = make_plan(study, progress=_validation_progress(err))
-    if options.dask is None and not dry_run:
-        engine.check_device(options.device)
     root = Path(options.output or Path("data") / study.name)
     if options.dask:
         root = root.absolute()  # the workers write there: a path on a shared file system
-    bigger = None if options.overwrite else _grown(study, plan, root)
-    if bigger is not None:
-        if shard.count > 1:
-            raise InputError(
-                f"dataset '{root}' grows to replicates = {study.replicates}: run it once "
-                f"without --shard (it records the new replicates), then the shards"
-            )
-        plan = bigger
-    mode = record.check_output(root, plan.content, options.overwrite)
-    if mode == "resume" and bigger is None:  # a refined dataset: its rounds are part of it
-        rounds = (record.read_study_file(root) or {}).get("rounds")
-        if rounds:
-            plan = make_plan(study, rounds=rounds)
-    if bigger is not None:
-        mode = "grow"
+    plan, mode = prepare(
+        study, root, overwrite=options.overwrite, progress=_validation_progress(err)
+    )
+    if options.dask is None and not dry_run:
+        engine.check_device(options.device)
+    if mode == "grow" and shard.count > 1:
+        raise InputError(
+            f"dataset '{root}' grows to replicates = {study.replicates}: run it once "
+            f"without --shard (it records the new replicates), then the shards"
+        )
     if dry_run:
         return _dry_run(plan, root, shard, mode, out)
     client = connect_dask(options.dask) if options.dask else None
@@ -124,7 +133,30 @@ def run(
             client.close()
 
 
-def _grown(study, plan: Plan, root: Path) -> Plan | None:
+def prepare(
+    study: Study,
+    root: Path,
+    *,
+    overwrite: bool = False,
+    progress=None,
+) -> tuple[Plan, str]:
+    """The plan of running ``study`` into ``root`` and what the run does there: 'new',
+    'resume' (with the dataset's refinement rounds), 'replace' (``overwrite``) or 'grow' (a
+    higher replicate count, :func:`gearsweep.study.run.plan.grown`); nothing is written.
+    ``progress``: the validation callback of :func:`make_plan`."""
+    plan = make_plan(study, progress=progress)
+    bigger = None if overwrite else _grown(study, plan, root)
+    if bigger is not None:
+        plan = bigger
+    mode = record.check_output(root, plan.content, overwrite)
+    if mode == "resume" and bigger is None:  # a refined dataset: its rounds are part of it
+        rounds = (record.read_study_file(root) or {}).get("rounds")
+        if rounds:
+            plan = make_plan(study, rounds=rounds)
+    return plan, "grow" if bigger is not None else mode
+
+
+def _grown(study: Study, plan: Plan, root: Path) -> Plan | None:
     """The plan growing the dataset in ``root`` to the study's higher replicate count, or
     None (no dataset there, the same study, or another one: :func:`record.check_output`
     decides)."""
