@@ -158,7 +158,17 @@ def test_refine_of_a_study_without_sampling_table(pair, capsys):
     shutil.copytree(a, root)
     assert "sampling" not in STUDY
     args = ["refine", str(root), "--target-width", "0.6", "--max-instances", "12"]
+    before = sorted((p.relative_to(root), p.stat().st_mtime_ns) for p in root.rglob("*"))
+    capsys.readouterr()
+    assert main.main([*args, "--dry-run"]) == 0  # the next round's counts, nothing written
+    said = capsys.readouterr().out
+    assert sorted((p.relative_to(root), p.stat().st_mtime_ns) for p in root.rglob("*")) == before
+    first = said.splitlines()[0]
+    assert "dry run: nothing written" in first and "the next round adds" in first, said
+    add, cells = int(first.split(" adds ")[1].split()[0]), len(said.splitlines()) - 1
+    assert add > 0 and cells > 0
     assert main.main(args) == 0, capsys.readouterr().err
+    assert f"adding {add} instances to {cells} cells" in capsys.readouterr().err
     frame = gearsweep.open_table(root)
     assert 8 < len(frame) <= 12
     assert json.loads((root / layout.STUDY_FILE).read_text())["rounds"]
@@ -223,3 +233,25 @@ def test_growth_of_a_design_that_cannot_grow_is_refused(tmp_path, capsys):
     assert main.main(args) == 2
     err = capsys.readouterr().err.strip()
     assert "replicates 2 -> 4" in err and "cannot be added" in err and len(err.splitlines()) == 1
+
+
+def test_a_dataset_with_parts_from_before_the_new_columns_reads(pair):
+    """A dataset resumed by this version after an older one wrote some parts: the old parts
+    lack the fixed-setting and ``irregular`` columns, which read as missing there."""
+    tmp, _, a, _ = pair
+    root = tmp / "mixed"
+    shutil.copytree(a, root)
+    fixed = set(json.loads((root / layout.STUDY_FILE).read_text())["study"]["resolved_model"])
+    path = sorted((root / "instances").glob("*.parquet"))[0]
+    table = pq.read_table(path)
+    new = [c for c in table.column_names if c in fixed | {"dt_requested", "irregular"}]
+    old = table.drop_columns(new)
+    meta = layout.read_metadata(path)
+    part = dict(json.loads(meta["gearsweep.part"]), checksum=schema.digest(old))
+    meta = dict(meta, **{"gearsweep.part": json.dumps(part)})
+    pq.write_table(old.replace_schema_metadata(meta), path)
+    frame = gearsweep.open_table(root)
+    assert len(frame) == 8
+    rows = frame["instance"].isin(table.column("instance").to_pylist())
+    assert frame.loc[rows, "irregular"].isna().all() and frame.loc[~rows, "irregular"].notna().all()
+    assert frame.loc[~rows, "load"].eq(100.0).all() and frame.loc[rows, "load"].isna().all()

@@ -11,7 +11,9 @@ def run(args: argparse.Namespace) -> int:
     """``gearsweep refine DATASET``."""
     from gearsweep.study.run.refine import RefineOptions, refine
 
-    options = RefineOptions(args.target_width, args.max_instances, args.device, args.threads)
+    options = RefineOptions(
+        args.target_width, args.max_instances, args.device, args.threads, args.dry_run
+    )
     return refine(args.dataset, options)
 
 
@@ -42,4 +44,9 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0 (default cpu)")
     p.add_argument("--threads", type=int, metavar="N", help="CPU threads (default: all cores)")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="print the per-cell counts the next round would add; write nothing",
+    )
     p.set_defaults(func=run)

@@ -38,6 +38,7 @@ class RefineOptions:
     max_instances: int | None = None  # the dataset's total after refinement
     device: str = "cpu"
     threads: int | None = None
+    dry_run: bool = False  # print the next round's per-cell counts, write nothing
 
 
 def _plan(root: Path, content: dict) -> Plan:
@@ -98,6 +99,8 @@ def refine(path: str, options: RefineOptions, out: TextIO | None = None, err=Non
     run_local.check_environment()
     plan = _plan(root, content)
     budget = _check(options, plan)
+    if options.dry_run:
+        return _dry_run(root, plan, options.target_width, budget, out)
     engine.check_device(options.device)
     run_options = run_context.RunOptions(str(root), options.device, threads=options.threads)
     layout = dataset_layout.Layout(root, plan.n_parts)
@@ -110,6 +113,56 @@ def refine(path: str, options: RefineOptions, out: TextIO | None = None, err=Non
         return _rounds(ctx, options, budget)
     finally:
         ctx.lock.release()
+
+
+def next_round(root: Path, plan: Plan, target: float, budget: int) -> dict:
+    """What the next refinement round of the dataset in ``root`` would add (nothing is
+    written): per cell ``n`` (instances now), ``k`` (irregular), ``counted`` (settled and not
+    diverged), ``width`` of the Wilson 95 % interval of P(irregular) (NaN: no counted
+    instance) and ``add`` (instances the round gives it); ``pending`` counts the instances of
+    recorded rounds still to compute (then the round is not known yet: ``add`` is 0)."""
+    content = plan.content
+    counts = dataset_layout.cell_counts(content)
+    n, k, m = _tally(root, content)
+    pending = int(counts.sum() - n.sum())
+    new = n
+    if not pending and too_wide(n, k, m, target).any():
+        pow2 = plan.study.sampling["method"] == "sobol" and bool(plan.study.random)
+        new = next_counts(n, k, target, budget - int(n.sum()), pow2=pow2, counted=m)
+    width = np.where(stuck(n, m), np.nan, wilson_width(k, m))
+    cells = [
+        {"cell": c, "n": int(n[c]), "k": int(k[c]), "counted": int(m[c]), "add": int(new[c] - n[c])}
+        | {"width": float(width[c]) if np.isfinite(width[c]) else None}
+        for c in range(len(n))
+    ]
+    return {"pending": pending, "add": int((new - n).sum()), "cells": cells}
+
+
+def _dry_run(root: Path, plan: Plan, target: float, budget: int, out: TextIO) -> int:
+    """Print the next round's per-cell counts (``gearsweep refine --dry-run``)."""
+    got = next_round(root, plan, target, budget)
+    if got["pending"]:
+        print(
+            f"refine {root}: {got['pending']} instances of the recorded rounds are still to "
+            "compute (`gearsweep refine` computes them first); the next round is known after "
+            "them; dry run: nothing written",
+            file=out,
+        )
+        return 0
+    grow = [c for c in got["cells"] if c["add"]]
+    print(
+        f"refine {root}: the next round adds {got['add']} instances to {len(grow)} of "
+        f"{len(got['cells'])} cells (target width {target:g}, budget {budget} instances); "
+        "dry run: nothing written",
+        file=out,
+    )
+    for c in grow:
+        print(
+            f"  cell {c['cell']}: n = {c['n']} -> {c['n'] + c['add']} (+{c['add']}), "
+            f"k = {c['k']} of {c['counted']} counted, width {c['width']:.3g}",
+            file=out,
+        )
+    return 0
 
 
 def _rounds(ctx, options: RefineOptions, budget: int) -> int:
