@@ -205,7 +205,7 @@ def test_set_errors_name_the_key(pair, capsys):
 def test_raising_replicates_appends_bit_identically(pair, capsys):
     """replicates 4 -> 8 in the study file: the rerun computes only the new replicates, and the
     dataset equals a plain run with 8 replicates in every column."""
-    tmp, _, a, _ = pair
+    tmp, study, a, _ = pair
     grown = tmp / "grown"
     shutil.copytree(a, grown)
     bigger = tmp / "plain8.toml"
@@ -219,6 +219,8 @@ def test_raising_replicates_appends_bit_identically(pair, capsys):
     assert record["hash"] == json.loads((a / layout.STUDY_FILE).read_text())["hash"]
     assert record["rounds"] == [{"counts": [8, 8]}]
     assert main.main(["-q", "run", str(bigger), "-o", str(grown)]) == 0  # nothing more
+    assert "0 instances run now, 16 already done" in capsys.readouterr().out
+    assert main.main(["-q", "run", str(study), "-o", str(grown)]) == 0  # the file it started as
     assert "0 instances run now, 16 already done" in capsys.readouterr().out
 
 
