@@ -127,6 +127,9 @@ def test_fixed_settings_are_constant_dictionary_encoded_columns_with_units(pair)
     assert table.schema.field("irregular").type == "bool"
     units = gearsweep.open_table(a).attrs["units"]
     assert units["load"] == "N" and units["dte_rms"] == "m" and units["irregular"] == "-"
+    ds = gearsweep.open_dataset(a)  # the class is a variable of the labelled array too
+    assert "irregular" in ds and ds["load"].attrs["units"] == "N"
+    assert int(ds["irregular"].sum()) == int(gearsweep.open_table(a)["irregular"].sum())
 
 
 def test_datasets_with_the_old_unit_key_still_read_their_units(tmp_path):
