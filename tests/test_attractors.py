@@ -5,6 +5,7 @@ single attractor, and the attractor assignment does not depend on the chunking."
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 from conftest import run
 from test_sdof_reduction import SDOF, speed_for, stable_branches
@@ -155,3 +156,76 @@ def test_continuation_command_writes_its_tables_and_refuses_a_bad_file(tmp_path,
     assert cli_main.main(["continuation", str(bad), "-o", str(out)]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln]
     assert len(err) == 1 and "increasing" in err[0]
+
+
+def _periodic_rows(points: list[np.ndarray], regime: str = "periodic-DSI") -> pd.DataFrame:
+    """Synthetic settled period-1 rows of one cell with the given strobe arrays."""
+    n = len(points)
+    return pd.DataFrame(
+        {
+            "instance": np.arange(n),
+            "cell": 0,
+            "diverged": False,
+            "poincare_period": 1,
+            "impact_class": "DSI",
+            "regime": regime,
+            "dte_rms": 1e-6,
+            "dte_max": 2e-6,
+            "dte_min": -2e-6,
+            "poincare_dte": points,
+        }
+    )
+
+
+def test_a_record_shorter_than_the_strobe_buffer_does_not_split_an_orbit():
+    # 30 recorded periods, 32 strobe slots: ordered_strobes leaves the last 2 slots NaN; the
+    # comparison uses the points taken (it used to call every such pair different)
+    from gearsweep.kernels.regime import ordered_strobes
+
+    ring = np.zeros((2, 32, 2))
+    ring[:, :30, 0] = 1e-6
+    short = ordered_strobes(ring, np.array([30, 30]))[:, :, 0]
+    assert np.isnan(short[:, -2:]).all()
+    frame = _periodic_rows([short[0], short[1]])
+    assert list(attractors.assign(frame)) == [0, 0]
+    # a full record of the same orbit matches the short one; a different orbit does not
+    frame = _periodic_rows([short[0], np.full(32, 1e-6), np.full(32, 1.5e-6)])
+    assert list(attractors.assign(frame)) == [0, 0, 1]
+
+
+def test_an_unsettled_instance_is_never_an_attractor():
+    points = [np.full(8, 1e-6)] * 4
+    frame = _periodic_rows(points)
+    frame.loc[[1, 3], "regime"] = "unsettled"  # periodic-looking, but not settled
+    frame.loc[[1, 3], "impact_class"] = "SSI"
+    label = attractors.assign(frame)
+    assert list(label) == [0, attractors.UNSETTLED, 0, attractors.UNSETTLED]
+    table = attractors.basins(frame, label, [])
+    assert list(table["attractor"]) == [0, attractors.UNSETTLED]
+    none = table.iloc[1]
+    assert none["regime"] == "unsettled" and not none["safe"]  # SSI, yet never safe
+    assert (none["k"], none["n"], int(table["n_attractors"].iloc[0])) == (2, 4, 1)
+    summary = attractors.cell_summary(table, [])
+    assert summary["n_unsettled"].item() == 2 and summary["unsettled"].item() == 0.5
+    assert summary["safe_basin"].item() == 0.0
+    # a cell where nothing settled has no attractor at all
+    frame["regime"] = "unsettled"
+    assert set(attractors.assign(frame)) == {attractors.UNSETTLED}
+    assert attractors.basins(frame, attractors.assign(frame), [])["n_attractors"].item() == 0
+
+
+def test_continuation_without_hysteresis_gives_identical_branches():
+    """A linear case (no backlash: one periodic orbit) recorded over fewer periods than its
+    strobe buffer holds: up and down branches are the same orbit at every step."""
+    from gearsweep.study.analysis import continuation as hysteresis
+    from gearsweep.study.run import continuation
+
+    settings = dict(SDOF, backlash=0.0, warmup_periods=120, record_periods=20)
+    ratios = [0.9, 0.95, 1.0]
+    table = continuation.run_chain(settings, "speed_rph", [speed_for(r) for r in ratios])
+    assert (table["poincare_period"] == 1).all()
+    summary = hysteresis.hysteresis(table, "speed_rph")
+    assert (summary["differ_share"] == 0.0).all(), summary
+    assert hysteresis.ranges(summary, "speed_rph") == []
+    up, down = (g.sort_values("speed_rph") for _, g in table.groupby("branch"))
+    np.testing.assert_allclose(up["dte_rms"].to_numpy(), down["dte_rms"].to_numpy(), rtol=1e-6)

@@ -8,9 +8,11 @@ match; two instances match when
 
 * both diverged; or
 * both have the same Poincaré period p >= 1 and the same impact class, and their last p strobe
-  points (delta once per mesh period, rotated so that the cycle starts at its smallest value,
-  which removes the phase of a period-p orbit) differ by at most ``tol`` times the cell's scale
-  (the median peak-to-peak delta of its instances); or
+  points taken (delta once per mesh period, rotated so that the cycle starts at its smallest
+  value, which removes the phase of a period-p orbit) differ by at most ``tol`` times the
+  cell's scale (the median peak-to-peak delta of its instances); a record shorter than
+  ``poincare_points`` leaves NaN slots, which are skipped, so the comparison never depends on
+  the record length; or
 * both are non-periodic (p = 0: chaotic, quasi-periodic or not settled) with the same regime
   and impact class and their ``dte_rms`` values are not separated: the non-periodic instances
   of a (regime, impact class) are sorted by ``dte_rms`` and split where two neighbours differ
@@ -35,11 +37,20 @@ TOL = 0.02
 RMS_TOL = 0.25
 #: Impact classes that count as "safe": no impact, or single-sided impacts only.
 SAFE_CLASSES = ("NC", "NI", "SSI")
+#: Attractor number of an instance that did not settle (it reached no attractor).
+UNSETTLED = -1
 
 
 def _signature(row, period: int) -> np.ndarray:
-    points = np.asarray(row["poincare_dte"], dtype=float)[-period:]
-    return np.roll(points, -int(np.argmin(points)))
+    """The last ``period`` strobe points actually taken, rotated to start at their smallest.
+
+    A record shorter than ``poincare_points`` leaves NaN after the points taken
+    (:func:`gearsweep.kernels.regime.ordered_strobes`); only the finite points count, so two
+    equal orbits compare equal whatever the record length (a period p >= 1 is only found with
+    at least 2p points, so p finite points are there)."""
+    points = np.asarray(row["poincare_dte"], dtype=float)
+    points = points[np.isfinite(points)][-period:]
+    return np.roll(points, -int(np.argmin(points))) if len(points) else points
 
 
 def _same_periodic(a, b, scale: float, tol: float) -> bool:
@@ -49,14 +60,15 @@ def _same_periodic(a, b, scale: float, tol: float) -> bool:
     if p != int(b["poincare_period"]) or a["impact_class"] != b["impact_class"]:
         return False
     sa, sb = _signature(a, p), _signature(b, p)
-    return bool(np.all(np.isfinite(sa)) and np.max(np.abs(sa - sb)) <= tol * scale)
+    return bool(len(sa) == len(sb) == p and np.max(np.abs(sa - sb)) <= tol * scale)
 
 
 def _cell_groups(part: pd.DataFrame, tol: float, rms_tol: float) -> np.ndarray:
-    """Group number per row of one cell's rows (in instance order), before renumbering."""
+    """Group number per row of one cell's rows (in instance order), before renumbering;
+    :data:`UNSETTLED` for the rows that did not settle."""
     p2p = (part["dte_max"] - part["dte_min"]).to_numpy(dtype=float)
     scale = max(float(np.nanmedian(p2p)) if np.isfinite(p2p).any() else 1.0, 1e-15)
-    label = np.full(len(part), -1, dtype=np.int64)
+    label = np.full(len(part), UNSETTLED, dtype=np.int64)
     unsettled = part["regime"].to_numpy() == "unsettled"
     periodic = (part["diverged"].to_numpy(bool)) | (part["poincare_period"].to_numpy() >= 1)
     periodic &= ~unsettled
@@ -70,17 +82,11 @@ def _cell_groups(part: pd.DataFrame, tol: float, rms_tol: float) -> np.ndarray:
             reps.append(j)
             label[j] = len(reps) - 1
     n_groups = len(reps)
-    rest = np.flatnonzero(~periodic)  # unsettled rows: one group of their own (key "unsettled")
+    rest = np.flatnonzero(~periodic & ~unsettled)
     regime, cls = part["regime"].to_numpy(), part["impact_class"].to_numpy()
-    keys = np.array(
-        ["unsettled" if unsettled[j] else f"{regime[j]}|{cls[j]}" for j in rest], dtype=object
-    )
+    keys = np.array([f"{regime[j]}|{cls[j]}" for j in rest], dtype=object)
     for key in dict.fromkeys(keys):
         rows = rest[keys == key]
-        if key == "unsettled":
-            label[rows] = n_groups
-            n_groups += 1
-            continue
         rms = np.log(np.maximum(part["dte_rms"].to_numpy(dtype=float)[rows], 1e-300))
         order = np.argsort(rms, kind="stable")
         cut = np.concatenate([[0], np.cumsum(np.diff(rms[order]) > np.log1p(rms_tol))])
@@ -90,19 +96,24 @@ def _cell_groups(part: pd.DataFrame, tol: float, rms_tol: float) -> np.ndarray:
 
 
 def assign(frame: pd.DataFrame, *, tol: float = TOL, rms_tol: float = RMS_TOL) -> np.ndarray:
-    """Attractor number per instance of ``frame`` (within its cell; see the module rule)."""
-    out = np.full(len(frame), -1, dtype=np.int64)
+    """Attractor number per instance of ``frame`` (within its cell; see the module rule);
+    :data:`UNSETTLED` (-1) for an instance that did not settle (``regime = unsettled``): it
+    reached no attractor and never joins or founds one."""
+    out = np.full(len(frame), UNSETTLED, dtype=np.int64)
     order = np.argsort(frame["instance"].to_numpy(), kind="stable")
     cells = frame["cell"].to_numpy()
     for cell in np.unique(cells):
         rows = order[cells[order] == cell]
         label = _cell_groups(frame.iloc[rows], tol, rms_tol)
+        settled = label != UNSETTLED
+        if not settled.any():
+            continue
         first = np.array([np.flatnonzero(label == g)[0] for g in range(label.max() + 1)])
-        sizes = np.bincount(label)
+        sizes = np.bincount(label[settled])
         rank = np.lexsort((first, -sizes))  # by basin size, ties by first instance
         renumber = np.empty_like(rank)
         renumber[rank] = np.arange(len(rank))
-        out[rows] = renumber[label]
+        out[rows[settled]] = renumber[label[settled]]
     return out
 
 
@@ -110,20 +121,26 @@ def basins(frame: pd.DataFrame, attractor: np.ndarray, axes: list[str]) -> pd.Da
     """One row per (cell, attractor): the grid values, basin count k of n, the basin
     stability k/n with its Wilson 95 % interval, the attractor's period, impact class, regime,
     median dte_rms [m] and median peak-to-peak delta [m], and ``safe`` (no double-sided
-    impacts, not diverged, not chaotic) and the number of attractors in the cell."""
+    impacts, not diverged, not chaotic) and the number of attractors in the cell. A cell's
+    unsettled instances (attractor :data:`UNSETTLED`) are one row of their own, regime
+    ``unsettled``, never safe and not counted among the attractors; k/n of every row is over
+    all n instances of the cell."""
     work = frame.assign(attractor=attractor)
     rows = []
     for cell, part in work.groupby("cell", sort=True):
         n = len(part)
-        # an unsettled instance reached no attractor: its row is kept, not counted as one
-        n_att = part.loc[part["regime"] != "unsettled", "attractor"].nunique()
-        for att, members in part.groupby("attractor", sort=True):
+        n_att = int(part.loc[part["attractor"] != UNSETTLED, "attractor"].nunique())
+        groups = dict(list(part.groupby("attractor", sort=True)))
+        for att in sorted(groups, key=lambda a: (a == UNSETTLED, a)):  # unsettled last
+            members = groups[att]
             first = members.iloc[0]
             k = len(members)
             p, lo, hi = maps.wilson(k, n)
-            safe = first["impact_class"] in SAFE_CLASSES and first["regime"] not in (
-                "chaotic",
-                "diverged",
+            none = att == UNSETTLED
+            safe = (
+                not none
+                and first["impact_class"] in SAFE_CLASSES
+                and first["regime"] not in ("chaotic", "diverged")
             )
             rows.append(
                 {
@@ -135,10 +152,10 @@ def basins(frame: pd.DataFrame, attractor: np.ndarray, axes: list[str]) -> pd.Da
                     "basin": float(p),
                     "basin_low": float(lo),
                     "basin_high": float(hi),
-                    "n_attractors": int(n_att),
-                    "poincare_period": int(first["poincare_period"]),
-                    "impact_class": first["impact_class"],
-                    "regime": first["regime"],
+                    "n_attractors": n_att,
+                    "poincare_period": 0 if none else int(first["poincare_period"]),
+                    "impact_class": "-" if none else first["impact_class"],
+                    "regime": "unsettled" if none else first["regime"],
                     "dte_rms": float(members["dte_rms"].median()),
                     "dte_p2p": float((members["dte_max"] - members["dte_min"]).median()),
                     "safe": bool(safe),
@@ -158,13 +175,15 @@ def result_frame(result, cell: np.ndarray | int = 0) -> pd.DataFrame:
 
 
 def cell_summary(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
-    """Per cell: the number of attractors and the summed basin stability of its safe
-    attractors with a Wilson interval."""
+    """Per cell: the number of attractors, the summed basin stability of its safe attractors
+    and the share of its instances that did not settle, each with a Wilson interval."""
     rows = []
     for cell, part in table.groupby("cell", sort=True):
         n = int(part["n"].iloc[0])
         k_safe = int(part.loc[part["safe"], "k"].sum())
+        k_none = int(part.loc[part["attractor"] == UNSETTLED, "k"].sum())
         p, lo, hi = maps.wilson(k_safe, n)
+        u, u_lo, u_hi = maps.wilson(k_none, n)
         rows.append(
             {
                 "cell": cell,
@@ -174,6 +193,10 @@ def cell_summary(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
                 "safe_basin": float(p),
                 "safe_basin_low": float(lo),
                 "safe_basin_high": float(hi),
+                "n_unsettled": k_none,
+                "unsettled": float(u),
+                "unsettled_low": float(u_lo),
+                "unsettled_high": float(u_hi),
             }
         )
     return pd.DataFrame(rows)

@@ -10,9 +10,11 @@ from gearsweep.study.analysis import attractors
 
 def hysteresis(table: pd.DataFrame, axis: str) -> pd.DataFrame:
     """Per grid cell and axis value: the up and down branches' median peak-to-peak delta [m]
-    and most common regimes, the share of replicates whose two branches settled on different
-    attractors (the rule of :func:`gearsweep.study.analysis.attractors.assign`, applied to each
-    up/down pair) and ``differs`` (that share > 1/2)."""
+    and most common regimes, ``unsettled_pairs`` (replicates with a branch that did not settle:
+    no attractor to compare), the share of the other replicates whose two branches settled on
+    different attractors (the rule of :func:`gearsweep.study.analysis.attractors.assign`,
+    applied to each up/down pair; NaN where no pair settled) and ``differs`` (that share
+    > 1/2)."""
 
     fixed = grid_columns(table, axis)
     index = [*fixed, axis, "replicate"]
@@ -30,8 +32,11 @@ def hysteresis(table: pd.DataFrame, axis: str) -> pd.DataFrame:
         out[pair[sel]] = np.asarray(values)[sel]
         return out
 
+    up, down = per_pair(label, "up"), per_pair(label, "down")
+    settled = (up != attractors.UNSETTLED) & (down != attractors.UNSETTLED)
     both = key.assign(
-        differ=per_pair(label, "up") != per_pair(label, "down"),
+        differ=np.where(settled, up != down, np.nan),
+        unsettled=~settled,
         p2p_up=per_pair(work["p2p"].to_numpy(), "up"),
         p2p_down=per_pair(work["p2p"].to_numpy(), "down"),
         regime_up=per_pair(work["regime"].to_numpy(), "up"),
@@ -42,6 +47,7 @@ def hysteresis(table: pd.DataFrame, axis: str) -> pd.DataFrame:
         p2p_down=("p2p_down", "median"),
         regime_up=("regime_up", lambda s: s.mode().iloc[0]),
         regime_down=("regime_down", lambda s: s.mode().iloc[0]),
+        unsettled_pairs=("unsettled", "sum"),
         differ_share=("differ", "mean"),
     )
     out["differs"] = out["differ_share"] > 0.5

@@ -8,13 +8,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from gearsweep.study.analysis.attractors import UNSETTLED
 from gearsweep.study.figures import style
 from gearsweep.study.figures.analysis import cell_map
 
 
 def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path | None, title: str):
     """Initial delta_0 / b_0 against delta_dot_0 / (b_0 w_m) of one cell's instances, coloured
-    by the attractor each reached; saved to ``path`` or returned where ``path`` is None."""
+    by the attractor each reached (unsettled ones as grey crosses); saved to ``path`` or
+    returned where ``path`` is None."""
     plt = style.plt()
 
     sel = (frame["cell"] == cell).to_numpy()
@@ -25,8 +27,13 @@ def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path |
     x = part["dte_initial"].to_numpy(dtype=float) / unit
     y = part["dte_rate_initial"].to_numpy(dtype=float) / (unit * w_m)
     fig, ax = plt.subplots(figsize=(8.6, 4.6), layout="constrained")
-    for att in np.unique(label[sel]):
+    for att in sorted(np.unique(label[sel]), key=lambda a: (a == UNSETTLED, a)):
         m = label[sel] == att
+        if att == UNSETTLED:  # reached no attractor: grey crosses, their own legend entry
+            ax.scatter(
+                x[m], y[m], s=22, marker="x", color="0.45", label=f"unsettled, {m.sum()}/{len(m)}"
+            )
+            continue
         first = part[m].iloc[0]
         name = f"{att}: {first['regime']}, p = {first['poincare_period']}, {m.sum()}/{len(m)}"
         ax.scatter(x[m], y[m], s=18, label=name)
@@ -46,7 +53,10 @@ def basin_maps(summary: pd.DataFrame, axes: list[str], name: str) -> dict:
             axes,
             "n_attractors",
             None,
-            text=lambda r: f"{int(r['n_attractors'])}",
+            text=lambda r: (
+                f"{int(r['n_attractors'])}"
+                + (f"\n+{int(r['n_unsettled'])} unsettled" if r["n_unsettled"] else "")
+            ),
             title=f"{name}: coexisting attractors per cell (n = {summary['n'].max()})",
             label="number of attractors",
             cmap="viridis",

@@ -20,7 +20,9 @@ def has_initial_states(data: Data) -> bool:
 def _display(found, axes: list[str]):
     """The attractor table as shown on the page (the CSV beside it has every column)."""
     out = found[axes].copy()
-    out["attractor"] = found["attractor"]
+    out["attractor"] = [
+        "unsettled" if a == attractors.UNSETTLED else str(a) for a in found["attractor"]
+    ]
     out["k / n"] = [f"{k} / {n}" for k, n in zip(found["k"], found["n"], strict=True)]
     out["basin stability [95 %]"] = [
         f"{b:.3f} [{lo:.3f}, {hi:.3f}]"
