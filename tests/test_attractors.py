@@ -229,3 +229,23 @@ def test_continuation_without_hysteresis_gives_identical_branches():
     assert hysteresis.ranges(summary, "speed_rph") == []
     up, down = (g.sort_values("speed_rph") for _, g in table.groupby("branch"))
     np.testing.assert_allclose(up["dte_rms"].to_numpy(), down["dte_rms"].to_numpy(), rtol=1e-6)
+
+
+def test_random_initial_states_with_zero_phases_make_a_basin_study(tmp_path, capsys):
+    # one roughness realisation, replicates differing only by their drawn initial state
+    study = tmp_path / "r.toml"
+    study.write_text(
+        'name = "r"\nreplicates = 4\n[model]\nwm_phases = "zero"\ninitial = "random"\n'
+        "te_amplitude = 4e-6\n[integration]\nwarmup_periods = 5\nrecord_periods = 5\n"
+    )
+    ds, out = tmp_path / "ds", tmp_path / "out"
+    assert cli_main.main(["run", str(study), "--output", str(ds), "-q"]) == 0
+    table = __import__("gearsweep").open_table(ds)
+    assert table["dte_initial"].nunique() == 4 and table["dte_rate_initial"].nunique() == 4
+    capsys.readouterr()
+    assert cli_main.main(["basins", str(ds), "--json", "--out", str(out)]) == 0
+    assert [r["n"] for r in __import__("json").loads(capsys.readouterr().out)] == [4]
+    # without the initial-state draws the replicates would be identical: still refused
+    study.write_text(study.read_text().replace('initial = "random"\n', ""))
+    assert cli_main.main(["run", str(study), "--output", str(tmp_path / "no")]) == 2
+    assert "every replicate identical" in capsys.readouterr().err

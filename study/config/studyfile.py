@@ -269,11 +269,18 @@ def from_data(data: dict, source: str = "<study>") -> Study:
             "set wm_phases = 'zero' (one roughness realisation) or use another sampling method "
             "(`gearsweep sensitivity` then gives given-data indices)",
         )
-    if replicates > 1 and not random and constant_phases(model):
+    # initial = "random" draws each instance's start: replicates then differ by it
+    if (
+        replicates > 1
+        and not random
+        and constant_phases(model)
+        and model.get("initial") != "random"
+    ):
         raise ck.fail(
             "[model] wm_phases",
             "'zero' with replicates > 1 and no [random] draws "
-            "makes every replicate identical: use wm_phases = 'random' or replicates = 1",
+            "makes every replicate identical: use wm_phases = 'random', initial = 'random' or "
+            "replicates = 1",
         )
     return Study(
         source,
