@@ -104,6 +104,15 @@ record_periods = 5
     for name in ("attractors.csv", "basins.csv", "n_attractors.png", "safe_basin.png"):
         assert (out / name).exists(), name
     assert list(out.glob("basin_cell*.png"))
+    # basin boundaries: every initial state of cell 1 rerun beside its twins
+    args = ["basins", str(ds), "--cell", "1", "--out", str(out), "--uncertainty"]
+    assert cli_main.main([*args, "--eps", "1e-3,1e-1", "--dt-half", "-q"]) == 0
+    f = pd.read_csv(out / "uncertainty_cell1.csv")
+    assert list(f["perturbation"]) == ["eps=0.001", "eps=0.1", "dt/2"]
+    assert (f["n"] == 8).all() and ((f["k"] >= 0) & (f["k"] <= f["n"])).all()
+    assert f["alpha"].isna().all()  # two eps values: no exponent with an interval
+    assert cli_main.main([*args, "--eps", "0,1e-3"]) == 2
+    assert "--eps 0.0: allowed 0 < eps <= 1" in capsys.readouterr().err
     # the report has the attractor section for such a study
     rep = tmp_path / "rep"
     assert cli_main.main(["report", str(ds), "-o", str(rep), "-q"]) == 0
@@ -249,3 +258,45 @@ def test_random_initial_states_with_zero_phases_make_a_basin_study(tmp_path, cap
     study.write_text(study.read_text().replace('initial = "random"\n', ""))
     assert cli_main.main(["run", str(study), "--output", str(tmp_path / "no")]) == 2
     assert "every replicate identical" in capsys.readouterr().err
+
+
+def test_twins_on_the_same_orbit_never_change_attractor():
+    points = [np.full(8, 1e-6), np.full(8, 1.5e-6), np.full(8, 1e-6)]
+    base = _periodic_rows(points)
+    np.testing.assert_array_equal(attractors.twin_changed(base, base.copy()), [0, 0, 0])
+    twin = _periodic_rows([points[1], points[1], points[0]])  # first and last swapped orbit
+    twin.loc[1, "regime"] = "unsettled"
+    np.testing.assert_array_equal(attractors.twin_changed(base, twin), [1, np.nan, 0])
+
+
+def _cantor_label(x: np.ndarray, depth: int = 14) -> np.ndarray:
+    """1 + parity of the first ternary digit 1 of x (0 for x in the Cantor set to ``depth``):
+    a labelling whose boundary is the middle-thirds Cantor set (dimension ln 2 / ln 3)."""
+    label, done, y = np.zeros(len(x), dtype=int), np.zeros(len(x), dtype=bool), x.copy()
+    for level in range(depth):
+        digit = np.floor(3.0 * y)
+        hit = (digit == 1) & ~done
+        label[hit], done, y = 1 + level % 2, done | hit, 3.0 * y - digit
+    return label
+
+
+def test_uncertainty_exponent_of_a_smooth_and_a_fractal_boundary():
+    """Known answers (Grebogi et al. 1983): alpha = 1 for a smooth boundary (a point), alpha =
+    1 - d = 1 - ln 2 / ln 3 for a Cantor-set boundary of box dimension d; twins eps away."""
+    x = np.linspace(-1.0, 1.0, 100_001)
+    eps = 10.0 ** -np.arange(1.0, 5.0)
+    k = np.array([np.sum((x > 0.3) != (x + e > 0.3)) for e in eps])
+    alpha, lo, hi = attractors.uncertainty_exponent(eps, k, np.full(len(eps), len(x)))
+    assert alpha == pytest.approx(1.0, abs=1e-3) and lo <= 1.0 <= hi
+    n = 3**11
+    x = (np.arange(n) + 0.5) / n
+    eps = 3.0 ** -np.arange(2.0, 9.0)
+    base = _cantor_label(x)
+    k = np.array([np.sum(_cantor_label(np.mod(x + e, 1.0)) != base) for e in eps])
+    alpha, lo, hi = attractors.uncertainty_exponent(eps, k, np.full(len(eps), n))
+    expected = 1.0 - np.log(2.0) / np.log(3.0)  # 0.369
+    assert lo <= expected <= hi and alpha == pytest.approx(expected, abs=0.05)
+    assert hi < 0.5  # told apart from a smooth boundary
+    # the per-cell table: f per perturbation with the exponent beside it
+    table = attractors.uncertainty({f"eps={e:g}": (e, np.ones(10) * (e > 0.05)) for e in eps}, 3)
+    assert list(table["k"]) == [10, 0, 0, 0, 0, 0, 0] and table["alpha"].isna().all()

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from gearsweep.study.analysis import maps
 
@@ -200,3 +201,69 @@ def cell_summary(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows)
+
+
+def twin_changed(
+    base: pd.DataFrame, twin: pd.DataFrame, *, tol: float = TOL, rms_tol: float = RMS_TOL
+) -> np.ndarray:
+    """Per row of ``base``: 1.0 where its twin (the same row of ``twin``: the same instance
+    started from a perturbed state or integrated otherwise) reached another attractor, 0.0
+    where the same, NaN where either did not settle. Each base/twin pair is grouped together
+    with its cell (the :func:`assign` rule over base and twin rows), so the two labels are
+    comparable."""
+    if len(base) != len(twin) or not np.array_equal(
+        base["instance"].to_numpy(), twin["instance"].to_numpy()
+    ):
+        raise ValueError("twin rows must be the base rows' instances, in the same order")
+    n = len(base)
+    both = pd.concat([base, twin], ignore_index=True)
+    both["instance"] = np.concatenate([2 * np.arange(n), 2 * np.arange(n) + 1])
+    label = assign(both, tol=tol, rms_tol=rms_tol)
+    a, b = label[:n], label[n:]
+    return np.where((a == UNSETTLED) | (b == UNSETTLED), np.nan, (a != b).astype(float))
+
+
+def uncertainty_exponent(eps: np.ndarray, k: np.ndarray, n: np.ndarray) -> tuple[float, ...]:
+    """Uncertainty exponent alpha of f(eps) = k/n ~ eps**alpha (Grebogi, McDonald, Ott & Yorke
+    1983; alpha < 1: a fractal basin boundary, alpha = 1: a smooth one): the least-squares slope
+    of log f on log eps over the eps with k > 0, with its 95 % (Student t) interval;
+    ``(alpha, low, high)``, NaN where fewer than 3 eps have k > 0 (no interval from 2 points)."""
+    eps, k, n = (np.asarray(v, dtype=float) for v in (eps, k, n))
+    ok = (k > 0) & (n > 0) & np.isfinite(eps) & (eps > 0)
+    if ok.sum() < 3:
+        return (np.nan, np.nan, np.nan)
+    x, y = np.log(eps[ok]), np.log(k[ok] / n[ok])
+    slope, icept = np.polyfit(x, y, 1)
+    resid = y - (slope * x + icept)
+    dof = len(x) - 2
+    se = np.sqrt(resid @ resid / dof / np.sum((x - x.mean()) ** 2)) if dof > 0 else np.nan
+    half = float(stats.t.ppf(0.975, dof) * se)
+    return (float(slope), float(slope - half), float(slope + half))
+
+
+def uncertainty(changed: dict[str, tuple[float, np.ndarray]], cell: int) -> pd.DataFrame:
+    """One row per perturbation of one cell (``changed``: name -> (eps [b_0], NaN for a
+    perturbation that is no shift of the start, :func:`twin_changed`'s array)): the initial
+    states compared (both settled) n, those whose attractor changed k, the uncertainty fraction
+    f = k/n with its Wilson 95 % interval, and per cell the uncertainty exponent over the eps
+    rows (the same on each row; :func:`uncertainty_exponent`)."""
+    rows = []
+    for name, (eps, flags) in changed.items():
+        flags = np.asarray(flags, dtype=float)
+        n, k = int(np.isfinite(flags).sum()), int(np.nansum(flags))
+        f, lo, hi = maps.wilson(k, n)
+        rows.append(
+            {
+                "cell": int(cell),
+                "perturbation": name,
+                "eps": float(eps),
+                "k": k,
+                "n": n,
+                "f": float(f),
+                "f_low": float(lo),
+                "f_high": float(hi),
+            }
+        )
+    out = pd.DataFrame(rows)
+    alpha = uncertainty_exponent(out["eps"], out["k"], out["n"])
+    return out.assign(alpha=alpha[0], alpha_low=alpha[1], alpha_high=alpha[2])

@@ -17,6 +17,10 @@ def run(args: argparse.Namespace) -> int:
     from gearsweep.study.figures.basins import basin_figure, basin_maps
     from gearsweep.study.figures.style import save_or_return
 
+    if args.uncertainty:
+        from gearsweep.study.run import boundaries
+
+        eps = boundaries.check_eps(args.eps or boundaries.DEFAULT_EPS)
     data = load(args.dataset)
     frame = data.frame
     needed = ("dte_initial", "dte_rate_initial", "poincare_dte")
@@ -29,12 +33,6 @@ def run(args: argparse.Namespace) -> int:
     axes = list(data.grid_axes)
     table = attractors.basins(frame, label, axes)
     summary = attractors.cell_summary(table, axes)
-    out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-basins")
-    table.to_csv(out / "attractors.csv", index=False)
-    summary.to_csv(out / "basins.csv", index=False)
-    if axes:
-        for stem, fig in basin_maps(summary, axes, data.name).items():
-            save_or_return(fig, out / f"{stem}.png")
     cell = (
         args.cell
         if args.cell is not None
@@ -42,11 +40,48 @@ def run(args: argparse.Namespace) -> int:
     )
     if cell not in set(summary["cell"]):
         raise InputError(f"--cell {cell}: allowed one of the cells 0..{summary['cell'].max()}")
+    out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-basins")
+    table.to_csv(out / "attractors.csv", index=False)
+    summary.to_csv(out / "basins.csv", index=False)
+    if axes:
+        for stem, fig in basin_maps(summary, axes, data.name).items():
+            save_or_return(fig, out / f"{stem}.png")
     where = ", ".join(f"{ax} = {summary.set_index('cell').loc[cell, ax]:g}" for ax in axes)
-    basin_figure(frame, label, cell, out / f"basin_cell{cell}.png", f"{data.name}: {where}")
+    uncertain = None
+    if args.uncertainty:
+        found = boundaries.measure(args.dataset, cell, eps=eps, dt_half=args.dt_half, tol=args.tol)
+        found.table.to_csv(out / f"uncertainty_cell{cell}.csv", index=False)
+        uncertain = found.instance[found.uncertain]
+        t = found.table
+        console.note(
+            f"cell {cell}: "
+            + "; ".join(
+                f"{r.perturbation}: f = {r.f:.3g} [{r.f_low:.3g}, {r.f_high:.3g}] ({r.k}/{r.n})"
+                for r in t.itertuples()
+            )
+            + f"; alpha = {console.eng(t['alpha'].iloc[0])} "
+            f"[{console.eng(t['alpha_low'].iloc[0])}, {console.eng(t['alpha_high'].iloc[0])}]"
+        )
+    basin_figure(
+        frame,
+        label,
+        cell,
+        out / f"basin_cell{cell}.png",
+        f"{data.name}: {where}",
+        uncertain=uncertain,
+    )
     print_frame(summary, args)
     console.note(f"wrote {out}/attractors.csv, basins.csv and figures")
     return 0
+
+
+def _eps_list(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: allowed a comma list of numbers 0 < eps <= 1"
+        ) from None
 
 
 def add_parser(sub) -> None:
@@ -60,5 +95,20 @@ def add_parser(sub) -> None:
     ba.add_argument("dataset", metavar="DATASET")
     ba.add_argument("--cell", type=int, help="cell whose basin is drawn (default: most attractors)")
     ba.add_argument("--tol", type=float, default=attractors.TOL, help="strobe tolerance (0.02)")
+    ba.add_argument(
+        "--uncertainty",
+        action="store_true",
+        help="rerun the drawn cell's initial states with twins started eps b_0 away: the "
+        "uncertainty fraction f(eps) and exponent alpha (uncertainty_cell<N>.csv)",
+    )
+    ba.add_argument(
+        "--eps",
+        type=_eps_list,
+        default=None,
+        help="perturbations of delta_0 in b_0, comma list (default 1e-5,1e-4,1e-3,1e-2)",
+    )
+    ba.add_argument(
+        "--dt-half", action="store_true", help="with --uncertainty: also a twin at dt / 2"
+    )
     table_options(ba, what="the table", out="CSV and figures (reports/<dataset>-basins)", old=True)
     ba.set_defaults(func=run)

@@ -211,6 +211,8 @@ def from_record(resolved: dict, source: str) -> Study:
     data["histories"] = {k: v for k, v in resolved.get("histories", {}).items() if v is not None}
     if not data.get("random"):  # the record writes [sampling]'s defaults even without draws
         data.pop("sampling", None)
+    elif data.get("sampling", {}).get("method") == "random":  # and scramble's (qmc only)
+        data["sampling"] = {k: v for k, v in data["sampling"].items() if k != "scramble"}
     return from_data(data, source)
 
 

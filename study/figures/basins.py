@@ -13,10 +13,20 @@ from gearsweep.study.figures import style
 from gearsweep.study.figures.analysis import cell_map
 
 
-def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path | None, title: str):
+def basin_figure(
+    frame: pd.DataFrame,
+    label: np.ndarray,
+    cell: int,
+    path: Path | None,
+    title: str,
+    *,
+    uncertain: np.ndarray | None = None,
+):
     """Initial delta_0 / b_0 against delta_dot_0 / (b_0 w_m) of one cell's instances, coloured
-    by the attractor each reached (unsettled ones as grey crosses); saved to ``path`` or
-    returned where ``path`` is None."""
+    by the attractor each reached (unsettled ones as grey crosses); ``uncertain`` (instance ids
+    whose attractor changed under a perturbation) ringed in black, the legend then saying that
+    the per-point colours are not a converged result; saved to ``path`` or returned where
+    ``path`` is None."""
     plt = style.plt()
 
     sel = (frame["cell"] == cell).to_numpy()
@@ -37,6 +47,18 @@ def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path |
         first = part[m].iloc[0]
         name = f"{att}: {first['regime']}, p = {first['poincare_period']}, {m.sum()}/{len(m)}"
         ax.scatter(x[m], y[m], s=18, label=name)
+    if uncertain is not None:
+        ring = part["instance"].isin(np.asarray(uncertain)).to_numpy()
+        ax.scatter(
+            x[ring],
+            y[ring],
+            s=70,
+            facecolors="none",
+            edgecolors="black",
+            linewidths=0.9,
+            label=f"attractor changes under a perturbation: {ring.sum()}/{len(ring)}"
+            + ("\n(per-point colours not converged)" if ring.any() else ""),
+        )
     ax.set_xlabel("initial delta_0 / b_0")
     ax.set_ylabel("initial delta_dot_0 / (b_0 w_m)")
     fig.legend(fontsize=7, loc="outside right upper", frameon=False)
