@@ -4,6 +4,8 @@ single attractor, and the attractor assignment does not depend on the chunking."
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -300,3 +302,31 @@ def test_uncertainty_exponent_of_a_smooth_and_a_fractal_boundary():
     # the per-cell table: f per perturbation with the exponent beside it
     table = attractors.uncertainty({f"eps={e:g}": (e, np.ones(10) * (e > 0.05)) for e in eps}, 3)
     assert list(table["k"]) == [10, 0, 0, 0, 0, 0, 0] and table["alpha"].isna().all()
+
+
+@pytest.mark.parametrize(
+    ("tables", "expected"),
+    [
+        ("[model]\nD_pinion = 1.3\n", "axis = 'D': [model] D_pinion sets D_pinion too"),
+        ("[grid]\nD_gear = [1.3, 1.5]\n", "axis = 'D': [grid] D_gear sets D_gear too"),
+        ("[model]\nD = 1.3\n", "axis = 'D': allowed a model key that is neither in [model]"),
+        ('replicates = 4\n[model]\nwm_phases = "zero"\n', "makes every replicate identical"),
+    ],
+)
+def test_continuation_refuses_conflicting_keys(tmp_path, tables, expected):
+    from gearsweep.errors import StudyError
+    from gearsweep.study.config.continuation import load
+
+    path = tmp_path / "c.toml"
+    path.write_text(tables + '[continuation]\naxis = "D"\nvalues = [1.1, 1.5]\n')
+    with pytest.raises(StudyError, match=re.escape(expected)):
+        load(path)
+    # the pinion-only axis with the same fixed gear setting is refused the same way
+    path.write_text('[model]\nD = 1.3\n[continuation]\naxis = "D_pinion"\nvalues = [1.1, 1.5]\n')
+    with pytest.raises(StudyError, match=re.escape("axis = 'D_pinion': [model] D sets D_pinion")):
+        load(path)
+    # a setting of the other gear only is no conflict
+    path.write_text(
+        '[model]\nD_gear = 1.3\n[continuation]\naxis = "D_pinion"\nvalues = [1.1, 1.5]\n'
+    )
+    assert load(path).axis == "D_pinion"

@@ -14,9 +14,10 @@
     values = [12000, 18000, 24000]
     direction = "both"      # up, down or both
 
-``[random]``, ``[sampling]`` and ``[histories]`` are refused (a chain continues one state per
-grid cell and replicate; it draws nothing and keeps no history). ``name`` defaults to the file
-name and follows the study-name rule (it names ``reports/<name>/``)."""
+The axis may set no column that a ``[model]`` or ``[grid]`` setting sets (``D`` with
+``D_pinion``). ``[random]``, ``[sampling]`` and ``[histories]`` are refused (a chain continues
+one state per grid cell and replicate; it draws nothing and keeps no history). ``name``
+defaults to the file name and follows the study-name rule (it names ``reports/<name>/``)."""
 
 from __future__ import annotations
 
@@ -24,7 +25,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from gearsweep.errors import StudyError
+from gearsweep.errors import InputError, StudyError
+from gearsweep.study.config import keys
 from gearsweep.study.config.studyfile import Study, from_data
 
 #: Keys of the ``[continuation]`` table.
@@ -76,6 +78,7 @@ def load(path: str | Path) -> Continuation:
             f"{path}: [continuation] axis = {axis!r}: allowed a model key that is neither in "
             "[model] nor in [grid]"
         )
+    _check_axis_columns(path, axis, study)
     if not isinstance(values, list) or not all(
         isinstance(v, int | float) and not isinstance(v, bool) for v in values
     ):
@@ -85,3 +88,21 @@ def load(path: str | Path) -> Continuation:
             f"{path}: [continuation] direction = {direction!r}: allowed {', '.join(DIRECTIONS)}"
         )
     return Continuation(study, axis, [float(v) for v in values], direction)
+
+
+def _check_axis_columns(path: str | Path, axis: str, study: Study) -> None:
+    """Refuse an axis that sets a column [model] or [grid] also sets (``D`` with
+    ``D_pinion``: the fixed value would win on that gear and the sweep move only the other)."""
+    try:
+        _, columns = keys.lookup(axis)
+    except InputError as err:
+        raise StudyError(f"{path}: [continuation] axis: {err}") from None
+    for table, names in (("[model]", study.model), ("[grid]", study.grid)):
+        for name in names:
+            shared = sorted(set(columns) & set(keys.lookup(name)[1]))
+            if shared:
+                raise StudyError(
+                    f"{path}: [continuation] axis = {axis!r}: {table} {name} sets "
+                    f"{', '.join(shared)} too: allowed an axis whose columns neither [model] "
+                    "nor [grid] sets (move the other setting into the axis or drop it)"
+                )
