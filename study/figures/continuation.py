@@ -15,7 +15,7 @@ def continuation_figure(
     table: pd.DataFrame, summary: pd.DataFrame, axis: str, path: Path, title: str
 ):
     """Poincaré delta points of both branches against the axis, one panel per grid cell, the
-    ranges where the branches differ shaded."""
+    ranges where the branches differ shaded (a panel without one says so)."""
     plt = style.plt()
 
     fixed = continuation.grid_columns(table, axis)
@@ -30,20 +30,27 @@ def continuation_figure(
             or [np.ones(len(summary), bool)]
         )
         half = 0.5 * float(np.diff(np.unique(table[axis])).min())
-        for lo, hi in continuation.ranges(summary[sel], axis):
+        found = continuation.ranges(summary[sel], axis)
+        for lo, hi in found:
             ax.axvspan(lo - half, hi + half, color="0.88", zorder=0)
         for branch, colour, dx in (("up", "tab:blue", -0.004), ("down", "tab:red", 0.004)):
             rows = part[part["branch"] == branch]
             span = float(np.ptp(table[axis])) or 1.0
             for value, pts in zip(rows[axis], rows["poincare_dte"], strict=True):
-                pts = np.asarray(pts, dtype=float)[-16:] * 1e6
+                pts = np.asarray(pts, dtype=float)
+                pts = pts[np.isfinite(pts)][-16:] * 1e6  # the last 16 points taken
                 ax.plot(np.full(len(pts), value + dx * span), pts, ".", ms=2.5, color=colour)
             ax.plot([], [], ".", color=colour, label=f"{branch} sweep")
         ax.set_ylabel("Poincaré δ [µm]")
         label = ", ".join(f"{c} = {v:g}" for c, v in zip(fixed, key, strict=True))
-        ax.set_title(label or "", fontsize=9, loc="left")
+        label += "" if found else ("; " if label else "") + "no hysteresis range"
+        ax.set_title(label, fontsize=9, loc="left")
     axes[0, 0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     axes[-1, 0].set_xlabel(axis)
-    fig.suptitle(f"{title}: up and down continuation (shaded: branches differ)", fontsize=10)
+    fig.suptitle(
+        f"{title}: up and down continuation\n(shaded: more than half of the chains end on "
+        "different attractors)",
+        fontsize=10,
+    )
     fig.tight_layout()
     style.save_png(fig, path)
