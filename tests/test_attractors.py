@@ -126,16 +126,25 @@ record_periods = 5
     np.testing.assert_allclose(table["dte_initial"] / 5e-6, table["initial_dte"], rtol=1e-12)
 
 
-def test_continuation_follows_both_branches_through_the_jump():
+#: Each step settled adaptively (at least 50 periods; no slow-mode floor: the reduction's
+#: rigid-bearing masses of 1e12 kg have a linearised mode too slow for any record to start).
+ADAPTIVE = {"settling": "adaptive", "warmup_periods": 50, "settle_tau_multiple": 0.0}
+
+
+@pytest.mark.parametrize("settling", [{}, ADAPTIVE], ids=["fixed", "adaptive"])
+def test_continuation_follows_both_branches_through_the_jump(settling):
     """Up and down chains over the single-DOF jump (as the harmonic-balance sweep test, but
     every step of both directions in one run): at 0.925 w_n the up branch stays on the resonant
     orbit and the down branch on the lightly impacting one, both at the HB amplitudes within
-    5 %; the hysteresis range found is inside HB's window 0.8875-0.964 w_n."""
+    5 %; the hysteresis range found is inside HB's window 0.8875-0.964 w_n; the same with each
+    step settling adaptively."""
     from gearsweep.study.analysis import continuation as hysteresis
     from gearsweep.study.run import continuation
 
     ratios = [0.85, 0.90, 0.925, 0.945, 0.97, 1.0]
-    table = continuation.run_chain(SDOF, "speed_rph", [speed_for(r) for r in ratios], replicates=2)
+    speeds = [speed_for(r) for r in ratios]
+    table = continuation.run_chain({**SDOF, **settling}, "speed_rph", speeds, replicates=2)
+    assert (table["regime"] != "unsettled").all()
     at = table[np.isclose(table["speed_rph"], speed_for(0.925))]
     amp = {b: (g["dte_max"] - g["dte_min"]).median() / 2 for b, g in at.groupby("branch")}
     low, high = sorted(stable_branches(0.925))
