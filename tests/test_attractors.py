@@ -269,6 +269,14 @@ def test_random_initial_states_with_zero_phases_make_a_basin_study(tmp_path, cap
     study.write_text(study.read_text().replace('initial = "random"\n', ""))
     assert cli_main.main(["run", str(study), "--output", str(tmp_path / "no")]) == 2
     assert "every replicate identical" in capsys.readouterr().err
+    # every instance from the equilibrium (random phases): basins warns that it measures nothing
+    study.write_text(study.read_text().replace('wm_phases = "zero"\n', ""))
+    eq = tmp_path / "eq"
+    assert cli_main.main(["run", str(study), "--output", str(eq), "-q"]) == 0
+    assert cli_main.main(["basins", str(eq), "--out", str(tmp_path / "eq-out"), "-q"]) == 0
+    assert "1 of 1 cells start every instance from one state" in capsys.readouterr().err
+    assert cli_main.main(["basins", str(ds), "--out", str(out), "-q"]) == 0
+    assert "one state" not in capsys.readouterr().err
 
 
 def test_twins_on_the_same_orbit_never_change_attractor():

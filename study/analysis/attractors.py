@@ -165,6 +165,14 @@ def basins(frame: pd.DataFrame, attractor: np.ndarray, axes: list[str]) -> pd.Da
     return pd.DataFrame(rows)
 
 
+def one_start_cells(frame: pd.DataFrame) -> list[int]:
+    """The cells with more than one instance whose instances all start from the same
+    (delta_0, delta_dot_0): no basin to measure there."""
+    start = frame.groupby("cell")[["dte_initial", "dte_rate_initial"]].nunique()
+    size = frame.groupby("cell").size()
+    return [int(c) for c in start.index if size[c] > 1 and start.loc[c].max() <= 1]
+
+
 def result_frame(result, cell: np.ndarray | int = 0) -> pd.DataFrame:
     """The columns :func:`assign` needs from an :class:`~gearsweep.study.run.engine.EnsembleResult`
     (one cell unless ``cell`` gives each instance's)."""

@@ -29,6 +29,14 @@ def run(args: argparse.Namespace) -> int:
             f"'{args.dataset}' has no initial-state columns (made before they existed): "
             "rerun it with --overwrite"
         )
+    same = attractors.one_start_cells(frame)
+    if len(same):
+        console.warn(
+            f"{len(same)} of {frame['cell'].nunique()} cells start every instance from one "
+            f"state (cells {', '.join(map(str, same[:5]))}{', ...' if len(same) > 5 else ''}): "
+            "their basin stability measures nothing; give the study initial = 'random' or "
+            "drawn initial states"
+        )
     label = attractors.assign(frame, tol=args.tol)
     axes = list(data.grid_axes)
     table = attractors.basins(frame, label, axes)
