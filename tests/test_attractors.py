@@ -115,6 +115,10 @@ record_periods = 5
     assert f["alpha"].isna().all()  # two eps values: no exponent with an interval
     assert cli_main.main([*args, "--eps", "0,1e-3"]) == 2
     assert "--eps 0.0: allowed 0 < eps <= 1" in capsys.readouterr().err
+    for tol in ("nan", "-1"):
+        assert cli_main.main(["basins", str(ds), "--tol", tol, "--out", str(tmp_path / "t")]) == 2
+        assert f"--tol {float(tol)}: allowed 0 < tol < 1" in capsys.readouterr().err
+    assert not (tmp_path / "t").exists()
     # the report has the attractor section for such a study
     rep = tmp_path / "rep"
     assert cli_main.main(["report", str(ds), "-o", str(rep), "-q"]) == 0

@@ -17,6 +17,8 @@ def run(args: argparse.Namespace) -> int:
     from gearsweep.study.figures.basins import basin_figure, basin_maps
     from gearsweep.study.figures.style import save_or_return
 
+    if not 0.0 < args.tol < 1.0:  # NaN fails too
+        raise InputError(f"--tol {args.tol}: allowed 0 < tol < 1 (default {attractors.TOL})")
     if args.uncertainty:
         from gearsweep.study.run import boundaries
 
