@@ -113,6 +113,9 @@ record_periods = 5
     assert list(f["perturbation"]) == ["eps=0.001", "eps=0.1", "dt/2"]
     assert (f["n"] == 8).all() and ((f["k"] >= 0) & (f["k"] <= f["n"])).all()
     assert f["alpha"].isna().all()  # two eps values: no exponent with an interval
+    summary = pd.read_csv(out / "basins.csv").set_index("cell")  # f beside the basin fractions
+    assert summary.loc[1, "eps_min"] == 1e-3 and summary.loc[1, "f_eps_min"] == f["f"].iloc[0]
+    assert summary.loc[0, ["eps_min", "f_eps_min", "alpha"]].isna().all()
     assert cli_main.main([*args, "--eps", "0,1e-3"]) == 2
     assert "--eps 0.0: allowed 0 < eps <= 1" in capsys.readouterr().err
     for tol in ("nan", "-1"):

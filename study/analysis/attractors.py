@@ -275,3 +275,20 @@ def uncertainty(changed: dict[str, tuple[float, np.ndarray]], cell: int) -> pd.D
     out = pd.DataFrame(rows)
     alpha = uncertainty_exponent(out["eps"], out["k"], out["n"])
     return out.assign(alpha=alpha[0], alpha_low=alpha[1], alpha_high=alpha[2])
+
+
+def with_uncertainty(summary: pd.DataFrame, table: pd.DataFrame) -> pd.DataFrame:
+    """``summary`` (:func:`cell_summary`) with the boundary measures of the cells in ``table``
+    (:func:`uncertainty` rows) beside the basin fractions: ``eps_min`` [b_0] and the
+    uncertainty fraction there ``f_eps_min`` with its interval, and the exponent ``alpha`` with
+    its interval (NaN for cells not measured)."""
+    eps = table[np.isfinite(table["eps"])]
+    first = eps.loc[eps.groupby("cell")["eps"].idxmin()].set_index("cell")
+    cols = {
+        "eps": "eps_min",
+        "f": "f_eps_min",
+        "f_low": "f_eps_min_low",
+        "f_high": "f_eps_min_high",
+    }
+    extra = first[list(cols) + ["alpha", "alpha_low", "alpha_high"]].rename(columns=cols)
+    return summary.join(extra, on="cell")

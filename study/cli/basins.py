@@ -52,7 +52,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--cell {cell}: allowed one of the cells 0..{summary['cell'].max()}")
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-basins")
     table.to_csv(out / "attractors.csv", index=False)
-    summary.to_csv(out / "basins.csv", index=False)
     if axes:
         for stem, fig in basin_maps(summary, axes, data.name).items():
             save_or_return(fig, out / f"{stem}.png")
@@ -61,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     if args.uncertainty:
         found = boundaries.measure(args.dataset, cell, eps=eps, dt_half=args.dt_half, tol=args.tol)
         found.table.to_csv(out / f"uncertainty_cell{cell}.csv", index=False)
+        summary = attractors.with_uncertainty(summary, found.table)
         uncertain = found.instance[found.uncertain]
         t = found.table
         console.note(
@@ -80,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         f"{data.name}: {where}",
         uncertain=uncertain,
     )
+    summary.to_csv(out / "basins.csv", index=False)
     print_frame(summary, args)
     console.note(f"wrote {out}/attractors.csv, basins.csv and figures")
     return 0
