@@ -272,6 +272,12 @@ def test_random_initial_states_with_zero_phases_make_a_basin_study(tmp_path, cap
     capsys.readouterr()
     assert cli_main.main(["basins", str(ds), "--json", "--out", str(out)]) == 0
     assert [r["n"] for r in __import__("json").loads(capsys.readouterr().out)] == [4]
+    # twins of drawn (initial = "random") starts: rebuilt as initial = "set" from the dataset's
+    # delta_0 (the base runs reproduce the dataset, else refused); 1e-9 b_0 changes nothing here
+    args = ["basins", str(ds), "--out", str(out), "--uncertainty", "--eps", "1e-9,1e-8", "-q"]
+    assert cli_main.main(args) == 0
+    f = pd.read_csv(out / "uncertainty_cell0.csv")
+    assert list(f["n"]) == [4, 4] and list(f["k"]) == [0, 0]
     # without the initial-state draws the replicates would be identical: still refused
     study.write_text(study.read_text().replace('initial = "random"\n', ""))
     assert cli_main.main(["run", str(study), "--output", str(tmp_path / "no")]) == 2

@@ -69,9 +69,8 @@ def measure(
     b0 = np.asarray(base_cols["backlash"], dtype=float)
     unit = np.where(b0 > 0.0, b0, 1e-6)  # the initial-state units (docs/analysis.md)
     d0 = part["dte_initial"].to_numpy(dtype=float) / unit
-    r0 = part["dte_rate_initial"].to_numpy(dtype=float) / (
-        unit * 2.0 * np.pi * part["mesh_frequency"].to_numpy(dtype=float)
-    )
+    rate_unit = unit * 2.0 * np.pi * part["mesh_frequency"].to_numpy(dtype=float)
+    r0 = part["dte_rate_initial"].to_numpy(dtype=float) / rate_unit
     variants: list[tuple[str, float, dict[str, np.ndarray]]] = [("none", 0.0, base_cols)]
     for e in eps:
         cols = dict(base_cols, initial=np.full(len(ids), "set", dtype=object))
@@ -83,6 +82,14 @@ def measure(
     result = engine.run_ensemble(cols, np.tile(ids, len(variants)), threads=threads)
     frame = attractors.result_frame(result, np.full(len(result.instance), cell))
     n = len(ids)
+    started = np.asarray(result.derived["dte_initial"], dtype=float).reshape(len(variants), n)
+    shift = np.array([e if np.isfinite(e) else 0.0 for _, e, _ in variants])[:, None] * unit
+    rate = np.asarray(result.derived["dte_rate_initial"], dtype=float).reshape(len(variants), n)
+    if not (
+        np.allclose(started, started[0] + shift, rtol=1e-9, atol=1e-12 * unit.max())
+        and np.allclose(rate, rate[0], rtol=1e-9, atol=1e-12 * rate_unit.max())
+    ):
+        raise RuntimeError("twins did not start eps b_0 from their base instance (a bug)")
     base = frame.iloc[:n].reset_index(drop=True)
     changed = {}
     for k, (name, e, _) in enumerate(variants[1:], 1):
