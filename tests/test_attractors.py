@@ -360,3 +360,21 @@ def test_continuation_refuses_conflicting_keys(tmp_path, tables, expected):
         '[model]\nD_gear = 1.3\n[continuation]\naxis = "D_pinion"\nvalues = [1.1, 1.5]\n'
     )
     assert load(path).axis == "D_pinion"
+
+
+def test_twins_start_in_units_of_the_backlash_used(tmp_path, capsys):
+    # the seed table's b_0 (6.29 um at D = 1.5), not the backlash key's 5 um, is the unit
+    study = tmp_path / "st.toml"
+    study.write_text(
+        'name = "st"\nreplicates = 3\n[model]\nbacklash_model = "seed_table"\nD = 1.5\n'
+        'initial = "random"\nwm_phases = "zero"\n[integration]\nwarmup_periods = 5\n'
+        "record_periods = 5\n"
+    )
+    ds, out = tmp_path / "ds", tmp_path / "out"
+    assert cli_main.main(["run", str(study), "--output", str(ds), "-q"]) == 0
+    assert __import__("gearsweep").open_table(ds)["backlash_used"].iloc[0] == pytest.approx(
+        6.2937e-6
+    )
+    args = ["basins", str(ds), "--out", str(out), "--uncertainty", "--eps", "1e-3", "-q"]
+    assert cli_main.main(args) == 0, capsys.readouterr().err
+    assert pd.read_csv(out / "uncertainty_cell0.csv")["n"].tolist() == [3]

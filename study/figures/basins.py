@@ -31,7 +31,8 @@ def basin_figure(
 
     sel = (frame["cell"] == cell).to_numpy()
     part = frame[sel]
-    b0 = part["backlash"].to_numpy(dtype=float) if "backlash" in part else np.full(len(part), 5e-6)
+    col = next((c for c in ("backlash_used", "backlash") if c in part), None)  # b_0 as used
+    b0 = part[col].to_numpy(dtype=float) if col else np.full(len(part), 5e-6)
     unit = np.where(b0 > 0, b0, 1e-6)
     w_m = 2.0 * np.pi * part["mesh_frequency"].to_numpy(dtype=float)
     x = part["dte_initial"].to_numpy(dtype=float) / unit

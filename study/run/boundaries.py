@@ -66,7 +66,7 @@ def measure(
     ids = prep.ids[sel]
     base_cols = {k: np.asarray(v)[sel] for k, v in prep.cols.items()}
     part = rows[sel].reset_index(drop=True)
-    b0 = np.asarray(base_cols["backlash"], dtype=float)
+    b0 = part["backlash_used"].to_numpy(dtype=float)  # b_0 as used (seed table's included)
     unit = np.where(b0 > 0.0, b0, 1e-6)  # the initial-state units (docs/analysis.md)
     d0 = part["dte_initial"].to_numpy(dtype=float) / unit
     rate_unit = unit * 2.0 * np.pi * part["mesh_frequency"].to_numpy(dtype=float)
