@@ -10,17 +10,19 @@ match; two instances match when
 * both have the same Poincaré period p >= 1 and the same impact class, and their last p strobe
   points taken (delta once per mesh period, rotated so that the cycle starts at its smallest
   value, which removes the phase of a period-p orbit) differ by at most ``tol`` times the
-  cell's scale (the median peak-to-peak delta of its instances); a record shorter than
+  cell's scale (the median peak-to-peak delta of its settled instances); a record shorter than
   ``poincare_points`` leaves NaN slots, which are skipped, so the comparison never depends on
   the record length; or
-* both are non-periodic (p = 0: chaotic, quasi-periodic or not settled) with the same regime
+* both are non-periodic (p = 0: chaotic, quasi-periodic or aperiodic) with the same regime
   and impact class and their ``dte_rms`` values are not separated: the non-periodic instances
   of a (regime, impact class) are sorted by ``dte_rms`` and split where two neighbours differ
   by more than the factor 1 + ``rms_tol`` (single linkage on log dte_rms; the statistics of a
   chaotic orbit scatter over a finite window, so only a clear gap separates two such
   attractors).
 
-The statistics cover the recorded window. Groups are numbered by basin size (0 = the largest),
+An instance that did not settle (``regime = unsettled``, adaptive settling) matches none and
+founds no group: it reached no attractor (:data:`UNSETTLED`). The statistics cover the
+recorded window. Groups are numbered by basin size (0 = the largest),
 ties by first instance, so the assignment depends only on the instances' results, never on the
 chunking, partition or row order of a run.
 """
@@ -67,10 +69,10 @@ def _same_periodic(a, b, scale: float, tol: float) -> bool:
 def _cell_groups(part: pd.DataFrame, tol: float, rms_tol: float) -> np.ndarray:
     """Group number per row of one cell's rows (in instance order), before renumbering;
     :data:`UNSETTLED` for the rows that did not settle."""
-    p2p = (part["dte_max"] - part["dte_min"]).to_numpy(dtype=float)
+    unsettled = part["regime"].to_numpy() == "unsettled"
+    p2p = (part["dte_max"] - part["dte_min"]).to_numpy(dtype=float)[~unsettled]  # settled only
     scale = max(float(np.nanmedian(p2p)) if np.isfinite(p2p).any() else 1.0, 1e-15)
     label = np.full(len(part), UNSETTLED, dtype=np.int64)
-    unsettled = part["regime"].to_numpy() == "unsettled"
     periodic = (part["diverged"].to_numpy(bool)) | (part["poincare_period"].to_numpy() >= 1)
     periodic &= ~unsettled
     reps: list[int] = []
