@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.stats import chi2_contingency
 from test_study_common import error_lines
 
 import gearsweep
@@ -46,11 +47,101 @@ def test_pawn_excess_separates_an_effect_from_none():
     gen = np.random.default_rng(5)
     x = np.column_stack([gen.uniform(size=800), gen.uniform(size=800), gen.integers(0, 3, 800)])
     y = (x[:, 0] + 0.3 * gen.normal(size=800) > 0.7).astype(float)  # only x0 acts
-    res = sensitivity.pawn_given_data(x, y, ["x0", "none", "level"], resamples=200, seed=2)
-    value, low, high = res["pawn_excess"]
-    assert low[0] > 0.1
+    res = sensitivity.pawn_given_data(
+        x, y, ["x0", "none", "level"], resamples=100, seed=2, permutations=99
+    )
+    value, low, high, p = res["pawn_excess"]
+    assert low[0] > 0.1 and p[0] == pytest.approx(0.01)  # above all 99 permutations
     assert low[1] <= 0.0 <= high[1] and low[2] <= 0.0 <= high[2]
-    assert np.all(res["pawn_dummy"][0] > 0)  # the finite-sample bias the excess removes
+    assert p[1] > 0.05 and p[2] > 0.05
+    assert np.all(res["pawn_null"][0] > 0)  # the finite-sample bias the excess removes
+
+
+def factorial(seed: int, effect: float, reps: int = 8) -> pd.DataFrame:
+    """A 5 x 3 x 2 factorial (D x speed x load) of a 0/1 flag whose probability rises with
+    speed and falls by ``effect`` per unit D; load and the drawn ``bl`` do nothing."""
+    gen = np.random.default_rng(seed)
+    d, speed, load = (a.ravel() for a in np.meshgrid([1.1, 1.3, 1.5, 1.7, 1.9], [1, 2, 3], [0, 1]))
+    d, speed, load = (np.repeat(a, reps) for a in (d, speed, load))
+    prob = 0.2 + 0.25 * (speed - 1) - effect * (d - 1.5)
+    flag = (gen.random(len(d)) < prob).astype(float)
+    return pd.DataFrame(
+        {"D": d, "speed_rph": speed, "load": load, "y": flag, "bl": gen.random(len(d))}
+    )
+
+
+def test_stratified_permutation_stays_within_its_strata():
+    strata = np.random.default_rng(0).integers(0, 4, 50)
+    perm = sensitivity.stratified_permutation(np.random.default_rng(1), strata)
+    assert sorted(perm) == list(range(50)) and np.all(strata[perm] == strata)
+    assert np.any(perm != np.arange(50))
+
+
+def test_factorial_decomposition_is_exact_on_additive_cell_means():
+    # y = a(D) + b(load), identical replicates: main shares 2/3 and 1/3, nothing else
+    d, load = (a.ravel() for a in np.meshgrid(np.arange(5), np.arange(2)))
+    codes = np.column_stack([np.repeat(d, 3), np.repeat(load, 3)])
+    y = codes[:, 0] + 2.0 * codes[:, 1]  # var a = 2, var b = 1
+    labels, kinds, (share, low, high, p) = sensitivity.factorial_decomposition(
+        codes, y.astype(float), ["D", "load"], resamples=20, seed=0, permutations=19
+    )
+    assert labels == ["D", "load", "D:load", sensitivity.WITHIN]
+    assert kinds == ["main", "main", "interaction", "within"]
+    np.testing.assert_allclose(share, [2 / 3, 1 / 3, 0.0, 0.0], atol=1e-12)
+    assert share.sum() == pytest.approx(1.0)
+    assert p[0] == pytest.approx(0.05) and p[1] == pytest.approx(0.05)  # above all 19
+
+
+def test_a_known_main_effect_is_detected_and_a_null_factorial_is_not():
+    kw = {"grid": ["D", "speed_rph", "load"], "drawn": ["bl"], "method": "sobol"}
+    tab = sensitivity.analyze(
+        factorial(0, 0.5), **kw, replicates=8, of=["y"], resamples=50, seed=0, permutations=99
+    ).set_index(["parameter", "method", "index"])
+    main = tab.loc[("D", "anova", "main")]
+    assert main["low"] > 0 and main["p"] < 0.05
+    assert tab.loc[("D", "mantel", "trend_z"), "value"] < -2  # P falls with D
+    assert tab.loc[("speed_rph", "anova", "main"), "p"] < 0.05
+    assert tab.loc[("load", "anova", "main"), "p"] > 0.05
+    # no effect of D: false positives at about the 5 % level over 20 seeds
+    hits = {"main": 0, "trend": 0}
+    for seed in range(20):
+        f = factorial(100 + seed, 0.0)
+        codes = np.column_stack(
+            [np.unique(f[c], return_inverse=True)[1] for c in ("D", "speed_rph", "load")]
+        )
+        y = f["y"].to_numpy()
+        dec = sensitivity.factorial_decomposition(
+            codes, y, ["D", "speed_rph", "load"], resamples=10, seed=seed, permutations=99
+        )
+        hits["main"] += dec[2][3][0] < 0.05
+        strata = codes[:, 1] * 2 + codes[:, 2]  # the cells of speed x load
+        hits["trend"] += sensitivity.mantel_trend(f["D"].to_numpy(), y, strata)[1] < 0.05
+    assert hits["main"] <= 3 and hits["trend"] <= 3, hits
+
+
+def test_mantel_trend_matches_agresti_and_the_chi_square_of_a_2x2_table():
+    # Agresti (2002), Categorical Data Analysis, 2nd ed., section 3.4: infant malformation by
+    # alcohol consumption, scores 0, 0.5, 1.5, 4, 7: M^2 = 6.57, P = 0.01
+    counts = [(17066, 48), (14464, 38), (788, 5), (126, 1), (37, 1)]
+    x = np.repeat([0.0, 0.5, 1.5, 4.0, 7.0], [a + b for a, b in counts])
+    y = np.concatenate([[0.0] * a + [1.0] * b for a, b in counts])
+    z, p = sensitivity.mantel_trend(x, y, np.zeros(len(x), dtype=int))
+    assert z**2 == pytest.approx(6.57, abs=0.005) and p == pytest.approx(0.0104, abs=5e-4)
+    # two levels, one stratum: M^2 = (N - 1) / N x Pearson's chi-square of the 2 x 2 table
+    table = np.array([[30, 10], [18, 22]])
+    x = np.repeat([0.0, 0.0, 1.0, 1.0], table.ravel())
+    y = np.repeat([0.0, 1.0, 0.0, 1.0], table.ravel())
+    z, _ = sensitivity.mantel_trend(x, y, np.zeros(len(x), dtype=int))
+    chi2 = chi2_contingency(table, correction=False)[0]
+    assert z**2 == pytest.approx(chi2 * (len(x) - 1) / len(x), rel=1e-12)
+
+
+def test_a_constant_output_is_undefined_not_zero():
+    f = factorial(0, 0.0).assign(y=1.0)
+    kw = {"grid": ["D", "speed_rph", "load"], "drawn": ["bl"], "method": "sobol"}
+    tab = sensitivity.analyze(f, **kw, replicates=8, of=["y"], resamples=10, permutations=19)
+    assert len(tab) and (tab["note"] == sensitivity.UNDEFINED).all()
+    assert tab[["value", "low", "high", "p"]].isna().all(axis=None)
 
 
 def test_newcombe_hybrid_interval_matches_the_published_example():

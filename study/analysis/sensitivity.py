@@ -1,17 +1,32 @@
 """Global sensitivity indices of a dataset: which drawn or swept parameters drive irregular
-motion (and any chosen statistic), with bootstrap confidence intervals, computed with SALib.
+motion (and any chosen statistic), with bootstrap intervals and design-respecting nulls.
 
 * A study designed for it (``[sampling] method = "saltelli"``): first-order and total Sobol
   indices (``SALib.analyze.sobol``) of the random parameters, per grid cell (the Saltelli
   design is built within each cell, so the grid parameters are fixed there).
-* Any other dataset: the given-data PAWN index (a distribution-based measure that also suits
-  the 0/1 instability indicator; KS distances by ``scipy.stats.ks_2samp``) over the whole
-  dataset with every varying grid and random parameter as an input, with percentile-bootstrap
-  intervals and its excess over a dummy input without effect (the finite-sample bias).
+* Any other dataset, three views that respect the design (grid factors crossed, drawn inputs
+  within each grid cell):
+
+  - ``pawn``: the given-data PAWN index (a distribution-based measure; KS distances as
+    ``scipy.stats.ks_2samp``) of every varying grid and random parameter, against a
+    **stratified permutation null**: the parameter is permuted only within the cells of the
+    other grid factors (a drawn input within the grid cells), so the null keeps the balance of
+    the design. ``pawn_null`` is the null's mean (``high``: its 95 % point), ``pawn_excess`` =
+    pawn - null with a percentile-bootstrap interval, ``p`` the permutation p-value.
+  - ``anova`` (a full factorial grid): the exact variance decomposition of the output into the
+    cell means' main effects, two-factor interactions, higher-order interactions and the
+    within-cell variance (replicates, drawn inputs, W-M phases); each share of the total
+    variance with a bootstrap interval (instances resampled within cells). A main effect's share
+    is the first-order index of a grid factor; its ``p`` is a stratified permutation p-value.
+  - ``mantel`` (a 0/1 output, e.g. ``irregular``): the Mantel (1963) trend test of the flag
+    against each parameter's values, stratified by the cells of the other grid factors
+    (the stratified Cochran-Armitage / linear-by-linear test); value z, two-sided normal ``p``.
+
+An output without variation gets ``undefined (no variance)`` (NaN values) for every index.
 
 The output "irregular" (the default) is the 0/1 indicator of
 :func:`gearsweep.study.analysis.maps.irregular` over the settled, non-diverged instances: its
-first-order Sobol index is the share of the variance of the indicator, i.e. of P(irregular),
+first-order index is the share of the variance of the indicator, i.e. of P(irregular),
 explained by one parameter. Unsettled and diverged instances are dropped from it (counted in
 the ``dropped`` column), as diverged instances (NaN statistics) are from a statistic's
 analysis. Statistics cover the recorded window of each instance. The output "unstable" is the
@@ -21,8 +36,12 @@ every instance counted), kept so that scripts that asked for it still run.
 
 from __future__ import annotations
 
+import itertools
+import math
+
 import numpy as np
 import pandas as pd
+from scipy import stats as sps
 
 from gearsweep.errors import InputError
 from gearsweep.study.analysis import maps
@@ -36,11 +55,15 @@ COLUMNS = (
     "value",
     "low",
     "high",
+    "p",
     "n",
     "dropped",
     "cell",
+    "note",
 )
 CONF_LEVEL = 0.95
+#: The note of every index of an output that does not vary.
+UNDEFINED = "undefined (no variance)"
 #: Said when ``--of`` names the old rule.
 OLD_RULE_NOTE = (
     "--of unstable is the old rule (chaotic or diverged or aperiodic-DSI, every instance "
@@ -51,10 +74,19 @@ OLD_RULE_NOTE = (
 SLICES = 10
 #: Fewest instances for given-data indices.
 MIN_GIVEN_DATA = 50
+#: Permutations of the stratified nulls (p-values resolve 1 / (PERMUTATIONS + 1)).
+PERMUTATIONS = 999
+#: Parameter names of the decomposition's rest terms.
+HIGHER_ORDER, WITHIN = "(higher-order interactions)", "(within cells)"
+
+#: (value, low, high, p) arrays over the names of one index.
+Interval = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
-def _rows(output, names, method, index, interval, n, dropped, cell) -> list[dict]:
-    """Result rows of one index; ``interval`` = (value, low, high) arrays over ``names``."""
+def _rows(output, names, method, index, interval, n, dropped, cell, note="") -> list[dict]:
+    """Result rows of one index; ``interval`` = (value, low, high[, p]) arrays over ``names``."""
+    value, low, high, *rest = interval
+    p = rest[0] if rest else np.full(len(names), np.nan)
     return [
         {
             "output": output,
@@ -64,11 +96,13 @@ def _rows(output, names, method, index, interval, n, dropped, cell) -> list[dict
             "value": float(v),
             "low": float(lo),
             "high": float(hi),
+            "p": float(pv),
             "n": int(n),
             "dropped": int(dropped),
             "cell": cell,
+            "note": note,
         }
-        for name, v, lo, hi in zip(names, *interval, strict=True)
+        for name, v, lo, hi, pv in zip(names, value, low, high, p, strict=True)
     ]
 
 
@@ -92,48 +126,77 @@ def sobol_saltelli(
     return {k: (res[k], res[k] - res[f"{k}_conf"], res[k] + res[f"{k}_conf"]) for k in ("S1", "ST")}
 
 
+def stratified_permutation(gen: np.random.Generator, strata: np.ndarray) -> np.ndarray:
+    """A random row permutation that maps every row to a row of the same stratum (``x[perm]``
+    shuffles ``x`` within each stratum only)."""
+    base = np.argsort(strata, kind="stable")
+    shuffled = np.lexsort((gen.random(len(strata)), strata))
+    perm = np.empty(len(strata), dtype=np.int64)
+    perm[base] = shuffled
+    return perm
+
+
+def permutation_p(observed: float, null: np.ndarray) -> float:
+    """One-sided permutation p-value (1 + #{null >= observed}) / (1 + #null) (Phipson & Smyth
+    2010: never 0)."""
+    return float((1 + np.sum(null >= observed - 1e-12 * abs(observed))) / (1 + len(null)))
+
+
 def pawn_given_data(
-    x: np.ndarray, y: np.ndarray, names: list[str], *, resamples: int, seed: int
-) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Given-data PAWN index of inputs ``x`` [N, d] on output ``y``, its value for a dummy input
-    that provably has no effect, and the excess over the dummy: (value, low, high), the excess
-    with a 95 % percentile-bootstrap interval over ``resamples`` row resamples. (A bootstrap
-    resample repeats rows, and the ties raise every KS distance: intervals of the raw index
-    would sit above the estimate. In the excess over the dummy, resampled alike, that bias
-    cancels, so only the excess carries an interval; low and high of the others are NaN.)
+    x: np.ndarray,
+    y: np.ndarray,
+    names: list[str],
+    *,
+    resamples: int,
+    seed: int,
+    strata: list[np.ndarray] | None = None,
+    permutations: int = PERMUTATIONS,
+) -> dict[str, Interval]:
+    """Given-data PAWN index of inputs ``x`` [N, d] on output ``y`` against a stratified
+    permutation null: (value, low, high, p) of ``pawn`` (p: the permutation p-value),
+    ``pawn_null`` (the null's mean; high: its 95 % point) and ``pawn_excess`` (pawn - null mean,
+    95 % percentile-bootstrap interval over ``resamples`` row resamples, each compared with a
+    permuted copy of itself, so the ties of a resample raise both alike).
 
     PAWN (Pianosi & Wagener 2015): the median, over conditioning groups of one input, of the
-    Kolmogorov-Smirnov distance (``scipy.stats.ks_2samp``) between the output's distribution
-    in the group and overall. Groups: each level of an input with at most :data:`SLICES`
-    distinct values (a grid axis), else :data:`SLICES` equal-probability slices. (SALib's
-    ``pawn.analyze`` slices by quantiles only, which collapses for a grid axis with few levels
-    and drops its top level.) A finite sample gives every input a positive KS distance; the
-    dummy (an independent input with the same number of equally likely groups) measures that
-    bias, so a parameter without effect has an excess interval around 0."""
+    Kolmogorov-Smirnov distance between the output's distribution in the group and overall.
+    Groups: each level of an input with at most :data:`SLICES` distinct values (a grid axis),
+    else :data:`SLICES` equal-probability slices. ``strata[j]``: the stratum of each row for
+    input j (the cell of the other grid factors; None: one stratum, a plain permutation). A
+    finite sample gives every input a positive KS distance; the permutation null measures that
+    bias within the design."""
     if len(y) < MIN_GIVEN_DATA:
         raise InputError(
             f"given-data indices need at least {MIN_GIVEN_DATA} instances with a finite output "
             f"(got {len(y)}): run more replicates"
         )
     gen = np.random.default_rng(seed)
-    groups = [_groups(x[:, j]) for j in range(x.shape[1])]
-    dummies = {k: gen.integers(0, k, len(y)) for k in {int(g.max()) + 1 for g in groups}}
-    cols = [*groups, *(dummies[int(g.max()) + 1] for g in groups)]
-
-    def indices(rows: np.ndarray) -> np.ndarray:
-        return np.array([_pawn(g[rows], y[rows]) for g in cols])
-
-    value = indices(np.arange(len(y)))
-    boots = np.array([indices(r) for r in gen.integers(0, len(y), (resamples, len(y)))])
     d = len(names)
+    strata = strata or [np.zeros(len(y), dtype=np.int64)] * d
+    groups = [_groups(x[:, j]) for j in range(d)]
+    value = np.array([_pawn(g, y) for g in groups])
+    null = np.empty((permutations, d))
+    for b in range(permutations):
+        for j, (g, s) in enumerate(zip(groups, strata, strict=True)):
+            null[b, j] = _pawn(g[stratified_permutation(gen, s)], y)
+    boot, dummy = np.empty((resamples, d)), np.empty((resamples, d))
+    for b in range(resamples):
+        r = gen.integers(0, len(y), len(y))
+        for j, (g, s) in enumerate(zip(groups, strata, strict=True)):
+            boot[b, j] = _pawn(g[r], y[r])
+            dummy[b, j] = _pawn(g[stratified_permutation(gen, s)][r], y[r])
+    # the resamples' null level (ties raise it) averaged over all resamples, so the interval
+    # carries the sampling spread of the index and not a second, permuted copy's noise
+    excess = boot - dummy.mean(axis=0)
     alpha = 100 * (1 - CONF_LEVEL) / 2
-    excess = boots[:, :d] - boots[:, d:]
     elo, ehi = np.percentile(excess, [alpha, 100 - alpha], axis=0)
+    p = np.array([permutation_p(value[j], null[:, j]) for j in range(d)])
     none = np.full(d, np.nan)
+    mean = null.mean(axis=0)
     return {
-        "pawn": (value[:d], none, none),
-        "pawn_dummy": (value[d:], none, none),
-        "pawn_excess": (value[:d] - value[d:], elo, ehi),
+        "pawn": (value, none, none, p),
+        "pawn_null": (mean, none, np.percentile(null, 100 * CONF_LEVEL, axis=0), none),
+        "pawn_excess": (value - mean, elo, ehi, p),
     }
 
 
@@ -157,6 +220,141 @@ def _pawn(group: np.ndarray, y: np.ndarray) -> float:
     ecdf_g = np.cumsum(onehot, axis=0)[last] / onehot.sum(axis=0)
     ecdf = (np.flatnonzero(last) + 1.0) / len(y)
     return float(np.median(np.abs(ecdf_g - ecdf[:, None]).max(axis=0)))
+
+
+def factorial_cells(codes: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]] | None:
+    """(flat cell index per row, levels per factor) of level codes [N, k] (0 .. L_f - 1), or
+    None unless they form a full factorial with at least 2 rows in every cell."""
+    if codes.shape[1] == 0:
+        return None
+    shape = tuple(int(c.max()) + 1 for c in codes.T)
+    flat = np.ravel_multi_index(tuple(codes.T), shape).astype(np.int64)
+    if np.bincount(flat, minlength=math.prod(shape)).min() < 2:
+        return None
+    return flat, shape
+
+
+def _terms(k: int) -> list[tuple[int, ...]]:
+    """Main effects and two-factor interactions of k factors."""
+    return [(a,) for a in range(k)] + list(itertools.combinations(range(k), 2))
+
+
+def _decompose(
+    ys: np.ndarray, flat: np.ndarray, shape: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Variance components of outputs ``ys`` [B, N] (rows of each cell ``flat``, a full
+    factorial of ``shape``): ([B, terms + 2] the main effects, two-factor interactions, the
+    higher-order rest and the within-cell part, [B] the total: the variance of the equally
+    weighted cell means plus their mean within-cell variance, so the parts sum to it).
+
+    The plug-in component of a term, (1 / C) ||P_T m||^2 over the C cell means m, carries the
+    sampling noise of the means: its expectation exceeds the true component by df_T v / C
+    (v: the mean over cells of s_c^2 / n_c, df_T: the term's degrees of freedom; the diagonal
+    of the projector P_T is df_T / C). That bias is subtracted (the method-of-moments ANOVA
+    estimate, which is unbiased and may be negative where a term has no effect) and assigned
+    to the within-cell part."""
+    n_cells = math.prod(shape)
+    onehot = np.zeros((len(flat), n_cells))
+    onehot[np.arange(len(flat)), flat] = 1.0
+    count = onehot.sum(axis=0)
+    mean = ys @ onehot / count
+    pop = (ys**2 @ onehot / count - mean**2).clip(min=0.0)
+    noise = (pop / (count - 1.0)).mean(axis=1) / n_cells  # v / C
+    m = mean.reshape(len(ys), *shape)
+    axes = tuple(range(1, len(shape) + 1))
+    grand = m.mean(axis=axes, keepdims=True)
+    total = ((m - grand) ** 2).mean(axis=axes) + pop.mean(axis=1)
+    marg: dict[tuple[int, ...], np.ndarray] = {}
+    comps, dfs = [], []
+    for term in _terms(len(shape)):
+        other = tuple(a + 1 for a in range(len(shape)) if a not in term)
+        e = m.mean(axis=other, keepdims=True) - grand
+        for sub in [t for t in marg if set(t) < set(term)]:
+            e = e - marg[sub]
+        marg[term] = e
+        comps.append((np.broadcast_to(e, m.shape) ** 2).mean(axis=axes))
+        dfs.append(math.prod(shape[a] - 1 for a in term))
+    between = ((m - grand) ** 2).mean(axis=axes)
+    rest = between - np.sum(comps, axis=0)
+    dfs.append(n_cells - 1 - sum(dfs))
+    raw = np.column_stack([*comps, rest])
+    parts = raw - np.outer(noise, dfs)
+    return np.column_stack([parts, total - parts.sum(axis=1)]), total
+
+
+def factorial_decomposition(
+    codes: np.ndarray,
+    y: np.ndarray,
+    names: list[str],
+    *,
+    resamples: int,
+    seed: int,
+    permutations: int = PERMUTATIONS,
+) -> tuple[list[str], list[str], Interval] | None:
+    """Exact variance decomposition of ``y`` on a full factorial of grid factors ``names``
+    (level codes [N, k]): (term names, index kinds, (share, low, high, p)) over the main
+    effects (``main``), two-factor interactions (``interaction``), the higher-order rest and the
+    within-cell variance, as shares of the total variance (they sum to 1). Intervals:
+    percentile bootstrap, rows resampled within their cell; p of a main effect: its share's
+    stratified permutation p-value (the factor permuted within the cells of the others). None
+    when the grid is not a full factorial with 2 or more rows per cell."""
+    cells = factorial_cells(codes)
+    if cells is None:
+        return None
+    flat, shape = cells
+    k = len(shape)
+    parts, total = _decompose(y[None, :], flat, shape)
+    share = parts[0] / total[0]
+    gen = np.random.default_rng(seed)
+    order = np.argsort(flat, kind="stable")
+    start = np.searchsorted(flat[order], flat[order])
+    size = np.bincount(flat)[flat[order]]
+    pick = order[start + (gen.random((resamples, len(y))) * size).astype(np.int64)]
+    bparts, btotal = _decompose(y[pick], flat[order], shape)
+    alpha = 100 * (1 - CONF_LEVEL) / 2
+    lo, hi = np.percentile(bparts / btotal[:, None], [alpha, 100 - alpha], axis=0)
+    p = np.full(len(share), np.nan)
+    for a in range(k):
+        strata = (
+            np.ravel_multi_index(
+                tuple(codes[:, b] for b in range(k) if b != a),
+                [shape[b] for b in range(k) if b != a],
+            )
+            if k > 1
+            else np.zeros(len(y), dtype=np.int64)
+        )
+        perms = np.array([stratified_permutation(gen, strata) for _ in range(permutations)])
+        nparts, ntotal = _decompose(y[perms], flat, shape)
+        p[a] = permutation_p(share[a], nparts[:, a] / ntotal)
+    terms = _terms(k)
+    labels = [":".join(names[a] for a in t) for t in terms] + [HIGHER_ORDER, WITHIN]
+    kinds = ["main" if len(t) == 1 else "interaction" for t in terms] + ["interaction", "within"]
+    if k <= 2:  # no higher-order term
+        keep = [i for i, lab in enumerate(labels) if lab != HIGHER_ORDER]
+        labels, kinds = [labels[i] for i in keep], [kinds[i] for i in keep]
+        share, lo, hi, p = share[keep], lo[keep], hi[keep], p[keep]
+    return labels, kinds, (share, lo, hi, p)
+
+
+def mantel_trend(x: np.ndarray, y: np.ndarray, strata: np.ndarray) -> tuple[float, float]:
+    """Mantel's (1963) stratified trend test of ``y`` (e.g. a 0/1 flag) against scores ``x``:
+    z = (T - E T) / sqrt(Var T), T = sum x y, with the permutation moments within each stratum
+    (E T_h = n_h mean(x)_h mean(y)_h, Var T_h = Sxx_h Syy_h / (n_h - 1)); two-sided normal p.
+    One stratum: z^2 = (N - 1) r^2, the Mantel-Haenszel M^2 (Agresti 2002, section 3.4)."""
+    t = e = v = 0.0
+    for h in np.unique(strata):
+        sel = strata == h
+        n = int(sel.sum())
+        if n < 2:
+            continue
+        xh, yh = x[sel], y[sel]
+        t += float(xh @ yh)
+        e += n * xh.mean() * yh.mean()
+        v += float(((xh - xh.mean()) ** 2).sum() * ((yh - yh.mean()) ** 2).sum()) / (n - 1)
+    if v <= 0:
+        return math.nan, math.nan
+    z = (t - e) / math.sqrt(v)
+    return z, float(2 * sps.norm.sf(abs(z)))
 
 
 def outputs_of(frame: pd.DataFrame, of: list[str]) -> dict[str, np.ndarray]:
@@ -184,6 +382,22 @@ def _varying(frame: pd.DataFrame, columns: list[str]) -> list[str]:
     return [c for c in columns if c in frame and frame[c].nunique() > 1]
 
 
+def _codes(frame: pd.DataFrame, columns: list[str]) -> np.ndarray:
+    """Level codes [N, len(columns)] (0 .. levels - 1 per column)."""
+    if not columns:
+        return np.zeros((len(frame), 0), dtype=np.int64)
+    return np.column_stack(
+        [np.unique(frame[c].to_numpy(), return_inverse=True)[1] for c in columns]
+    ).astype(np.int64)
+
+
+def _strata(codes: np.ndarray) -> np.ndarray:
+    """One stratum id per distinct row of ``codes`` (all zero without columns)."""
+    if codes.shape[1] == 0:
+        return np.zeros(len(codes), dtype=np.int64)
+    return np.unique(codes, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
+
+
 def analyze(
     frame: pd.DataFrame,
     *,
@@ -194,10 +408,11 @@ def analyze(
     of: list[str],
     resamples: int = 200,
     seed: int = 0,
+    permutations: int = PERMUTATIONS,
 ) -> pd.DataFrame:
     """Sensitivity table (:data:`COLUMNS`) of the outputs ``of`` of an instance table sorted by
     instance id, whose study has grid columns ``grid``, random columns ``drawn``, sampling
-    ``method`` and ``replicates`` per cell."""
+    ``method`` and ``replicates`` per cell; ``permutations`` per stratified null."""
     ys = outputs_of(frame, of)
     rows: list[dict] = []
     if method == "saltelli":
@@ -215,26 +430,51 @@ def analyze(
     names = _varying(frame, [*grid, *drawn])
     if not names:
         raise InputError("the dataset varies no parameter: nothing to analyse")
-    x = frame[names].to_numpy(dtype=float)
+    grid_v = [g for g in grid if g in names]
     for out, y in ys.items():
         ok = np.isfinite(y)
+        n, dropped = int(ok.sum()), int((~ok).sum())
         if not ok.any() or np.ptp(y[ok]) == 0:
-            rows += _constant(out, names, "pawn", ok, "all")
+            rows += _undefined(out, names, "pawn", ("pawn", "pawn_null", "pawn_excess"), ok)
             continue
-        res = pawn_given_data(x[ok], y[ok], names, resamples=resamples, seed=seed)
+        sub, yo = frame[ok], y[ok]
+        codes = _codes(sub, grid_v)
+        strata = [
+            _strata(codes[:, [b for b, g in enumerate(grid_v) if g != name]]) for name in names
+        ]
+        x = sub[names].to_numpy(dtype=float)
+        res = pawn_given_data(
+            x, yo, names, resamples=resamples, seed=seed, strata=strata, permutations=permutations
+        )
         for index, interval in res.items():
-            rows += _rows(out, names, "pawn", index, interval, ok.sum(), (~ok).sum(), "all")
+            rows += _rows(out, names, "pawn", index, interval, n, dropped, "all")
+        dec = factorial_decomposition(
+            codes, yo, grid_v, resamples=resamples, seed=seed, permutations=permutations
+        )
+        if dec is not None:
+            labels, kinds, (share, lo, hi, p) = dec
+            for i, (label, kind) in enumerate(zip(labels, kinds, strict=True)):
+                one = (share[i : i + 1], lo[i : i + 1], hi[i : i + 1], p[i : i + 1])
+                rows += _rows(out, [label], "anova", kind, one, n, dropped, "all")
+        if set(np.unique(yo)) <= {0.0, 1.0}:
+            trend = np.array([mantel_trend(x[:, j], yo, s) for j, s in enumerate(strata)])
+            none = np.full(len(names), np.nan)
+            interval = (trend[:, 0], none, none, trend[:, 1])
+            rows += _rows(out, names, "mantel", "trend_z", interval, n, dropped, "all")
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
-def _constant(out: str, names: list[str], method: str, ok: np.ndarray, cell) -> list[dict]:
-    """An output without variation explains nothing: every index is 0, stated as such."""
-    zero = np.zeros(len(names))
-    index = ("S1", "ST") if method == "sobol" else ("pawn", "pawn_dummy", "pawn_excess")
+def _undefined(
+    out: str, names: list[str], method: str, index: tuple[str, ...], ok: np.ndarray, cell="all"
+) -> list[dict]:
+    """An output without variation: every index is undefined (NaN), stated as such."""
+    nan = np.full(len(names), np.nan)
     return [
         r
         for i in index
-        for r in _rows(out, names, method, i, (zero, zero, zero), ok.sum(), (~ok).sum(), cell)
+        for r in _rows(
+            out, names, method, i, (nan, nan, nan), ok.sum(), (~ok).sum(), cell, UNDEFINED
+        )
     ]
 
 
@@ -248,7 +488,7 @@ def _one_sobol(out, y, names, cell: int, resamples: int, seed: int) -> list[dict
             "every instance counted) instead"
         )
     if np.ptp(y) == 0:
-        return _constant(out, names, "sobol", ok, cell)
+        return _undefined(out, names, "sobol", ("S1", "ST"), ok, cell)
     res = sobol_saltelli(y, names, resamples=resamples, seed=seed)
     rows = []
     for index, interval in res.items():

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from gearsweep.errors import InputError
 from gearsweep.study import console
+from gearsweep.study.analysis.sensitivity import PERMUTATIONS
 from gearsweep.study.cli.common import out_dir, print_frame, split_list, table_options
 
 
@@ -18,6 +19,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resamples < 10 or args.resamples > 100_000:
         raise InputError(f"--resamples {args.resamples}: allowed 10 <= N <= 100000")
+    if args.permutations < 19 or args.permutations > 100_000:
+        raise InputError(f"--permutations {args.permutations}: allowed 19 <= N <= 100000")
     data = load(args.dataset)
     method = data.study.get("sampling", {}).get("method", "random")
     of = split_list(args.of, ["irregular"])
@@ -32,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
         of=of,
         resamples=args.resamples,
         seed=args.seed,
+        permutations=args.permutations,
     )
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-sensitivity")
     table.to_csv(out / "sensitivity.csv", index=False)
@@ -46,9 +50,10 @@ def add_parser(sub) -> None:
     se = sub.add_parser(
         "sensitivity",
         help="sensitivity indices of P(irregular) and statistics to every varied parameter",
-        description="Sobol S1/ST (studies with [sampling] method = 'saltelli', per grid cell) "
-        "or given-data PAWN indices with their excess over a dummy input (any other study), "
-        "with 95 % bootstrap intervals (docs/study.md).",
+        description="Sobol S1/ST (studies with [sampling] method = 'saltelli', per grid cell); "
+        "any other study: PAWN indices against a stratified permutation null, the factorial "
+        "variance decomposition of the cell means and, for a 0/1 output, Mantel's stratified "
+        "trend test, with 95 % bootstrap intervals and p-values (docs/analysis.md).",
     )
     se.add_argument("dataset", metavar="DATASET")
     se.add_argument(
@@ -57,7 +62,14 @@ def add_parser(sub) -> None:
         help="outputs: 'irregular' (default), statistic columns, or 'unstable' (the old rule)",
     )
     se.add_argument("--resamples", type=int, default=200, metavar="N", help="bootstrap (200)")
-    se.add_argument("--seed", type=int, default=0, help="bootstrap seed (0)")
+    se.add_argument(
+        "--permutations",
+        type=int,
+        default=PERMUTATIONS,
+        metavar="N",
+        help=f"permutations per stratified null ({PERMUTATIONS})",
+    )
+    se.add_argument("--seed", type=int, default=0, help="bootstrap and permutation seed (0)")
     table_options(
         se, what="the table", out="CSV and figure (reports/<dataset>-sensitivity)", old=True
     )

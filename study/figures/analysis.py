@@ -13,11 +13,12 @@ from gearsweep.study.figures import style
 
 def sensitivity_figure(table: pd.DataFrame, path: Path, *, title: str) -> None:
     """Point-range chart of the main indices per output and parameter with their 95 %
-    intervals (Sobol: S1 and ST; PAWN: the excess over the dummy input), averaged over cells
-    for per-cell indices; an output without variation is said so in its panel."""
+    intervals (Sobol: S1 and ST; given data: the PAWN excess over its stratified permutation
+    null and the factorial main-effect shares), averaged over cells for per-cell indices; an
+    output without variation is said so in its panel."""
     plt = style.plt()
 
-    shown = table[table["index"].isin(["S1", "ST", "pawn_excess"])]
+    shown = table[table["index"].isin(["S1", "ST", "pawn_excess", "main"])]
     cols = ["value", "low", "high", "n"]
     agg = shown.groupby(["output", "index", "parameter"], sort=False)[cols].mean().reset_index()
     outputs = list(dict.fromkeys(agg["output"]))
@@ -29,21 +30,25 @@ def sensitivity_figure(table: pd.DataFrame, path: Path, *, title: str) -> None:
         part = agg[agg["output"] == name]
         params = list(dict.fromkeys(part["parameter"]))
         indices = list(dict.fromkeys(part["index"]))
-        constant = bool((part[["value", "low", "high"]] == 0).all(axis=None))
+        constant = bool(part["value"].isna().all())
         for j, index in enumerate(indices):
-            rows = part[part["index"] == index].set_index("parameter").loc[params]
+            rows = part[part["index"] == index].set_index("parameter").reindex(params)
             y = np.arange(len(params)) + (j - (len(indices) - 1) / 2) * 0.25
             err = np.abs(np.stack([rows["value"] - rows["low"], rows["high"] - rows["value"]]))
             ax.errorbar(rows["value"], y, xerr=err, fmt="o", ms=4, capsize=3, label=index)
         ax.set_yticks(np.arange(len(params)), params)
         ax.set_ylim(-0.6, len(params) - 0.4)
         ax.axvline(0.0, color="k", lw=0.6)
-        note = "  (no variation in this output: every index is 0)" if constant else ""
+        note = "  (no variation in this output: every index undefined)" if constant else ""
         ax.set_title(f"{name}{note}", fontsize=9, loc="left")
         if k == 0:
             ax.legend(fontsize=8, loc="lower left", bbox_to_anchor=(1.01, 0.0), frameon=False)
     sobol = "ST" in set(agg["index"])
-    method = "Sobol indices (Saltelli design)" if sobol else "PAWN excess over a dummy input"
+    method = (
+        "Sobol indices (Saltelli design)"
+        if sobol
+        else "PAWN excess over a stratified null; main-effect shares"
+    )
     scope = (
         f"mean over {n_cells} cells" if n_cells > 1 else "one cell" if sobol else "all instances"
     )
