@@ -67,9 +67,13 @@ def test_matrix_counts_and_best_reading():
     assert good["X1a"] == "reproduced" and good["X2c"] == "reproduced"  # cross-case
     mat = readings.matrix(evals)
     assert list(mat.columns) == ["claim", "good", "bad"]
-    assert mat["claim"].iloc[-1] == "reproduced / tested"
+    assert mat["claim"].iloc[-1] == readings.TALLY
     rep, opp, n = readings.score(evals["good"])
     assert rep >= 15 and opp == 0 and mat["good"].iloc[-1].startswith(f"{rep} / {n}")
+    # distinct tests: A1 is 3c's test (case 3, omega_gear_std), 2c 2b's, 1c 1b's, X2c X2b's
+    claims = int(evals["good"]["claim"].isin(readings.matrix_claims()).sum())
+    assert n == claims - 4 and f"{claims} claims" in mat["good"].iloc[-1]
+    assert mat.set_index("claim").loc["A1", "good"].endswith("the test of 3c")
     assert readings.best_reading(evals) == "good"
 
 

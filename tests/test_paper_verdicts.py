@@ -80,6 +80,80 @@ def test_effect_verdict_rule_directly():
     assert ev((math.nan, 0.1), (0.0, 0.1), 1, 0.1)[0] == "inconclusive"
 
 
+def test_threshold_is_symmetric_in_the_log_ratio():
+    ev = verdicts.effect_verdict
+    # ratio 0.905: |log| = 0.0998 > log 1.1 = 0.0953, beyond; 1.095 is inside the band
+    assert ev((-0.5, -0.2), (-0.095, -0.094), -1, 0.1)[0] == "reproduced"
+    assert ev((0.2, 0.5), (0.094, 0.095), +1, 0.1)[0] == "no effect"
+    # 1/1.25 and 1.25 are equally far from 1: both just beyond t = 24 %, both inside t = 26 %
+    for lo, hi, sign in ((1 / 1.25 - 1, 1 / 1.25 - 1, -1), (0.25, 0.25, +1)):
+        assert ev((0.3 * sign, 0.6 * sign), (lo, hi), sign, 0.24)[0] == "reproduced"
+        assert ev((0.3 * sign, 0.6 * sign), (lo, hi), sign, 0.26)[0] == "no effect"
+    # a relative HL shift of -100 % or below has no log ratio: beyond any threshold
+    assert ev((-0.5, -0.2), (-1.5, -1.0), -1, 0.2)[0] == "reproduced"
+
+
+def test_every_verdict_is_shown_at_three_thresholds_and_no_effect_states_rho():
+    r = _verdict(_case(-0.15, noise=0.01, n=64))  # ratio 0.85: beyond 5 % and 10 %, not 20 %
+    assert [r[verdicts.threshold_column(t)] for t in verdicts.THRESHOLDS] == [
+        "reproduced",
+        "reproduced",
+        "no effect",
+    ]
+    assert r["verdict"] == r["verdict_10"]
+    r = _verdict(_case(+0.01, noise=0.005, n=64))  # significant, negligible, increasing
+    assert r["verdict"] == "no effect"
+    assert "increasing trend" in r["reason"] and f"rho {r['rho']:+.2f}" in r["reason"]
+    assert verdicts.rho_trend(0.05, -0.05, 0.15).endswith("no significant rank trend")
+    assert verdicts.rho_trend(-0.76, -0.8, -0.71).endswith("a strong decreasing trend")
+
+
+def test_claims_that_test_the_same_thing_count_once():
+    tab = pd.DataFrame(
+        {
+            "claim": ["1b", "1c", "2b", "2c", "3c", "A1", "3a"],
+            "case": [1, 1, 2, 2, 3, 3, 3],
+            "column": [
+                "startup_accel_gear_peak",
+                "startup_force_max",
+                "force_std",
+                "torque_gear_std",
+                "omega_gear_std",
+                "omega_gear_std",
+                "force_hf_rms",
+            ],
+            "verdict": [
+                "opposite",
+                "opposite",
+                "opposite",
+                "opposite",
+                "no effect",
+                "no effect",
+                "reproduced",
+            ],
+        }
+    )
+    tests = verdicts.distinct_tests(tab).set_index("test")
+    assert list(tests.index) == ["1b", "2b", "3c", "3a"]
+    assert (
+        tests.loc["3c", "claims"] == "3c, A1"
+        and "same case 3" in tests.loc["3c", "same test because"]
+    )
+    assert tests.loc["2b", "claims"] == "2b, 2c" and tests.loc["2b", "verdict"] == "opposite"
+    # an approximate equivalence whose claims disagree is inconclusive, both listed
+    tab.loc[1, "verdict"] = "inconclusive"
+    t = verdicts.distinct_tests(tab).set_index("test").loc["1b"]
+    assert t["verdict"] == "inconclusive" and t["claims' verdicts"] == (
+        "1b: opposite, 1c: inconclusive"
+    )
+    # the same (case, column) gets the same bootstrap: identical intervals and verdicts
+    frames = {3: _case(-0.4, cols=("omega_gear_std",))}
+    ev = verdicts.evaluate_claims(frames, n_boot=200, rule="effect").set_index("claim")
+    assert ev.loc["A1", ["rho_lo", "rho_hi", "ratio_lo", "ratio_hi"]].tolist() == (
+        ev.loc["3c", ["rho_lo", "rho_hi", "ratio_lo", "ratio_hi"]].tolist()
+    )
+
+
 def test_identical_replicates_get_no_interval_based_verdict():
     """A deterministic reading (every replicate of a D the same run) has no sampling interval:
     a 40 % single-run change is inconclusive, not reproduced, and says so; a statistic with one

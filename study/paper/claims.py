@@ -296,6 +296,7 @@ def effect_table(tab: pd.DataFrame, units: dict[str, str]) -> pd.DataFrame:
                 ),
                 "medians by D": _fmt_medians({d: v * scale for d, v in r.medians.items()}),
                 "verdict": r.verdict,
+                seed_claims.AT_THRESHOLDS: seed_claims.at_thresholds(r._asdict()),
                 "rank-only rule": r.rank_verdict,
                 "why": r.reason,
             }

@@ -194,6 +194,15 @@ def evaluate_cross(
             s[ind == 0], s[ind == 1], n_boot=n_boot, seed=seed + 211 + k
         )
         v, why = verdicts.effect_verdict((lo, hi), (rlo - 1.0, rhi - 1.0), cc.sign, threshold)
+        trend = verdicts.rho_trend(rho, lo, hi)
+        if v == verdicts.NO_EFFECT:
+            why = f"{why}; {trend}"
+        at = {
+            verdicts.threshold_column(t): verdicts.effect_verdict(
+                (lo, hi), (rlo - 1.0, rhi - 1.0), cc.sign, t
+            )[0]
+            for t in verdicts.THRESHOLDS
+        }
         label = "start-up" if col.startswith("startup_") else steady_label
         rows.append(
             {
@@ -214,10 +223,21 @@ def evaluate_cross(
                 "ratio_hi": rhi,
                 "verdict": v,
                 "reason": why,
+                "rho_trend": trend,
+                **at,
                 "quote": cc.quote,
             }
         )
     return pd.DataFrame(rows)
+
+
+#: The column of a claim's verdicts at :data:`verdicts.THRESHOLDS`.
+AT_THRESHOLDS = "verdict at t = " + " / ".join(f"{t:.0%}" for t in verdicts.THRESHOLDS)
+
+
+def at_thresholds(row) -> str:
+    """A claim row's verdicts at :data:`verdicts.THRESHOLDS`, "no effect / reproduced / ..."."""
+    return " / ".join(str(row[verdicts.threshold_column(t)]) for t in verdicts.THRESHOLDS)
 
 
 def _interval(lo: float, hi: float, fmt: str = "+.2f") -> str:
@@ -253,6 +273,7 @@ def quoted_table(tab: pd.DataFrame, cross: pd.DataFrame | None, bal: dict | None
                 "rho [95 %]": f"{r.rho:+.2f} {_interval(r.rho_lo, r.rho_hi)}",
                 "effect [95 %]": f"ratio {_ratio_text(r.ratio, r.ratio_lo, r.ratio_hi)}",
                 "verdict": r.verdict,
+                AT_THRESHOLDS: at_thresholds(r._asdict()),
             }
         )
     rows.append(_balance_row(bal))
@@ -268,6 +289,7 @@ def quoted_table(tab: pd.DataFrame, cross: pd.DataFrame | None, bal: dict | None
                 "rho [95 %]": "–",
                 "effect [95 %]": "–",
                 "verdict": f"untestable ({why})",
+                AT_THRESHOLDS: "–",
             }
         )
     return pd.DataFrame(rows)
@@ -288,6 +310,7 @@ def _quoted_row(cid: str, r) -> dict:
             "rho [95 %]": "–",
             "effect [95 %]": "–",
             "verdict": "not measured",
+            AT_THRESHOLDS: "–",
         }
     flag = "" if r["window_ok"] else f"; claimed window: {claim.window}"
     return base | {
@@ -299,6 +322,7 @@ def _quoted_row(cid: str, r) -> dict:
             1 + r["effect"], 1 + r["effect_lo"], 1 + r["effect_hi"], r["D_ref"], r["D_cmp"]
         ),
         "verdict": r["verdict"],
+        AT_THRESHOLDS: at_thresholds(r),
     }
 
 
@@ -315,4 +339,5 @@ def _balance_row(bal: dict | None) -> dict:
         "rho [95 %]": "–",
         "effect [95 %]": detail,
         "verdict": f"{v} (stability side; the cost side is untestable)",
+        AT_THRESHOLDS: "–",
     }

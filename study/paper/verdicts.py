@@ -239,6 +239,68 @@ GROUPS = {
 }
 
 
+#: Claims whose statistic is the same test as another claim's by the model's equations (besides
+#: those with the same case and column, which :func:`leads_of` finds): (claim, the claim it
+#: repeats, why).
+SAME_TEST = (
+    ("2c", "2b", "torque_gear = R_2 F_m (mu = 0): its fluctuation is the force fluctuation x R_2"),
+    (
+        "1c",
+        "1b",
+        "no load: alpha_gear = R_2 F_m / I_2 - (the nominal ramp acceleration), so the "
+        "acceleration and force peaks are the same impacts (approximately: peak |alpha| "
+        "against the signed force maximum)",
+    ),
+    (
+        "X2c",
+        "X2b",
+        "no load: alpha_gear = R_2 F_m / I_2 (approximately: RMS of alpha against the std of "
+        "F, both cases)",
+    ),
+)
+
+
+def leads_of(rows: list[tuple[str, str, str]]) -> dict[str, tuple[str, str]]:
+    """(claim, case key, column) per evaluated claim -> (the claim whose test it is, why): one
+    test per distinct (case, column, hence window), and the pairs of :data:`SAME_TEST`; a
+    claim that tests something of its own leads itself (why "")."""
+    out: dict[str, tuple[str, str]] = {}
+    seen: dict[tuple[str, str], str] = {}
+    for cid, case, col in rows:
+        lead = seen.setdefault((str(case), col), cid)
+        out[cid] = (lead, "" if lead == cid else f"same case {case} and column {col}")
+    for cid, lead, why in SAME_TEST:
+        if cid in out and lead in out and out[cid][0] == cid:
+            out[cid] = (out[lead][0], why)
+    return out
+
+
+def distinct_tests(table: pd.DataFrame) -> pd.DataFrame:
+    """One row per distinct test of a claims table (columns ``claim``, ``case``, ``column``,
+    ``verdict``): the leading claim, every claim it covers, and the verdict; where the covered
+    claims disagree (an approximate equivalence, e.g. 1b / 1c) the verdicts are listed and the
+    test is ``inconclusive``."""
+    leads = leads_of(list(zip(table["claim"], table["case"], table["column"], strict=True)))
+    rows = []
+    for lead in dict.fromkeys(v[0] for v in leads.values()):
+        members = [c for c, (ld, _) in leads.items() if ld == lead]
+        sub = table.set_index("claim").loc[members]
+        verdicts_ = list(dict.fromkeys(sub["verdict"]))
+        why = "; ".join(f"{c}: {leads[c][1]}" for c in members if leads[c][1])
+        rows.append(
+            {
+                "test": lead,
+                "claims": ", ".join(members),
+                "case": sub["case"].iloc[0],
+                "column": sub["column"].iloc[0],
+                "verdict": verdicts_[0] if len(verdicts_) == 1 else INCONCLUSIVE,
+                "claims' verdicts": ", ".join(f"{c}: {v}" for c, v in sub["verdict"].items()),
+                "same test because": why or "–",
+            }
+        )
+    return pd.DataFrame(rows)
+
+
 def spearman(x: np.ndarray, y: np.ndarray) -> float:
     """Spearman rank correlation (average ranks for ties); NaN if either is constant."""
     rx = sps.rankdata(x)
@@ -315,9 +377,11 @@ def medians_by_d(frame: pd.DataFrame, stat: str) -> dict[float, float]:
     return out
 
 
-#: Practical threshold of the effect size: a relative change within +-THRESHOLD is "no effect".
+#: Practical threshold of the effect size: a median ratio within [1 / (1 + THRESHOLD),
+#: 1 + THRESHOLD] (|log ratio| < log(1 + THRESHOLD)) is "no effect".
 THRESHOLD = 0.10
-#: Verdicts of the effect-size rule (one claim part).
+#: The thresholds every claim's verdict is also shown at (its sensitivity to the choice).
+THRESHOLDS = (0.05, 0.10, 0.20)
 #: Label of the unprefixed columns where a dataset records from t = 0 (no warm-up).
 WHOLE_RECORD = "whole record (from t = 0, ramp included)"
 
@@ -407,26 +471,55 @@ def hodges_lehmann(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
     return float(np.median(diff)), float(diff[k]), float(diff[len(diff) - 1 - k])
 
 
+def _log_ratio(effect: float) -> float:
+    """log(1 + effect), -inf where the ratio is not positive (a relative HL shift <= -1)."""
+    return math.log1p(effect) if effect > -1.0 else -math.inf
+
+
 def effect_verdict(
     rho_ci: tuple[float, float], eff_ci: tuple[float, float], sign: int, threshold: float
 ) -> tuple[str, str]:
     """The effect-size rule (docs/report.md §4): ``rho_ci`` the Spearman interval, ``eff_ci``
-    the interval of the relative change (median ratio - 1), ``sign`` the claimed direction."""
+    the interval of the relative change (median ratio - 1), ``sign`` the claimed direction.
+    The threshold t is symmetric in the log ratio: negligible is |log ratio| < log(1 + t), so
+    a ratio of 1 / (1 + t) is as far from 1 as 1 + t."""
     (rlo, rhi), (elo, ehi) = rho_ci, eff_ci
     if not all(math.isfinite(v) for v in (rlo, rhi, elo, ehi)):
         return "inconclusive", "no interval (too few finite values or a constant statistic)"
     t = threshold
+    band = math.log1p(t)
+    llo, lhi = _log_ratio(elo), _log_ratio(ehi)
     rank_claimed = sign * rlo > 0 and sign * rhi > 0
     rank_other = sign * rlo < 0 and sign * rhi < 0
-    eff_claimed = min(sign * elo, sign * ehi) > t
-    eff_other = max(sign * elo, sign * ehi) < -t
+    eff_claimed = min(sign * llo, sign * lhi) > band
+    eff_other = max(sign * llo, sign * lhi) < -band
     if rank_claimed and eff_claimed:
         return "reproduced", f"rho and the effect beyond {t:.0%} both on the claimed side"
     if rank_other and eff_other:
         return "opposite", f"rho and the effect beyond {t:.0%} both on the other side"
-    if -t < elo and ehi < t:
-        return "no effect", f"the effect's 95 % interval lies inside +-{t:.0%}"
+    if -band < llo and lhi < band:
+        return "no effect", (
+            f"the effect's 95 % interval lies inside [1/{1 + t:.2f}, {1 + t:.2f}] "
+            f"(|log ratio| < log {1 + t:.2f})"
+        )
     return "inconclusive", _why_inconclusive(rank_claimed, rank_other, eff_claimed, eff_other)
+
+
+def rho_trend(rho: float, lo: float, hi: float) -> str:
+    """Direction and strength of a rank trend in words: "rho +0.76 [+0.71, +0.80]: a strong
+    increasing trend" (strength by |rho|: < 0.1 negligible, < 0.3 weak, < 0.5 moderate, else
+    strong; a direction only where the interval excludes 0)."""
+    if not all(math.isfinite(v) for v in (rho, lo, hi)):
+        return "rho undefined"
+    a = abs(rho)
+    strength = (
+        "negligible" if a < 0.1 else "weak" if a < 0.3 else "moderate" if a < 0.5 else "strong"
+    )
+    if lo > 0 or hi < 0:
+        trend = f"a {strength} {'increasing' if lo > 0 else 'decreasing'} trend"
+    else:
+        trend = "no significant rank trend"
+    return f"rho {rho:+.2f} [{lo:+.2f}, {hi:+.2f}]: {trend}"
 
 
 def _why_inconclusive(rank_claimed, rank_other, eff_claimed, eff_other) -> str:
@@ -509,6 +602,11 @@ def censored_median(frame: pd.DataFrame, col: str, d_ref: float, d_cmp: float) -
     return f"median censored: {parts} never settle within the record"
 
 
+def threshold_column(t: float) -> str:
+    """The claims-table column of the verdict at threshold ``t`` ("verdict_10" for 10 %)."""
+    return f"verdict_{round(100 * t)}"
+
+
 def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label) -> dict:
     d = frame["D"].to_numpy(dtype=float)
     s = frame[col].to_numpy(dtype=float)
@@ -519,12 +617,19 @@ def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label
     eff = _effects(frame, col, n_boot, seed + 7919 * (k + 1))
     spread = replicate_spread(d, s)
     censored = censored_median(frame, col, eff["D_ref"], eff["D_cmp"])
-    if censored:
-        ev, ewhy = "inconclusive", censored
-    else:
-        ev, ewhy = _spread_verdict(spread, eff) or effect_verdict(
-            (lo, hi), (eff["effect_lo"], eff["effect_hi"]), claim.sign, threshold
+
+    def effect_rule(t: float) -> tuple[str, str]:
+        if censored:
+            return "inconclusive", censored
+        return _spread_verdict(spread, eff) or effect_verdict(
+            (lo, hi), (eff["effect_lo"], eff["effect_hi"]), claim.sign, t
         )
+
+    ev, ewhy = effect_rule(threshold)
+    trend = rho_trend(rho, lo, hi)
+    if ev == NO_EFFECT:
+        ewhy = f"{ewhy}; {trend}"
+    at = {threshold_column(t): effect_rule(t)[0] for t in THRESHOLDS}
     med = medians_by_d(frame, col)
     return {
         "claim": claim.id,
@@ -553,6 +658,8 @@ def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label
         "rank_reason": rwhy,
         "effect_verdict": ev,
         "effect_reason": ewhy,
+        "rho_trend": trend,
+        **at,
     }
 
 
@@ -579,6 +686,7 @@ def evaluate_claims(
     ratio against ``threshold``, the report's rule) or "rank" (rho alone, the earlier rule).
     Invalid readings are left out and counted (``n_invalid``)."""
     rows = []
+    first: dict[tuple[int, str], int] = {}  # the bootstrap seed of each (case, column)
     for k, claim in enumerate(claims):
         frame = frames.get(claim.case)
         if frame is None:
@@ -588,7 +696,8 @@ def evaluate_claims(
             continue
         frame, n_bad, issues = usable(frame)
         label, ok = _window_label(claim, col, steady_label)
-        row = _claim_row(claim, frame, col, k, n_boot, seed, band, threshold, label)
+        kk = first.setdefault((claim.case, col), k)  # one test, one set of resamples
+        row = _claim_row(claim, frame, col, kk, n_boot, seed, band, threshold, label)
         row.update(window_ok=ok, n_invalid=n_bad, invalid_issues=json.dumps(issues))
         use = "effect" if rule == "effect" else "rank"
         row["verdict"], row["reason"] = row[f"{use}_verdict"], row[f"{use}_reason"]

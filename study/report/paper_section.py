@@ -82,14 +82,21 @@ def _claims(
         "replicates (boxes: quartiles; whiskers 1.5 IQR)",
     )
     sens = tab[~tab["primary"]]
+    tests = verdicts.distinct_tests(tab)
+    rep.csv(tests, "paper_tests")
     rep.add(
         sec,
         "paper_claims.html",
         n_boot=n_boot,
         band=verdicts.NULL_BAND,
         threshold=threshold,
+        thresholds=verdicts.THRESHOLDS,
         label=label,
         groups=table(groups),
+        tests=table(tests, classes="small"),
+        tally=tests["verdict"].value_counts().to_dict(),
+        n_tests=len(tests),
+        n_claims=len(tab),
         primary=table(claims.effect_table(primary, units), digits=3, classes="small"),
         fig=rep.figure(fig, "paper_claims"),
         csv=csv,
@@ -102,7 +109,7 @@ def _claims(
     )
     if len(cross):
         rep.csv(cross, "paper_cross_claims")
-    return {"claims": tab, "groups": groups, "cross": cross}
+    return {"claims": tab, "groups": groups, "cross": cross, "tests": tests}
 
 
 def _quoted(rep: Report, sec: Section, result: dict) -> None:

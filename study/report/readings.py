@@ -75,10 +75,10 @@ def evaluate_reading(d: Data, *, n_boot: int, seed: int, threshold: float) -> pd
     cross = seed_claims.evaluate_cross(
         frames, n_boot=n_boot, seed=seed, threshold=threshold, steady_label=label
     )
-    keep = ["claim", "column", "verdict", "rho", "effect"]
-    parts = [tab[keep]] if len(tab) else []
+    keep = ["claim", "case", "column", "verdict", "rho", "effect"]
+    parts = [tab.assign(case=tab["case"].astype(str))[keep]] if len(tab) else []
     if len(cross):
-        parts.append(cross.assign(effect=cross["ratio"] - 1.0)[keep])
+        parts.append(cross.assign(effect=cross["ratio"] - 1.0, case=cross["cases"])[keep])
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=keep)
 
 
@@ -88,16 +88,31 @@ def matrix_claims() -> list[str]:
 
 
 def matrix(evals: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    """Claims x readings: the verdict with rho and the effect; a last row counts reproduced."""
+    """Claims x readings: the verdict with rho and the effect (a claim that repeats another's
+    test says so); a last row counts the reproduced distinct tests."""
     rows = []
+    leads = {name: _leads(ev) for name, ev in evals.items()}
     for cid in matrix_claims():
         row = {"claim": cid}
         for name, ev in evals.items():
             hit = ev[ev["claim"] == cid]
-            row[name] = "–" if hit.empty else _cell_text(hit.iloc[0])
+            lead = leads[name].get(cid, cid)
+            text = "–" if hit.empty else _cell_text(hit.iloc[0])
+            row[name] = text if lead == cid else f"{text}; the test of {lead}"
         rows.append(row)
-    rows.append({"claim": "reproduced / tested"} | {k: _score_text(v) for k, v in evals.items()})
+    rows.append({"claim": TALLY} | {k: _score_text(v) for k, v in evals.items()})
     return pd.DataFrame(rows)
+
+
+#: The label of the matrix's tally row.
+TALLY = "reproduced / distinct tests"
+
+
+def _leads(ev: pd.DataFrame) -> dict[str, str]:
+    """Claim -> the claim whose test it is (over the matrix claims of one reading)."""
+    sub = ev[ev["claim"].isin(matrix_claims())]
+    rows = list(zip(sub["claim"], sub["case"], sub["column"], strict=True))
+    return {c: lead for c, (lead, _) in verdicts.leads_of(rows).items()}
 
 
 def _cell_text(hit: pd.Series) -> str:
@@ -109,18 +124,23 @@ def _cell_text(hit: pd.Series) -> str:
 
 
 def score(ev: pd.DataFrame) -> tuple[int, int, int]:
-    """(reproduced, opposite, tested) over the matrix claims."""
+    """(reproduced, opposite, tested) over the distinct tests of the matrix claims (claims that
+    repeat another's test, :func:`verdicts.leads_of`, count once)."""
     sub = ev[ev["claim"].isin(matrix_claims())]
+    if sub.empty:
+        return 0, 0, 0
+    tests = verdicts.distinct_tests(sub)
     return (
-        int((sub["verdict"] == "reproduced").sum()),
-        int((sub["verdict"] == "opposite").sum()),
-        len(sub),
+        int((tests["verdict"] == "reproduced").sum()),
+        int((tests["verdict"] == "opposite").sum()),
+        len(tests),
     )
 
 
 def _score_text(ev: pd.DataFrame) -> str:
     rep, opp, n = score(ev)
-    return f"{rep} / {n} ({opp} opposite)"
+    claims = int(ev["claim"].isin(matrix_claims()).sum())
+    return f"{rep} / {n} ({opp} opposite; {claims} claims)"
 
 
 def best_reading(evals: dict[str, pd.DataFrame]) -> str | None:
