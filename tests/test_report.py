@@ -236,6 +236,9 @@ def test_paper_section_with_three_tiny_cases(tmp_path, capsys):
     assert len(pd.read_csv(dest / "seed_table.csv")) == 5
     page = (dest / "index.html").read_text()
     assert "Verdicts" in page and "D = 1.5 as a balance" in page and "323.86" in page
+    tests = pd.read_csv(dest / "paper_tests.csv")  # distinct tests: A1 is 3c's
+    assert "A1" not in set(tests["test"]) and "3c, A1" in set(tests["claims"])
+    assert "Distinct tests" in page and "verdict at t = 5% / 10% / 20%" in page
 
 
 # --- statistics on synthetic data --------------------------------------------------------------

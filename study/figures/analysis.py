@@ -35,7 +35,8 @@ def sensitivity_figure(table: pd.DataFrame, path: Path, *, title: str) -> None:
             rows = part[part["index"] == index].set_index("parameter").reindex(params)
             y = np.arange(len(params)) + (j - (len(indices) - 1) / 2) * 0.25
             err = np.abs(np.stack([rows["value"] - rows["low"], rows["high"] - rows["value"]]))
-            ax.errorbar(rows["value"], y, xerr=err, fmt="o", ms=4, capsize=3, label=index)
+            label = {"main": "main-effect share"}.get(index, index)
+            ax.errorbar(rows["value"], y, xerr=err, fmt="o", ms=4, capsize=3, label=label)
         ax.set_yticks(np.arange(len(params)), params)
         ax.set_ylim(-0.6, len(params) - 0.4)
         ax.axvline(0.0, color="k", lw=0.6)
