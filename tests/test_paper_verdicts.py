@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats as sps
 
-from gearsweep.study.paper import seed_claims, verdicts
+from gearsweep.study.paper import seed_claims, survival, verdicts
 
 SEED_FILE = Path(__file__).parent / "data" / "seed_000_25d661e514b9c1c8.txt"
 SHARED_SEED = Path("/work/shared/seeds/000_25d661e514b9c1c8.txt")
@@ -175,25 +176,56 @@ def test_identical_replicates_get_no_interval_based_verdict():
     assert _verdict(frame)["spread"] == "spread"
 
 
-def test_a_censored_median_settling_time_is_inconclusive_not_no_effect():
-    """Where half or more of the runs at D = 1.1 or 1.9 never settle (censored at the end of
-    the record), both medians are the censoring value: ratio 1, which must not read as "no
-    effect"; with few censored runs the effect rule applies as usual."""
+def test_kaplan_meier_median_of_censored_exponential_samples():
+    """Exponential durations (rate 2 /s: median ln 2 / 2 = 0.347 s), right-censored at uniform
+    times on [0, 2] s (about 28 % censored): the KM median is unbiased to a few per cent and
+    its 95 % interval covers the true median at about the nominal rate."""
+    true = math.log(2) / 2.0
+    meds, covered = [], 0
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        t, c = rng.exponential(0.5, 200), rng.uniform(0.0, 2.0, 200)
+        med, lo, hi = survival.km_median(np.minimum(t, c), t <= c)
+        meds.append(med)
+        covered += lo <= true <= hi
+    assert abs(np.mean(meds) / true - 1) < 0.03 and covered >= 34, (np.mean(meds), covered)
+    # more than half censored before the median: not reached, never a number
+    med, lo, hi = survival.km_median(np.array([1.0, 2.0, 3.0, 3.0, 3.0]), np.array([1, 1, 0, 0, 0]))
+    assert math.isinf(med) and math.isinf(hi) and lo in (1.0, 2.0)
+
+
+def test_logrank_trend_is_scipys_logrank_for_two_groups():
+    rng = np.random.default_rng(1)
+    t = np.r_[rng.exponential(0.5, 150), rng.exponential(0.3, 150)]
+    c = rng.uniform(0.0, 1.5, 300)
+    obs, event = np.minimum(t, c), t <= c
+    z, p = survival.logrank_trend(obs, event, np.r_[np.zeros(150), np.ones(150)])
+    ref = sps.logrank(
+        sps.CensoredData(uncensored=obs[:150][event[:150]], right=obs[:150][~event[:150]]),
+        sps.CensoredData(uncensored=obs[150:][event[150:]], right=obs[150:][~event[150:]]),
+    )
+    assert z > 0 and abs(z) == pytest.approx(abs(ref.statistic), rel=1e-10)  # faster group 1
+    assert p == pytest.approx(ref.pvalue, rel=1e-8)
+
+
+def test_a_censored_settling_time_is_survival_data():
+    """Runs that would settle after the end of the record are censored there (60 % of all,
+    more at the slow D): the medians of the slow D are not reached, yet the log-rank trend
+    finds the claimed faster settling at high D (reproduced), the opposite trend (opposite),
+    and no trend (inconclusive, never "no effect"), at every threshold alike."""
     claim = verdicts.Claim(
         "s", 1, "settles faster at high D", "settling_time", -1, window="startup"
     )
-    frame = _case(-0.40, cols=("settling_time",))
-    end = float(frame["settling_time"].max()) * 1.5
-    rng = np.random.default_rng(3)
-    cen = rng.random(len(frame)) < 0.7
-    frame["settling_censored"] = cen
-    frame.loc[cen, "settling_time"] = end
-    r = _verdict(frame, claim)
-    assert r["verdict"] == "inconclusive" and r["reason"].startswith("median censored"), r["reason"]
-    frame["settling_censored"] = rng.random(len(frame)) < 0.1
-    frame["settling_time"] = _case(-0.40, cols=("settling_time",))["settling_time"]
-    frame.loc[frame["settling_censored"], "settling_time"] = end
-    assert _verdict(frame, claim)["verdict"] == "reproduced"
+    for effect, want in ((-0.40, "reproduced"), (0.0, "inconclusive"), (+0.40, "opposite")):
+        frame = _case(effect, cols=("settling_time",), noise=0.3)
+        end = float(frame["settling_time"].quantile(0.4))
+        cen = frame["settling_time"] > end
+        frame["settling_censored"] = cen
+        frame.loc[cen, "settling_time"] = end
+        r = _verdict(frame, claim)
+        assert r["verdict"] == want and r["reason"].startswith("log-rank trend"), r["reason"]
+        assert "not reached" in r["km_medians"] and (r["logrank_p"] < 0.05) == (effect != 0)
+        assert r["verdict_5"] == r["verdict_20"] == want
 
 
 def test_hodges_lehmann_known_shift():

@@ -288,13 +288,17 @@ def effect_table(tab: pd.DataFrame, units: dict[str, str]) -> pd.DataFrame:
                 "n (invalid, no value)": f"{r.n} ({r.n_invalid}, {r.n_nonfinite})",
                 "Spearman rho [95 %]": f"{r.rho:+.3f} [{r.rho_lo:+.3f}, {r.rho_hi:+.3f}]",
                 "effect [95 %]": (
-                    f"{r.effect_kind} D={r.D_cmp:g}/{r.D_ref:g}: {1 + r.effect:.3g} "
+                    verdicts.survival_effect(r._asdict())
+                    if r.km_medians
+                    else f"{r.effect_kind} D={r.D_cmp:g}/{r.D_ref:g}: {1 + r.effect:.3g} "
                     f"[{1 + r.effect_lo:.3g}, {1 + r.effect_hi:.3g}]"
                 ),
                 "HL shift / median(D_ref) [95 %]": (
                     f"{r.hl_rel:+.3f} [{r.hl_rel_lo:+.3f}, {r.hl_rel_hi:+.3f}]"
                 ),
-                "medians by D": _fmt_medians({d: v * scale for d, v in r.medians.items()}),
+                "medians by D": f"Kaplan-Meier [s]: {r.km_medians}"
+                if r.km_medians
+                else _fmt_medians({d: v * scale for d, v in r.medians.items()}),
                 "verdict": r.verdict,
                 seed_claims.AT_THRESHOLDS: seed_claims.at_thresholds(r._asdict()),
                 "rank-only rule": r.rank_verdict,

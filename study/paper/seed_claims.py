@@ -317,7 +317,9 @@ def _quoted_row(cid: str, r) -> dict:
         "statistic (window)": f"{r['column']} ({r['window_used']}{flag})",
         "n (invalid)": f"{r['n']} ({r['n_invalid']})",
         "rho [95 %]": f"{r['rho']:+.2f} {_interval(r['rho_lo'], r['rho_hi'])}",
-        "effect [95 %]": f"{r['effect_kind']} "
+        "effect [95 %]": verdicts.survival_effect(r)
+        if r.get("km_medians")
+        else f"{r['effect_kind']} "
         + _ratio_text(
             1 + r["effect"], 1 + r["effect_lo"], 1 + r["effect_hi"], r["D_ref"], r["D_cmp"]
         ),

@@ -34,6 +34,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from gearsweep.kernels import wm
+from gearsweep.study.paper import survival
 
 #: The paper's fractal dimensions.
 PAPER_D = (1.1, 1.3, 1.5, 1.7, 1.9)
@@ -586,20 +587,70 @@ def _spread_verdict(spread: str, eff: dict) -> tuple[str, str] | None:
 CENSORED_COLUMNS = ("settling_time", "startup_settling_time")
 
 
-def censored_median(frame: pd.DataFrame, col: str, d_ref: float, d_cmp: float) -> str | None:
-    """Why the median ratio of a censored column says nothing, or None: where half or more of
-    the runs at D_ref or D_cmp never settled, their median is the censoring value itself (a
-    ratio of 1 would read as "no effect")."""
+#: Significance level of the log-rank trend test of a censored claim.
+ALPHA = 0.05
+
+
+def survival_stats(frame: pd.DataFrame, col: str) -> dict | None:
+    """Kaplan-Meier medians per D (``km``: D -> (median, low, high) [s], inf where not reached)
+    and the log-rank trend test across D (``logrank_z`` > 0: settling faster at higher D) of a
+    censored column (``settling_censored``); ``km_ratio`` the KM median at the largest over
+    the smallest D; None for an uncensored column."""
     if col not in CENSORED_COLUMNS or "settling_censored" not in frame:
         return None
-    if not (math.isfinite(d_ref) and math.isfinite(d_cmp)):
-        return None
-    cen = frame["settling_censored"].astype(bool)
-    share = {d: float(cen[np.isclose(frame["D"], d)].mean()) for d in (d_ref, d_cmp)}
-    if max(share.values()) < 0.5:
-        return None
-    parts = ", ".join(f"{v:.0%} at D = {d:g}" for d, v in share.items())
-    return f"median censored: {parts} never settle within the record"
+    t = frame[col].to_numpy(dtype=float)
+    ok = np.isfinite(t)  # diverged runs have no settling time at all
+    t, d = t[ok], frame["D"].to_numpy(dtype=float)[ok]
+    event = ~frame["settling_censored"].astype(bool).to_numpy()[ok]
+    km = {float(x): survival.km_median(t[d == x], event[d == x]) for x in np.unique(d)}
+    z, p = survival.logrank_trend(t, event, d)
+    ratio = math.nan
+    if len(km) >= 2:
+        lo, hi = km[min(km)][0], km[max(km)][0]
+        ratio = hi / lo if math.isfinite(lo) and math.isfinite(hi) and lo > 0 else math.nan
+    return {
+        "km": km,
+        "logrank_z": z,
+        "logrank_p": p,
+        "km_ratio": ratio,
+        "censored": 1 - event.mean(),
+    }
+
+
+def survival_effect(row) -> str:
+    """The effect column of a censored claim: its log-rank trend test."""
+    return f"log-rank trend z = {row['logrank_z']:+.2f}, p = {row['logrank_p']:.2g}"
+
+
+def _km_text(km: dict) -> str:
+    def one(v: float) -> str:
+        return "not reached" if math.isinf(v) else f"{v:.3g}"
+
+    return "; ".join(f"{d:g}: {one(m)} [{one(lo)}, {one(hi)}]" for d, (m, lo, hi) in km.items())
+
+
+def survival_verdict(surv: dict, sign: int, threshold: float) -> tuple[str, str]:
+    """The verdict of a censored duration claimed to move with D with sign ``sign``: the
+    log-rank trend test decides the direction (p < :data:`ALPHA`); a significant trend whose KM
+    medians at the smallest and largest D (where both are reached) differ by less than the
+    threshold (symmetric in the log ratio) is inconclusive; no significant trend is
+    inconclusive (a log-rank test cannot show equivalence)."""
+    z, p, r = surv["logrank_z"], surv["logrank_p"], surv["km_ratio"]
+    if not math.isfinite(p):
+        return INCONCLUSIVE, "no log-rank test (no settled run, or one D only)"
+    test = (
+        f"log-rank trend across D z = {z:+.2f}, p = {p:.2g} "
+        f"({surv['censored']:.0%} of the runs censored)"
+    )
+    if p >= ALPHA:
+        return INCONCLUSIVE, f"{test}: no significant trend"
+    if math.isfinite(r) and abs(math.log(r)) < math.log1p(threshold):
+        return INCONCLUSIVE, f"{test}, but the KM medians differ by less than {threshold:.0%}"
+    side = -1 if z > 0 else +1  # a hazard rising with D: shorter durations at higher D
+    ratio = f"KM median ratio {r:.3g}" if math.isfinite(r) else "a KM median not reached"
+    if side == sign:
+        return REPRODUCED, f"{test} on the claimed side ({ratio})"
+    return OPPOSITE, f"{test} on the other side ({ratio})"
 
 
 def threshold_column(t: float) -> str:
@@ -616,11 +667,11 @@ def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label
     rv, rwhy = verdict(lo, hi, claim.sign, band)
     eff = _effects(frame, col, n_boot, seed + 7919 * (k + 1))
     spread = replicate_spread(d, s)
-    censored = censored_median(frame, col, eff["D_ref"], eff["D_cmp"])
+    surv = survival_stats(frame, col)
 
     def effect_rule(t: float) -> tuple[str, str]:
-        if censored:
-            return "inconclusive", censored
+        if surv is not None:
+            return survival_verdict(surv, claim.sign, t)
         return _spread_verdict(spread, eff) or effect_verdict(
             (lo, hi), (eff["effect_lo"], eff["effect_hi"]), claim.sign, t
         )
@@ -660,6 +711,9 @@ def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label
         "effect_reason": ewhy,
         "rho_trend": trend,
         **at,
+        "km_medians": _km_text(surv["km"]) if surv else "",
+        "logrank_z": surv["logrank_z"] if surv else math.nan,
+        "logrank_p": surv["logrank_p"] if surv else math.nan,
     }
 
 
