@@ -82,7 +82,8 @@ def _claims(
         "replicates (boxes: quartiles; whiskers 1.5 IQR)",
     )
     sens = tab[~tab["primary"]]
-    tests = verdicts.distinct_tests(tab)
+    quoted = tab[tab["claim"].isin(seed_claims.QUOTED)]
+    tests = verdicts.distinct_tests(quoted)
     rep.csv(tests, "paper_tests")
     rep.add(
         sec,
@@ -96,7 +97,7 @@ def _claims(
         tests=table(tests, classes="small"),
         tally=tests["verdict"].value_counts().to_dict(),
         n_tests=len(tests),
-        n_claims=len(tab),
+        n_claims=len(quoted),
         primary=table(claims.effect_table(primary, units), digits=3, classes="small"),
         fig=rep.figure(fig, "paper_claims"),
         csv=csv,
