@@ -144,6 +144,18 @@ def test_a_constant_output_is_undefined_not_zero():
     assert tab[["value", "low", "high", "p"]].isna().all(axis=None)
 
 
+def test_a_constant_saltelli_output_is_undefined_and_bad_permutations_one_line(tmp_path, capsys):
+    frame = pd.DataFrame({"cell": 0, "a": np.arange(8.0), "b": np.arange(8.0), "y": 2.0})
+    tab = sensitivity.analyze(
+        frame, grid=[], drawn=["a", "b"], method="saltelli", replicates=8, of=["y"]
+    )
+    assert set(tab["index"]) == {"S1", "ST"} and (tab["note"] == sensitivity.UNDEFINED).all()
+    assert tab["value"].isna().all()
+    assert main.main(["sensitivity", str(tmp_path), "--permutations", "5"]) == 2
+    (line,) = error_lines(capsys.readouterr().err)
+    assert "--permutations 5" in line and "19 <= N <= 100000" in line
+
+
 def test_newcombe_hybrid_interval_matches_the_published_example():
     # Newcombe (1998), Stat. Med. 17, 873, table II: 56/70 - 48/80 = 0.2, method 10
     d, lo, hi = compare.newcombe(48, 80, 56, 70)
