@@ -155,8 +155,9 @@ def pawn_given_data(
     """Given-data PAWN index of inputs ``x`` [N, d] on output ``y`` against a stratified
     permutation null: (value, low, high, p) of ``pawn`` (p: the permutation p-value),
     ``pawn_null`` (the null's mean; high: its 95 % point) and ``pawn_excess`` (pawn - null mean,
-    95 % percentile-bootstrap interval over ``resamples`` row resamples, each compared with a
-    permuted copy of itself, so the ties of a resample raise both alike).
+    with the 95 % percentile interval of the index over ``resamples`` row resamples less their
+    mean null level, a permuted copy's index on the same resamples: the ties of a resample
+    raise both alike).
 
     PAWN (Pianosi & Wagener 2015): the median, over conditioning groups of one input, of the
     Kolmogorov-Smirnov distance between the output's distribution in the group and overall.
