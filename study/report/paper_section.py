@@ -82,7 +82,15 @@ def _claims(
         "replicates (boxes: quartiles; whiskers 1.5 IQR)",
     )
     sens = tab[~tab["primary"]]
-    quoted = tab[tab["claim"].isin(seed_claims.QUOTED)]
+    cross = seed_claims.evaluate_cross(
+        frames, n_boot=n_boot, seed=seed, threshold=threshold, steady_label=label
+    )
+    if len(cross):
+        rep.csv(cross, "paper_cross_claims")
+    keys = ["claim", "case", "column", "verdict"]
+    quoted = tab[tab["claim"].isin(seed_claims.QUOTED)].assign(case=lambda f: f["case"].map(str))
+    if len(cross):  # the cross-case claims are the seed's too
+        quoted = pd.concat([quoted[keys], cross.assign(case=cross["cases"])[keys]])
     tests = verdicts.distinct_tests(quoted)
     rep.csv(tests, "paper_tests")
     rep.add(
@@ -105,11 +113,6 @@ def _claims(
         if len(sens)
         else None,
     )
-    cross = seed_claims.evaluate_cross(
-        frames, n_boot=n_boot, seed=seed, threshold=threshold, steady_label=label
-    )
-    if len(cross):
-        rep.csv(cross, "paper_cross_claims")
     return {"claims": tab, "groups": groups, "cross": cross, "tests": tests}
 
 
