@@ -82,14 +82,30 @@ def _claims(
         "replicates (boxes: quartiles; whiskers 1.5 IQR)",
     )
     sens = tab[~tab["primary"]]
+    cross = seed_claims.evaluate_cross(
+        frames, n_boot=n_boot, seed=seed, threshold=threshold, steady_label=label
+    )
+    if len(cross):
+        rep.csv(cross, "paper_cross_claims")
+    keys = ["claim", "case", "column", "verdict"]
+    quoted = tab[tab["claim"].isin(seed_claims.QUOTED)].assign(case=lambda f: f["case"].map(str))
+    if len(cross):  # the cross-case claims are the seed's too
+        quoted = pd.concat([quoted[keys], cross.assign(case=cross["cases"])[keys]])
+    tests = verdicts.distinct_tests(quoted)
+    rep.csv(tests, "paper_tests")
     rep.add(
         sec,
         "paper_claims.html",
         n_boot=n_boot,
         band=verdicts.NULL_BAND,
         threshold=threshold,
+        thresholds=verdicts.THRESHOLDS,
         label=label,
         groups=table(groups),
+        tests=table(tests, classes="small"),
+        tally=tests["verdict"].value_counts().to_dict(),
+        n_tests=len(tests),
+        n_claims=len(quoted),
         primary=table(claims.effect_table(primary, units), digits=3, classes="small"),
         fig=rep.figure(fig, "paper_claims"),
         csv=csv,
@@ -97,12 +113,7 @@ def _claims(
         if len(sens)
         else None,
     )
-    cross = seed_claims.evaluate_cross(
-        frames, n_boot=n_boot, seed=seed, threshold=threshold, steady_label=label
-    )
-    if len(cross):
-        rep.csv(cross, "paper_cross_claims")
-    return {"claims": tab, "groups": groups, "cross": cross}
+    return {"claims": tab, "groups": groups, "cross": cross, "tests": tests}
 
 
 def _quoted(rep: Report, sec: Section, result: dict) -> None:
