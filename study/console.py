@@ -8,6 +8,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,32 @@ def note(message: str, *, level: int = 0) -> None:
 def warn(message: str) -> None:
     """A warning on stderr, shown even with ``-q`` (it changes what the result means)."""
     print(f"gearsweep: warning: {message}", file=sys.stderr, flush=True)
+
+
+def edit_distance(a: str, b: str) -> int:
+    """Levenshtein distance of two names (insertions, deletions, substitutions); hand-written
+    because the standard library's ``difflib`` ranks by matching blocks, not edits."""
+    row = list(range(len(b) + 1))
+    for i, ca in enumerate(a, 1):
+        prev, row[0] = row[0], i
+        for j, cb in enumerate(b, 1):
+            prev, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, prev + (ca != cb))
+    return row[-1]
+
+
+def did_you_mean(word: str, choices: Iterable[str], *, n: int = 3) -> str:
+    """`` (did you mean 'x'?)`` for a mistyped ``word``: the choices it begins (``speed`` ->
+    ``speed_rph``) first, then those a few edits away (``force_sd`` -> ``force_std``, at most a
+    third of the word's length, at least 1); '' where none is close."""
+    names = list(dict.fromkeys(str(c) for c in choices))
+    low = word.lower()
+    prefixed = [c for c in names if len(low) >= 2 and c.lower().startswith(low) and c != word]
+    limit = max(1, len(word) // 3)
+    near = sorted(
+        (d, c) for c in names if c not in prefixed and (d := edit_distance(low, c.lower())) <= limit
+    )
+    found = (prefixed + [c for _, c in near])[:n]
+    return f" (did you mean {' or '.join(repr(c) for c in found)}?)" if found else ""
 
 
 def strict(value: Any) -> Any:
@@ -85,8 +112,9 @@ def eng(value: Any, unit: str = "", digits: int = 4) -> str:
 
 
 class Steps:
-    """Progress over named steps on stderr: a tqdm bar on a terminal, otherwise one quiet line
-    per step (``gearsweep report: 2/5 stability maps``); nothing with ``-q``."""
+    """Progress over named steps on stderr: a tqdm bar on a terminal, otherwise one line per
+    finished step with its duration (``gearsweep report: 2/5 stability maps (3.2 s)``);
+    nothing with ``-q``."""
 
     def __init__(self, total: int, what: str, *, stream=None):
         self.total = total
@@ -94,6 +122,7 @@ class Steps:
         self.done = 0
         self.stream = stream or sys.stderr
         self.start = time.perf_counter()
+        self.name: str | None = None
         self.bar = None
         if VERBOSITY >= 0 and getattr(self.stream, "isatty", lambda: False)():
             from tqdm import tqdm
@@ -101,22 +130,29 @@ class Steps:
             self.bar = tqdm(total=total, desc=what, file=self.stream, leave=False)
 
     def step(self, name: str) -> None:
-        """Start step ``name`` (the previous one is done)."""
+        """Start step ``name`` (the previous one is done: its line gives its duration)."""
+        self._finish()
         self.done += 1
-        if VERBOSITY < 0:
-            return
+        self.name = name
         if self.bar is not None:
             self.bar.set_postfix_str(name, refresh=False)
             self.bar.update(1)
-        else:
-            elapsed = time.perf_counter() - self.start
+
+    def _finish(self) -> None:
+        """The line of the step running now, with how long it took [s]."""
+        now = time.perf_counter()
+        if self.name is not None and self.bar is None and VERBOSITY >= 0:
             print(
-                f"{self.what}: {self.done}/{self.total} {name} ({elapsed:.0f} s)",
+                f"{self.what}: {self.done}/{self.total} {self.name} ({now - self.start:.1f} s)",
                 file=self.stream,
                 flush=True,
             )
+        self.start = now
 
-    def close(self) -> None:
-        """End the progress display."""
+    def close(self, *, done: bool = True) -> None:
+        """End the progress display (the last step's line, where it ``done``)."""
+        if done:
+            self._finish()
+        self.name = None
         if self.bar is not None:
             self.bar.close()

@@ -209,3 +209,80 @@ def test_one_spelling_per_option():
                 assert a.nargs == 0, name  # a switch
     bench_json = next(a for a in subs.choices["bench"]._actions if "--json" in a.option_strings)
     assert bench_json.const is True and bench_json.default is False
+
+
+#: What the commands that only read or print must not import (issue 25: scipy alone cost
+#: about 1.6 s of every start when refine's constants were imported by the parser).
+HEAVY = ("scipy", "warp", "matplotlib", "pandas", "dask")
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["--version"], ["keys"], ["status", "no/such"]])
+def test_light_commands_import_nothing_heavy(argv):
+    code = (
+        "import sys\n"
+        "from gearsweep.study.cli.main import main\n"
+        "try:\n"
+        f"    main({argv!r})\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        f"print(' '.join(m for m in {HEAVY!r} if m in sys.modules), file=sys.stderr)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stderr.splitlines()[-1] == "", out.stderr
+
+
+def test_import_check_sees_a_heavy_import():
+    """The check above can fail: refine's constants (what the parser once imported) pull in
+    pandas, which shows in sys.modules."""
+    code = (
+        "import sys, gearsweep.study.analysis.refine\n"
+        f"print(any(m in sys.modules for m in {HEAVY!r}))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == "True"
+
+
+def test_help_defaults_match_the_library_constants():
+    from gearsweep.study.analysis.attractors import TOL
+    from gearsweep.study.analysis.refine import DEFAULT_BUDGET_FACTOR
+
+    refine_help = gearsweep("refine", "--help").stdout
+    assert f"default {DEFAULT_BUDGET_FACTOR} x" in " ".join(refine_help.split())
+    assert f"tolerance ({TOL:g})" in gearsweep("basins", "--help").stdout
+
+
+def test_broken_pipe_is_quiet():
+    """``gearsweep keys | head -1``: one line read, then the pipe closes: no message, 141."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gearsweep.study.cli", "keys"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env={**__import__("os").environ, "COLUMNS": "60"},
+    )
+    proc.stdout.readline()
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141 and err == "", err
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["rn"], "unknown command 'rn' (did you mean 'run'?)"),
+        (["-q", "sensitivty"], "(did you mean 'sensitivity'?)"),
+        (["simulate", "--set", "speed=100"], "(did you mean 'speed_rph'"),
+    ],
+)
+def test_did_you_mean(argv, needle):
+    out = gearsweep(*argv)
+    lines = _error_lines(out.stderr)
+    assert out.returncode == 2 and needle in lines[-1], out.stderr
+
+
+def test_did_you_mean_by_prefix_and_by_edits():
+    from gearsweep.study.console import did_you_mean, edit_distance
+
+    assert edit_distance("force_sd", "force_std") == 1 and edit_distance("", "abc") == 3
+    assert did_you_mean("speed", ["seed", "speed_rph"]) == " (did you mean 'speed_rph' or 'seed'?)"
+    assert did_you_mean("force_sd", ["force_std", "dte_rms"]) == " (did you mean 'force_std'?)"
+    assert did_you_mean("zzz", ["force_std", "dte_rms"]) == ""

@@ -7,12 +7,12 @@ from pathlib import Path
 
 from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.analysis import attractors
 from gearsweep.study.cli.common import out_dir, print_frame, table_options
 
 
 def run(args: argparse.Namespace) -> int:
     """``gearsweep basins DATASET``."""
+    from gearsweep.study.analysis import attractors
     from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.basins import basin_figure, basin_maps
     from gearsweep.study.figures.style import save_or_return
@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
             f"'{args.dataset}' has no initial-state columns (made before they existed): "
             "rerun it with --overwrite"
         )
-    label = attractors.assign(frame, tol=args.tol)
+    label = attractors.assign(frame, tol=attractors.TOL if args.tol is None else args.tol)
     axes = list(data.grid_axes)
     table = attractors.basins(frame, label, axes)
     summary = attractors.cell_summary(table, axes)
@@ -59,6 +59,8 @@ def add_parser(sub) -> None:
     )
     ba.add_argument("dataset", metavar="DATASET")
     ba.add_argument("--cell", type=int, help="cell whose basin is drawn (default: most attractors)")
-    ba.add_argument("--tol", type=float, default=attractors.TOL, help="strobe tolerance (0.02)")
+    # the default (attractors.TOL, tests/test_cli.py checks the help) resolves in run(): the
+    # analysis modules import scipy, which `gearsweep --help` must not pay for
+    ba.add_argument("--tol", type=float, help="strobe tolerance (0.02)")
     table_options(ba, what="the table", out="CSV and figures (reports/<dataset>-basins)", old=True)
     ba.set_defaults(func=run)

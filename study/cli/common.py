@@ -49,7 +49,22 @@ def parse_sets(pairs: Sequence[str]) -> dict[str, str]:
         if not sep or not name.strip():
             raise InputError(f"--set {pair!r} is not KEY=VALUE (e.g. --set D=1.3)")
         out[name.strip()] = value.strip()
+    _check_set_keys(out)
     return out
+
+
+def _check_set_keys(settings: dict[str, str]) -> None:
+    """An unknown ``--set`` key: one line with the keys it begins or is a few edits from."""
+    from gearsweep.study.config import keys
+
+    for name, value in settings.items():
+        try:
+            keys.lookup(name)
+        except InputError:
+            hint = console.did_you_mean(name, [*keys.KEYS, *keys.column_names()])
+            raise InputError(
+                f"--set {name}={value}: unknown key '{name}'{hint}; `gearsweep keys` lists them"
+            ) from None
 
 
 def check_writable_file(path: str, option: str) -> None:
@@ -83,3 +98,27 @@ def table_options(parser: argparse.ArgumentParser, *, what: str, out: str, old: 
     parser.add_argument("-o", "--output", dest="out", metavar="DIR", help=out)
     if old:
         parser.add_argument("--out", dest="out", help=argparse.SUPPRESS)  # old spelling
+
+
+def check_of(
+    names: Sequence[str], frames: Sequence[pd.DataFrame], *, extra: Sequence[str] = ()
+) -> None:
+    """Refuse an ``--of`` name that is not ``extra`` nor a numeric column of every frame, with
+    the names it begins or is a few edits from (``force_sd`` -> ``force_std``)."""
+    import pandas as pd
+
+    numeric = [
+        c
+        for c in frames[0].columns
+        if c not in ("instance", "cell", "replicate")
+        and all(c in f and pd.api.types.is_numeric_dtype(f[c]) for f in frames)
+        and not pd.api.types.is_bool_dtype(frames[0][c])
+    ]
+    for name in names:
+        if name not in extra and name not in numeric:
+            hint = console.did_you_mean(name, [*extra, *numeric])
+            shown = ", ".join([*extra, *numeric[:10]])
+            raise InputError(
+                f"--of {name!r} is not a numeric column of the dataset{'s' * (len(frames) > 1)}"
+                f"{hint}: allowed {shown}, ... (`gearsweep keys` and docs/analysis.md)"
+            )

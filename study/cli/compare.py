@@ -7,7 +7,7 @@ from pathlib import Path
 
 from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.cli.common import out_dir, print_frame, split_list, table_options
+from gearsweep.study.cli.common import check_of, out_dir, print_frame, split_list, table_options
 
 
 def run(args: argparse.Namespace) -> int:
@@ -23,7 +23,9 @@ def run(args: argparse.Namespace) -> int:
             f"'{args.a}' (grid {', '.join(a.grid_axes) or 'none'}) and '{args.b}' (grid "
             f"{', '.join(b.grid_axes) or 'none'}) have no grid axis in common: nothing to match"
         )
-    table = compare.compare(a.frame, b.frame, axes, of=split_list(args.of, []), seed=args.seed)
+    of = split_list(args.of, [])
+    check_of(of, [a.frame, b.frame])
+    table = compare.compare(a.frame, b.frame, axes, of=of, seed=args.seed)
     name = f"{Path(args.a).resolve().name}-vs-{Path(args.b).resolve().name}"
     out = out_dir(args.out, name)
     table.to_csv(out / "compare.csv", index=False)

@@ -13,6 +13,8 @@ EXIT_INPUT = 2
 EXIT_IO = 3
 #: An unexpected error (a bug): one line, ``GEARSWEEP_TRACEBACK=1`` shows the traceback.
 EXIT_INTERNAL = 1
+#: The reader of stdout closed the pipe (``| head``): 128 + SIGPIPE, as a shell reports it.
+EXIT_BROKEN_PIPE = 141
 #: Ctrl-C outside a run's computing loop (a run itself exits 128 + the signal).
 EXIT_INTERRUPTED = 130
 

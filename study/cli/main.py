@@ -47,6 +47,16 @@ COMMANDS = (
 )
 
 
+#: What stays after Ctrl-C, by the commands that keep work (``report`` writes to a staging
+#: folder that is removed: the old report stays as it was).
+RESUMABLE = {
+    "run": "; complete parts stay",
+    "refine": "; complete parts stay",
+    "converge": "; complete parts stay",
+    "report": "; the earlier report, if any, is unchanged",
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of ``gearsweep``."""
     import gearsweep
@@ -78,20 +88,50 @@ def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser
     return [p for a in actions for p in dict.fromkeys(a.choices.values())]
 
 
+def unknown_command(argv: Sequence[str], commands: Sequence[str]) -> str | None:
+    """The error line for a mistyped command (``gearsweep rn`` -> did you mean 'run'?), None
+    where the first word is a command (or there is none: argparse answers)."""
+    word = next((a for a in argv if not a.startswith("-")), None)
+    if word is None or word in commands:
+        return None
+    hint = console.did_you_mean(word, commands)
+    return f"unknown command {word!r}{hint}: allowed {', '.join(commands)} (gearsweep --help)"
+
+
+def _quiet_pipe() -> int:
+    """The reader of stdout went away (``gearsweep keys | head -1``): no message, and stdout
+    pointed at /dev/null so that the exit's flush cannot fail again; 128 + SIGPIPE."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return faults.EXIT_BROKEN_PIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 for bad input)."""
     parser = build_parser()
-    for choice in _subparsers(parser):
+    subparsers = _subparsers(parser)
+    for choice in subparsers:
         _verbosity_flags(choice, argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-    console.set_verbosity(getattr(args, "quiet", False), getattr(args, "verbose", 0))
+    argv = list(sys.argv[1:] if argv is None else argv)
+    wrong = unknown_command(argv, [p.prog.split()[-1] for p in subparsers])
+    if wrong:
+        parser.print_usage(sys.stderr)
+        print(f"gearsweep: error: {wrong}", file=sys.stderr)
+        return faults.EXIT_INPUT
     try:
-        return args.func(args)
+        args = parser.parse_args(argv)  # --help and --version print here
+        console.set_verbosity(getattr(args, "quiet", False), getattr(args, "verbose", 0))
+        code = args.func(args)
+        sys.stdout.flush()  # a closed pipe fails here, inside the handlers, not at exit
+        return code
+    except BrokenPipeError:
+        return _quiet_pipe()
     except InputError as err:
         print(f"gearsweep: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("gearsweep: interrupted (Ctrl-C); complete parts stay", file=sys.stderr)
+        kept = RESUMABLE.get(argv[0] if argv else "", "")
+        print(f"gearsweep: interrupted (Ctrl-C){kept}", file=sys.stderr)
         return faults.EXIT_INTERRUPTED
     except OSError as err:
         print(f"gearsweep: error: {faults.os_error_line(err)}", file=sys.stderr)

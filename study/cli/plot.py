@@ -4,29 +4,19 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-
-import numpy as np
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from gearsweep.errors import InputError
 from gearsweep.study.cli.common import parse_sets
-from gearsweep.study.figures.instance import Instance, instance_figure
 
-
-def strobe_from_history(h: pd.DataFrame, f_mesh: float) -> np.ndarray:
-    """(δ, dδ/dt) once per mesh period from a kept history (dδ/dt by central differences)."""
-    t = h["t"].to_numpy(dtype=float)
-    d = h["dte"].to_numpy(dtype=float)
-    if len(t) < 3:
-        return np.zeros((0, 2))
-    v = np.gradient(d, t)
-    per = max(int(round(1.0 / (f_mesh * float(np.median(np.diff(t)))))), 1)
-    return np.column_stack([d[::per], v[::per]])
+if TYPE_CHECKING:  # the figure modules pull in matplotlib: imported when a plot is drawn
+    from gearsweep.study.figures.instance import Instance
 
 
 def from_dataset(path: str, instance: int) -> Instance:
     """A kept instance of a dataset (one line naming the kept ids when it is not kept)."""
     from gearsweep.study.dataset.read import load
+    from gearsweep.study.figures.instance import Instance, strobe_from_history
 
     data = load(path)
     if instance not in set(data.frame["instance"]):
@@ -58,8 +48,12 @@ def from_dataset(path: str, instance: int) -> Instance:
 
 def from_simulation(settings: dict[str, str], instance: int, device: str) -> Instance:
     """A fresh simulation of one instance with ``settings`` (``--set`` pairs)."""
+    import numpy as np
+    import pandas as pd
+
     from gearsweep.kernels.outputs import HISTORY_CHANNELS
     from gearsweep.study.config import keys
+    from gearsweep.study.figures.instance import Instance
     from gearsweep.study.run import engine
 
     cols = keys.resolve(settings, 1)
@@ -79,6 +73,7 @@ def from_simulation(settings: dict[str, str], instance: int, device: str) -> Ins
 def run(args: argparse.Namespace) -> int:
     """``gearsweep plot``; prints the PNG's path."""
     from gearsweep.study.figures import style
+    from gearsweep.study.figures.instance import instance_figure
 
     if args.dataset and args.set:
         raise InputError("plot: give a DATASET or --set KEY=VALUE settings, not both")

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 
-from gearsweep.study.analysis.refine import DEFAULT_BUDGET_FACTOR
-
 
 def run(args: argparse.Namespace) -> int:
     """``gearsweep refine DATASET``."""
@@ -37,8 +35,9 @@ def add_parser(sub) -> None:
         "--max-instances",
         type=int,
         metavar="N",
-        help=f"the most instances the dataset may hold (default {DEFAULT_BUDGET_FACTOR} x "
-        "the study's)",
+        # analysis.refine.DEFAULT_BUDGET_FACTOR (tests/test_cli.py checks it), not imported:
+        # the analysis modules import scipy, which `gearsweep --help` must not pay for
+        help="the most instances the dataset may hold (default 10 x the study's)",
     )
     p.add_argument("--device", default="cpu", help="Warp device: cpu or cuda:0 (default cpu)")
     p.add_argument("--threads", type=int, metavar="N", help="CPU threads (default: all cores)")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.cli.common import out_dir, print_frame, split_list, table_options
+from gearsweep.study.cli.common import check_of, out_dir, print_frame, split_list, table_options
 
 
 def run(args: argparse.Namespace) -> int:
@@ -21,6 +21,7 @@ def run(args: argparse.Namespace) -> int:
     data = load(args.dataset)
     method = data.study.get("sampling", {}).get("method", "random")
     of = split_list(args.of, ["irregular"])
+    check_of(of, [data.frame], extra=("irregular", "unstable"))
     if "unstable" in of:
         console.note(sensitivity.OLD_RULE_NOTE)
     table = sensitivity.analyze(

@@ -30,6 +30,18 @@ class Instance:
     ramp_time: float  # [s]
 
 
+def strobe_from_history(h: pd.DataFrame, f_mesh: float) -> np.ndarray:
+    """(δ [m], dδ/dt [m/s]) once per mesh period (``f_mesh`` [Hz]) from a kept history
+    (dδ/dt by central differences)."""
+    t = h["t"].to_numpy(dtype=float)
+    d = h["dte"].to_numpy(dtype=float)
+    if len(t) < 3:
+        return np.zeros((0, 2))
+    v = np.gradient(d, t)
+    per = max(int(round(1.0 / (f_mesh * float(np.median(np.diff(t)))))), 1)
+    return np.column_stack([d[::per], v[::per]])
+
+
 #: Mesh periods of the time histories shown (the last ones of the record; the spectra use all).
 SHOWN_PERIODS = 10
 

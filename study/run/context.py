@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass
 from typing import TextIO
 
+from gearsweep.study import console
 from gearsweep.study.dataset import layout as dataset_layout
 from gearsweep.study.dataset import locks
 from gearsweep.study.run.parts import PartTask, part_task
@@ -48,7 +49,8 @@ def hms(seconds: float) -> str:
 
 
 class Progress:
-    """A tqdm bar on a terminal, else a plain line every ``LOG_INTERVAL`` seconds."""
+    """A tqdm bar on a terminal, else a plain line every ``LOG_INTERVAL`` seconds; neither
+    with ``-q``."""
 
     def __init__(self, total_instances: int, total_steps: int, stream):
         self.total = total_instances
@@ -59,6 +61,9 @@ class Progress:
         self.bar = None
         self.done = 0.0
         self.interval = log_interval()
+        self.quiet = console.VERBOSITY < 0
+        if self.quiet:
+            return
         if total_instances and hasattr(stream, "isatty") and stream.isatty():
             from tqdm import tqdm
 
@@ -77,7 +82,7 @@ class Progress:
             self.bar.update(done - self.done)
         else:
             now = time.perf_counter()
-            if now - self.last_log >= self.interval:
+            if not self.quiet and now - self.last_log >= self.interval:
                 self.last_log = now
                 self._line(done, now)
         self.done = done
