@@ -286,3 +286,21 @@ def test_did_you_mean_by_prefix_and_by_edits():
     assert did_you_mean("speed", ["seed", "speed_rph"]) == " (did you mean 'speed_rph' or 'seed'?)"
     assert did_you_mean("force_sd", ["force_std", "dte_rms"]) == " (did you mean 'force_std'?)"
     assert did_you_mean("zzz", ["force_std", "dte_rms"]) == ""
+
+
+def test_quiet_silences_run_progress_off_a_terminal(monkeypatch):
+    import io
+
+    from gearsweep.study import console
+    from gearsweep.study.run import context
+
+    monkeypatch.setattr(context, "LOG_INTERVAL", 0.0)
+    shown = {}
+    for quiet in (False, True):
+        monkeypatch.setattr(console, "VERBOSITY", -1 if quiet else 0)
+        stream = io.StringIO()  # not a terminal: plain lines
+        progress = context.Progress(10, 2, stream)
+        progress.update(1)
+        progress.close()
+        shown[quiet] = stream.getvalue()
+    assert "5/10 instances" in shown[False] and shown[True] == ""

@@ -65,7 +65,8 @@ def test_docs_name_the_files_the_default_study_writes(tmp_path, monkeypatch, stu
     monkeypatch.chdir(tmp_path)
     (tmp_path / "default.toml").write_text(_short_default_study())
     assert main.main(["-q", "run", "default.toml", "--output", "data/default"]) == 0
-    assert main.main(["-q", "report", "data/default", "--bootstrap", "100"]) == 0
+    # --paper: the table names the claims files too (the default study is no paper study)
+    assert main.main(["-q", "report", "data/default", "--bootstrap", "100", "--paper"]) == 0
     written = {p.name for p in (tmp_path / "reports/default").iterdir()}
     named = _names_in_docs()
     assert len(named) >= 20, named  # the parsing found the table

@@ -389,3 +389,27 @@ def test_history_windows_follow_the_study_settings():
     labels = fig.axes[0].get_legend_handles_labels()[1]
     assert labels == ["steady window"]
     style.plt().close(fig)
+
+
+def test_paper_section_only_for_paper_studies_or_with_paper(tmp_path, capsys):
+    """A user's study at the paper's operating point gets no paper section unless --paper;
+    a paper study gets it unless --no-paper; progress lines give each step's duration."""
+    out = _run(tmp_path, "mine", capsys, d="[1.1, 1.5, 1.9]")
+    plain, with_paper = tmp_path / "plain", tmp_path / "with"
+    assert main.main(["report", str(out), "-o", str(plain), "--bootstrap", "100"]) == 0
+    err = capsys.readouterr().err
+    assert "claims on this dataset" not in (plain / "index.html").read_text()
+    assert not (plain / "claims.csv").exists()
+    steps = re.findall(r"gearsweep report: (\d)/4 .* \((\d+\.\d) s\)", err)
+    assert [s[0] for s in steps] == ["1", "2", "3", "4"], err
+    assert (
+        main.main(["report", str(out), "-o", str(with_paper), "--paper", "--bootstrap", "100"]) == 0
+    )
+    assert "claim " in capsys.readouterr().out
+    assert "claims on this dataset" in (with_paper / "index.html").read_text()
+    assert (with_paper / "claims.csv").exists()
+    assert main.main(["report", str(out), "--paper", "--no-paper"]) == 2
+    assert "give one of them" in capsys.readouterr().err
+    assert build.paper_wanted("paper_case1", None) and build.paper_wanted("readings_rms", None)
+    assert not build.paper_wanted("paper_case1", False) and build.paper_wanted("mine", True)
+    assert not build.paper_wanted("default", None)

@@ -19,6 +19,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--bootstrap {args.bootstrap}: allowed 100 <= N <= {MAX_BOOTSTRAP}")
     if not 0.0 < args.threshold < 1.0:
         raise InputError(f"--threshold {args.threshold}: allowed 0 < T < 1 (0.10 is +-10 %)")
+    if args.no_paper and args.paper is not None:
+        raise InputError("--paper and --no-paper: give one of them")
     if args.output:
         check_out_dir(args.output)
     return _build(args)
@@ -67,7 +69,8 @@ def _build(args: argparse.Namespace) -> int:
         out=args.output,
         axes=split(args.axes),
         stats=split(args.stat),
-        paper_arg=args.paper,
+        paper=False if args.no_paper else (True if args.paper is not None else None),
+        paper_arg=args.paper or None,
         conventions=args.conventions,
         bifurcation=args.bifurcation,
         n_boot=args.bootstrap,
@@ -115,8 +118,17 @@ def add_parser(sub) -> None:
     )
     rp.add_argument(
         "--paper",
+        nargs="?",
+        const="",
         metavar="C1,C2,C3",
-        help="the three paper-case datasets (default: paper_case1..3 beside a paper case)",
+        help="add the paper's claims (default: only for the paper studies paper_*, readings_*, "
+        "robust_*); with C1,C2,C3 the three paper-case datasets (default: paper_case1..3 "
+        "beside a paper case)",
+    )
+    rp.add_argument(
+        "--no-paper",
+        action="store_true",
+        help="no paper section, even for a paper study",
     )
     rp.add_argument(
         "--conventions",

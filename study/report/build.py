@@ -29,6 +29,17 @@ from gearsweep.study.report.stability import map_section
 PAPER_THRESHOLD = 0.10
 
 
+#: Names of the studies about the seed paper (the bundled paper cases, readings and robustness
+#: studies): their reports carry the paper's claims without ``--paper``.
+PAPER_STUDIES = ("paper_", "readings_", "robust_")
+
+
+def paper_wanted(name: str, paper: bool | None) -> bool:
+    """Whether the report of study ``name`` has a paper section: ``paper`` where given
+    (``--paper`` / ``--no-paper``), else only for the paper studies (:data:`PAPER_STUDIES`)."""
+    return paper if paper is not None else name.startswith(PAPER_STUDIES)
+
+
 #: Default statistic of the median maps.
 DEFAULT_STATS = ("dte_rms",)
 
@@ -153,6 +164,10 @@ def _claims_here(
 ) -> None:
     """Without the paper datasets: the paper's claims on this dataset's cells, if it has any."""
     if not case_frames(data):
+        console.warn(
+            f"no paper section: '{data.name}' has no cells at the paper's operating points "
+            "(load 0 / 150 N at 12,000 / 18,000 r/h) with three or more D levels"
+        )
         return
     sec = rep.section("The paper's claims on this dataset")
     g = claims_on_dataset(
@@ -213,6 +228,7 @@ def report(
     out: str | None = None,
     axes: list[str] | None = None,
     stats: list[str] | None = None,
+    paper: bool | None = None,
     paper_arg: str | None = None,
     conventions: str | None = None,
     bifurcation: str | None = None,
@@ -223,7 +239,9 @@ def report(
     threshold: float = PAPER_THRESHOLD,
 ) -> dict:
     """Build the report of a dataset into ``out`` (default ``reports/<dataset folder name>``)
-    through a temporary folder swapped into place; returns a summary (paths, verdicts)."""
+    through a temporary folder swapped into place; returns a summary (paths, verdicts).
+    ``paper``: with the paper section (True), without (False), or only for the paper studies
+    (None, :func:`paper_wanted`); ``paper_arg`` names the three paper-case datasets."""
     started = time.perf_counter()
     data = load(dataset_path)
     axes = _choose_axes(data, axes)
@@ -231,7 +249,10 @@ def report(
     _check_stats(data, stats)
     _check(data, bifurcation, n_boot)
     chosen = parse_facets(facets, data.frame, data.grid_axes)
-    cases = find_paper(data, paper_arg)
+    if paper is False and paper_arg:
+        raise InputError("--paper C1,C2,C3 and --no-paper: give one of them")
+    wanted = paper_wanted(data.name, True if paper_arg else paper)
+    cases = find_paper(data, paper_arg) if wanted else {}
     flag = _check_complete([data, *[c for c in cases.values() if c is not data]], allow_incomplete)
     final = Path(out) if out else output.default_output(dataset_path)
     output.check_target(final)
@@ -249,6 +270,7 @@ def report(
             seed,
             conventions,
             chosen,
+            paper=wanted,
             threshold=threshold,
         )
         output.write_marker(tmp, data.root, data.content.get("hash", ""), not flag)
@@ -275,10 +297,12 @@ def _build(
     seed,
     conventions,
     facets,
-    threshold=PAPER_THRESHOLD,
+    *,
+    paper: bool,
+    threshold: float = PAPER_THRESHOLD,
 ):
     """The sections into the folder ``tmp`` (progress on stderr); the summary."""
-    steps = console.Steps(5 if cases else 4, "gearsweep report")
+    steps = console.Steps(5 if paper else 4, "gearsweep report")
     rep = Report(tmp, flag=flag)
     rep.on_figure = lambda stem: console.note(f"  {stem}", level=1)
     try:
@@ -291,16 +315,18 @@ def _build(
         history_stems = history_sections(rep, data, facets=facets)
         attractor_section(rep, data)
         summary = {"map": map_stem, "histories": history_stems}
-        steps.step("paper claims" if cases else "claims")
+        if paper:
+            steps.step("paper claims" if cases else "the paper's claims on this dataset")
         if cases:
             _paper(rep, cases, n_boot, seed, conventions, summary, threshold)
-        else:
+        elif paper:
             _claims_here(rep, data, n_boot, seed, summary, threshold)
-        if cases:
-            steps.step("page")
+        steps.step("page")
         title = f"gearsweep report: {data.name} ({data.n} instances)"
         (tmp / "index.html").write_text(rep.page(title, header), encoding="utf-8")
-    finally:
-        steps.close()
+    except BaseException:
+        steps.close(done=False)
+        raise
+    steps.close()
     summary["files"] = len(rep.files) + 1
     return summary
