@@ -8,7 +8,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -109,6 +109,72 @@ def eng(value: Any, unit: str = "", digits: int = 4) -> str:
         return f"{text} {_PREFIXES[exp]}{shown}"
     text = f"{v:.{max(digits - 1 - exp10, 0)}f}" if -3 <= exp10 < 6 else f"{v:.{digits - 1}e}"
     return f"{text} {shown}" if shown else text
+
+
+def flatten(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested settings as one level (``{"grid": {"D": [1.1]}}`` -> ``{"grid.D": [1.1]}``)."""
+    out: dict[str, Any] = {}
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten(value, f"{name}."))
+        else:
+            out[name] = value
+    return out
+
+
+def differences(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[tuple[str, Any, Any]]:
+    """(setting, value in ``a``, value in ``b``) of every flattened setting that differs
+    (None where one side lacks it), in ``a``'s order then ``b``'s."""
+    fa, fb = flatten(a), flatten(b)
+    names = list(dict.fromkeys([*fa, *fb]))
+    return [(n, fa.get(n), fb.get(n)) for n in names if fa.get(n) != fb.get(n)]
+
+
+#: Endings of derived table columns (``dte_rms_median_a``, ``force_std_shift_low``): the unit is
+#: that of the column before them.
+DERIVED_ENDINGS = ("a", "b", "low", "high", "lo", "hi", "median", "mean", "shift", "up", "down")
+
+
+def column_unit(name: str, units: Mapping[str, str]) -> str:
+    """The unit of a table column: its own in ``units``, else that of the column it derives
+    from (``dte_rms_median_a`` -> ``dte_rms``'s m); '' where none is known."""
+    parts = name.split("_")
+    while parts:
+        unit = units.get("_".join(parts))
+        if unit is not None:
+            return "" if unit in ("-", "bool", "label") else unit
+        if parts[-1] not in DERIVED_ENDINGS:
+            return ""
+        parts = parts[:-1]
+    return ""
+
+
+def cell_text(value: Any, unit: str) -> str:
+    """One table cell: :func:`eng` with the unit for numbers, yes/no for flags, n/a for
+    missing values."""
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if value is None or (isinstance(value, (float, np.floating)) and not math.isfinite(value)):
+        return "n/a"
+    if isinstance(value, (int, np.integer)):
+        return f"{int(value)}"
+    if isinstance(value, (float, np.floating)):
+        return eng(value, unit)
+    return str(value)
+
+
+def table_text(
+    columns: Sequence[str], rows: Iterable[Sequence[Any]], units: Mapping[str, str]
+) -> str:
+    """A text table: the column names over right-aligned cells (:func:`cell_text`, units
+    from :func:`column_unit`), two spaces between columns."""
+    col_units = [column_unit(c, units) for c in columns]
+    body = [[cell_text(v, u) for v, u in zip(row, col_units, strict=True)] for row in rows]
+    widths = [max([len(c), *(len(r[i]) for r in body)]) for i, c in enumerate(columns)]
+    lines = [[c.rjust(w) for c, w in zip(columns, widths, strict=True)]]
+    lines += [[t.rjust(w) for t, w in zip(r, widths, strict=True)] for r in body]
+    return "\n".join("  ".join(line).rstrip() for line in lines)
 
 
 class Steps:

@@ -142,6 +142,12 @@ record_periods = 2
     assert len(rows) == 2 and all(r["dp"] == 0 and not r["dp_excludes_0"] for r in rows)
     assert all(r["force_std_shift"] == 0 for r in rows)
     assert (out / "compare_irregular.png").exists()
+    assert main.main(["compare", da, da, "--of", "force_std", "--out", str(out)]) == 0
+    text = capsys.readouterr()
+    assert "same settings, grid and draws" in text.out and "nan" not in text.out.lower()
+    assert "150.0 N" in text.out and str(out / "compare_irregular.png") in text.err
+    assert main.main(["compare", da, da, "--of", "force_sd", "--out", str(out)]) == 2
+    assert "(did you mean 'force_std'?)" in capsys.readouterr().err
     assert main.main(["compare", da, db, "--out", str(out)]) == 2
     (line,) = error_lines(capsys.readouterr().err)
     assert "share no grid cell" in line

@@ -304,3 +304,21 @@ def test_quiet_silences_run_progress_off_a_terminal(monkeypatch):
         progress.close()
         shown[quiet] = stream.getvalue()
     assert "5/10 instances" in shown[False] and shown[True] == ""
+
+
+def test_tables_in_engineering_units_without_nan():
+    from gearsweep.study.console import column_unit, differences, table_text
+
+    units = {"dte_rms": "m", "speed_rph": "r/h", "D": "-"}
+    assert column_unit("dte_rms_median_a", units) == "m" and column_unit("dte_rms_n", units) == ""
+    text = table_text(
+        ["D", "speed_rph", "dte_rms_shift_low", "n", "excludes_0"],
+        [[1.3, 12000.0, -6.776e-7, 4, False], [1.7, float("nan"), float("inf"), 3, True]],
+        units,
+    )
+    lines = text.splitlines()
+    assert lines[1].split() == ["1.300", "12000", "r/h", "-677.6", "nm", "4", "no"]
+    assert "nan" not in text and "inf" not in text and lines[2].count("n/a") == 2
+    assert differences({"grid": {"D": [1.1]}, "seed": 1}, {"grid": {"D": [1.1]}, "seed": 2}) == [
+        ("seed", 1, 2)
+    ]

@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     table.to_csv(out / "attractors.csv", index=False)
     summary.to_csv(out / "basins.csv", index=False)
     if axes:
-        for stem, fig in basin_maps(summary, axes, data.name).items():
+        for stem, fig in basin_maps(summary, axes, data.name, units=data.units).items():
             save_or_return(fig, out / f"{stem}.png")
     cell = (
         args.cell
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--cell {cell}: allowed one of the cells 0..{summary['cell'].max()}")
     where = ", ".join(f"{ax} = {summary.set_index('cell').loc[cell, ax]:g}" for ax in axes)
     basin_figure(frame, label, cell, out / f"basin_cell{cell}.png", f"{data.name}: {where}")
-    print_frame(summary, args)
+    print_frame(summary, args, units=data.units)
     console.note(f"wrote {out}/attractors.csv, basins.csv and figures")
     return 0
 

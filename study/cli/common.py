@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,13 +22,16 @@ def split_list(text: str | None, default: list[str]) -> list[str]:
     return [s.strip() for s in text.split(",") if s.strip()] if text else default
 
 
-def print_frame(frame: pd.DataFrame, args: argparse.Namespace, out=None) -> None:
-    """A table on stdout: strict JSON records with ``--json``, else text."""
-    out = out or sys.stdout
+def print_frame(
+    frame: pd.DataFrame, args: argparse.Namespace, *, units: Mapping[str, str] | None = None
+) -> None:
+    """A table on stdout: strict JSON records with ``--json``, else text in engineering units
+    (``units``: column -> unit, derived columns such as ``dte_rms_median_a`` take theirs)."""
     if args.json:
-        out.write(console.dumps(frame.to_dict(orient="records"), indent=1) + "\n")
-    else:
-        out.write(frame.to_string(index=False, float_format=lambda v: f"{v:.4g}") + "\n")
+        sys.stdout.write(console.dumps(frame.to_dict(orient="records"), indent=1) + "\n")
+        return
+    rows = frame.itertuples(index=False, name=None)
+    sys.stdout.write(console.table_text(list(map(str, frame.columns)), rows, units or {}) + "\n")
 
 
 def out_dir(arg: str | None, default: str) -> Path:

@@ -29,14 +29,55 @@ def run(args: argparse.Namespace) -> int:
     name = f"{Path(args.a).resolve().name}-vs-{Path(args.b).resolve().name}"
     out = out_dir(args.out, name)
     table.to_csv(out / "compare.csv", index=False)
-    compare_figure(table, axes, out / "compare_irregular.png", title=f"{b.name} - {a.name}")
-    print_frame(table, args)
+    figure = out / "compare_irregular.png"
+    compare_figure(table, axes, figure, title=f"{b.name} - {a.name}", units=a.units)
+    if not args.json:
+        _print_differences(a, b)
+    print_frame(table, args, units=a.units)
     n_sig = int(table["dp_excludes_0"].sum())
     console.note(
         f"{len(table)} shared cells, {n_sig} with a difference in P(irregular) whose 95 % "
-        f"interval excludes 0; wrote {out / 'compare.csv'}"
+        f"interval excludes 0; wrote {out / 'compare.csv'} and {figure}"
     )
     return 0
+
+
+#: Study-file entries that do not change the results (left out of "what differs").
+NOT_COMPARED = ("name", "description", "model", "histories")
+
+#: The most differences listed.
+SHOWN_DIFFERENCES = 12
+
+
+def _print_differences(a, b) -> None:
+    """What differs between the two studies (the resolved settings, grid, draws, sizes)."""
+    from gearsweep.study.config.keys import KEYS
+
+    kept = [{k: v for k, v in d.study.items() if k not in NOT_COMPARED} for d in (a, b)]
+    found: dict[str, tuple] = {}
+    for name, va, vb in console.differences(*kept):
+        found.setdefault(name.removeprefix("resolved_model."), (va, vb))
+    if not found:
+        print(f"A = {a.root} and B = {b.root}: same settings, grid and draws")
+        return
+    print(f"A = {a.root} ({a.name}), B = {b.root} ({b.name}); they differ in:")
+    for name, (va, vb) in list(found.items())[:SHOWN_DIFFERENCES]:
+        key = KEYS.get(name.rpartition(".")[2])
+        unit = key.unit if key is not None else ""
+        print(f"  {name}: A {_shown(va, unit)}, B {_shown(vb, unit)}")
+    if len(found) > SHOWN_DIFFERENCES:
+        print(f"  ... and {len(found) - SHOWN_DIFFERENCES} more")
+
+
+def _shown(value, unit: str) -> str:
+    if value is None:
+        return "(not set)"
+    if isinstance(value, list):
+        return "[" + ", ".join(_shown(v, unit) for v in value) + "]"
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        plain = isinstance(value, float) or unit in ("", "-")
+        return console.eng(value if plain else float(value), unit)
+    return str(value)
 
 
 def add_parser(sub) -> None:

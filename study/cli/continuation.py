@@ -10,7 +10,9 @@ from gearsweep.study.cli.common import out_dir, print_frame, table_options
 
 def run(args: argparse.Namespace) -> int:
     """``gearsweep continuation FILE.toml``."""
+    from gearsweep.kernels.outputs import STATISTIC_TABLE
     from gearsweep.study.analysis import continuation as hysteresis
+    from gearsweep.study.config import keys
     from gearsweep.study.config.continuation import load
     from gearsweep.study.figures.continuation import continuation_figure
     from gearsweep.study.run import continuation
@@ -30,8 +32,10 @@ def run(args: argparse.Namespace) -> int:
     summary = hysteresis.hysteresis(table, axis) if c.direction == "both" else None
     if summary is not None:
         summary.to_csv(out / "hysteresis.csv", index=False)
-        continuation_figure(table, summary, axis, out / "bifurcation_continuation.png", name)
-        print_frame(summary, args)
+        units = {s.name: s.unit for s in STATISTIC_TABLE} | {axis: keys.lookup(axis)[0].unit}
+        figure = out / "bifurcation_continuation.png"
+        continuation_figure(table, summary, axis, figure, name, unit=units[axis])
+        print_frame(summary, args, units=units)
     console.note(
         f"wrote {out}/continuation.csv"
         + (", hysteresis.csv and the figure" if summary is not None else "")

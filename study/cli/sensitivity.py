@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-sensitivity")
     table.to_csv(out / "sensitivity.csv", index=False)
     sensitivity_figure(table, out / "sensitivity.png", title=data.name)
-    print_frame(table, args)
+    print_frame(_with_cell_values(table, data) if not args.json else table, args)
     console.note(f"wrote {out / 'sensitivity.csv'} and {out / 'sensitivity.png'}")
     return 0
 
@@ -63,3 +63,15 @@ def add_parser(sub) -> None:
         se, what="the table", out="CSV and figure (reports/<dataset>-sensitivity)", old=True
     )
     se.set_defaults(func=run)
+
+
+def _with_cell_values(table, data):
+    """The table with the grid values of each per-cell row beside its ``cell`` id (text
+    output; the CSV and JSON keep the id)."""
+    axes = [a for a in data.grid_axes if a in data.frame]
+    if "cell" not in table or not axes or table["cell"].isna().all():
+        return table
+    grid = data.frame.drop_duplicates("cell").set_index("cell")[axes]
+    shown = table.join(grid, on="cell")
+    at = list(table.columns).index("cell") + 1
+    return shown[[*table.columns[:at], *axes, *table.columns[at:]]]

@@ -3,11 +3,13 @@ and the per-cell map they share."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from gearsweep.study.analysis import maps
 from gearsweep.study.figures import style
 
 
@@ -53,9 +55,16 @@ def sensitivity_figure(table: pd.DataFrame, path: Path, *, title: str) -> None:
     style.save_png(fig, path)
 
 
-def compare_figure(table: pd.DataFrame, axes: list[str], path: Path, *, title: str) -> None:
+def compare_figure(
+    table: pd.DataFrame,
+    axes: list[str],
+    path: Path,
+    *,
+    title: str,
+    units: Mapping[str, str] | None = None,
+) -> None:
     """Heat map of the difference in P(irregular) per shared cell (a star where its interval
-    excludes 0)."""
+    excludes 0); ``units``: column -> unit of the axis labels."""
 
     def text(row) -> str:
         return f"{row['dp']:+.2f}" + ("*" if row["dp_excludes_0"] else "")
@@ -70,6 +79,7 @@ def compare_figure(table: pd.DataFrame, axes: list[str], path: Path, *, title: s
         label="ΔP(irregular), * : 95 % interval excludes 0",
         cmap="RdBu_r",
         limits=(-1.0, 1.0),
+        units=units,
     )
 
 
@@ -84,11 +94,15 @@ def cell_map(
     label: str,
     cmap: str,
     limits: tuple[float, float],
-) -> None:
+    units: Mapping[str, str] | None = None,
+    integer: bool = False,
+):
     """Heat map of ``column`` per grid cell over the first two ``axes`` (further axes as
-    panels), each cell annotated with ``text(row)``; saved to ``path``, or returned as a
-    matplotlib figure where ``path`` is None."""
+    panels, axis labels with the ``units``), each cell annotated with ``text(row)``; an
+    ``integer`` column gets one colour per whole number and integer colour-bar ticks; saved
+    to ``path``, or returned as a matplotlib figure where ``path`` is None."""
     plt = style.plt()
+    units = units or {}
 
     x = axes[0]
     y = axes[1] if len(axes) > 1 else None
@@ -101,6 +115,13 @@ def cell_map(
     ys = list(dict.fromkeys(table[y])) if y else [0]
     image = None
     colours = plt.get_cmap(cmap)
+    norm = None
+    if integer:  # one colour per whole number, boundaries half-way between them
+        from matplotlib.colors import BoundaryNorm
+
+        lo, hi = int(limits[0]), int(limits[1])
+        colours = colours.resampled(hi - lo + 1)
+        norm = BoundaryNorm(np.arange(lo - 0.5, hi + 1.0), colours.N)
     for ax, (key, part) in zip(panels[0], groups, strict=True):
         grid = np.full((len(ys), len(xs)), np.nan)
         for _, row in part.iterrows():
@@ -108,17 +129,32 @@ def cell_map(
             grid[i, j] = row[column]
             ink = style.text_colour(row[column], colours, *limits)
             ax.text(j, i, text(row), ha="center", va="center", fontsize=7, color=ink)
-        image = ax.imshow(
-            grid, cmap=cmap, vmin=limits[0], vmax=limits[1], origin="lower", aspect="auto"
-        )
-        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=7)
-        ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys] if y else [""], fontsize=7)
-        ax.set_xlabel(x)
+        scale = {"vmin": limits[0], "vmax": limits[1]} if norm is None else {"norm": norm}
+        image = ax.imshow(grid, cmap=colours, origin="lower", aspect="auto", **scale)
+        ax.set_xticks(range(len(xs)), [_tick(v, units.get(x, "")) for v in xs], fontsize=7)
+        ticks = [_tick(v, units.get(y, "")) for v in ys] if y else [""]
+        ax.set_yticks(range(len(ys)), ticks, fontsize=7)
+        ax.set_xlabel(style.label(x, _axis_unit(xs, units.get(x, ""))))
         if y:
-            ax.set_ylabel(y)
+            ax.set_ylabel(style.label(y, _axis_unit(ys, units.get(y, ""))))
         if rest:
             key = key if isinstance(key, tuple) else (key,)
             ax.set_title(", ".join(f"{n} = {v:g}" for n, v in zip(rest, key, strict=True)))
-    fig.colorbar(image, ax=panels[0].tolist(), label=label)
+    bar = fig.colorbar(image, ax=panels[0].tolist(), label=label)
+    if integer:
+        bar.set_ticks(range(int(limits[0]), int(limits[1]) + 1))
     fig.suptitle(title, fontsize=10)
     return style.save_or_return(fig, path)
+
+
+def _axis_unit(values: list, unit: str) -> str:
+    """No unit for a choice axis (contact = linear/hertz)."""
+    return "" if any(isinstance(v, str) for v in values) else unit
+
+
+def _tick(value, unit: str) -> str:
+    """A tick of a grid axis in the display unit of its label (µm for metres)."""
+    if isinstance(value, str):
+        return value
+    factor, _ = maps.display_scale(unit)
+    return f"{value * factor:g}"

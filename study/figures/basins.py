@@ -30,16 +30,19 @@ def basin_figure(frame: pd.DataFrame, label: np.ndarray, cell: int, path: Path |
         first = part[m].iloc[0]
         name = f"{att}: {first['regime']}, p = {first['poincare_period']}, {m.sum()}/{len(m)}"
         ax.scatter(x[m], y[m], s=18, label=name)
-    ax.set_xlabel("initial delta_0 / b_0")
-    ax.set_ylabel("initial delta_dot_0 / (b_0 w_m)")
+    ax.set_xlabel("initial dynamic TE δ₀ / b₀ [-]")
+    ax.set_ylabel("initial DTE rate (dδ/dt)₀ / (b₀ ω_m) [-]")
     fig.legend(fontsize=7, loc="outside right upper", frameon=False)
     ax.set_title(title, fontsize=9)
     return style.save_or_return(fig, path)
 
 
-def basin_maps(summary: pd.DataFrame, axes: list[str], name: str) -> dict:
+def basin_maps(
+    summary: pd.DataFrame, axes: list[str], name: str, *, units: dict[str, str] | None = None
+) -> dict:
     """The two per-cell maps (matplotlib figures by file stem): the number of coexisting
-    attractors and the summed basin stability of the safe attractors with its interval."""
+    attractors (an integer colour bar) and the summed basin stability of the safe attractors
+    with its interval; ``units``: column -> unit of the axis labels."""
     return {
         "n_attractors": cell_map(
             summary,
@@ -51,6 +54,8 @@ def basin_maps(summary: pd.DataFrame, axes: list[str], name: str) -> dict:
             label="number of attractors",
             cmap="viridis",
             limits=(1, max(2, int(summary["n_attractors"].max()))),
+            units=units,
+            integer=True,
         ),
         "safe_basin": cell_map(
             summary,
@@ -64,5 +69,6 @@ def basin_maps(summary: pd.DataFrame, axes: list[str], name: str) -> dict:
             label="basin stability (Wilson 95 %)",
             cmap="RdYlGn",
             limits=(0.0, 1.0),
+            units=units,
         ),
     }

@@ -12,10 +12,16 @@ from gearsweep.study.figures import style
 
 
 def continuation_figure(
-    table: pd.DataFrame, summary: pd.DataFrame, axis: str, path: Path, title: str
+    table: pd.DataFrame,
+    summary: pd.DataFrame,
+    axis: str,
+    path: Path,
+    title: str,
+    *,
+    unit: str = "",
 ):
-    """Poincaré delta points of both branches against the axis, one panel per grid cell, the
-    ranges where the branches differ shaded."""
+    """Poincaré delta points of both branches against the axis (values in ``unit``, SI), one
+    panel per grid cell, the ranges where the branches differ shaded."""
     plt = style.plt()
 
     fixed = continuation.grid_columns(table, axis)
@@ -43,7 +49,8 @@ def continuation_figure(
         label = ", ".join(f"{c} = {v:g}" for c, v in zip(fixed, key, strict=True))
         ax.set_title(label or "", fontsize=9, loc="left")
     axes[0, 0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    axes[-1, 0].set_xlabel(axis)
+    shown = "" if unit in ("", "-") else f" [{unit}]"  # SI: the values are not rescaled
+    axes[-1, 0].set_xlabel(style.PRETTY.get(axis, axis) + shown)
     fig.suptitle(f"{title}: up and down continuation (shaded: branches differ)", fontsize=10)
     fig.tight_layout()
     style.save_png(fig, path)
