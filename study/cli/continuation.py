@@ -32,7 +32,9 @@ def run(args: argparse.Namespace) -> int:
     summary = hysteresis.hysteresis(table, axis) if c.direction == "both" else None
     if summary is not None:
         summary.to_csv(out / "hysteresis.csv", index=False)
-        units = {s.name: s.unit for s in STATISTIC_TABLE} | {axis: keys.lookup(axis)[0].unit}
+        swept = [axis, *c.study.grid]
+        units = {s.name: s.unit for s in STATISTIC_TABLE} | {"p2p": "m"}  # p2p: dte_max - min
+        units |= {g: keys.lookup(g)[0].unit for g in swept}
         figure = out / "bifurcation_continuation.png"
         continuation_figure(table, summary, axis, figure, name, unit=units[axis])
         print_frame(summary, args, units=units)

@@ -215,7 +215,7 @@ def dominant_figure(
 ):
     """One map per facet, each cell in the colour of its most frequent regime (the colours of
     ``REGIME_COLOURS``), annotated with the regime, its share and n; hatched where no regime
-    holds a majority. The legend sits outside the panels."""
+    holds a majority. The legend sits beside the top right panel, under the title."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
@@ -261,9 +261,11 @@ def dominant_figure(
         axes[k // ncol, k % ncol].set_visible(False)
     axis_labels(axes, spec, units)
     handles = [Patch(color=colours[i], label=labels[i]) for i in sorted(seen)]
-    fig.legend(
+    axes[0, -1].legend(  # beside the top right panel: under the title, inside the layout
         handles=handles,
-        loc="outside right upper",
+        loc="upper left",
+        bbox_to_anchor=(1.03, 1.0),
+        borderaxespad=0.0,
         fontsize=8,
         title="most frequent regime",
         title_fontsize=8,
@@ -274,7 +276,7 @@ def dominant_figure(
     foot += "regime holds a majority (shares of every regime in the CSV table)"
     if spec.pooled:
         foot += f"; pooled over {', '.join(spec.pooled)}"
-    footnote(fig, foot + ("\n" + note if note else ""))
+    footnote(fig, fit(foot + ("\n" + note if note else ""), fig, FOOT_FIT))
     return fig
 
 

@@ -1,0 +1,76 @@
+"""What a figure must look like to fit: every text inside the figure, and the figure title,
+panel titles, axis labels, footnotes and legends clear of each other (window extents of the
+drawn artists, Agg backend)."""
+
+from __future__ import annotations
+
+#: Pixels a text may stick out of the figure or into another (anti-aliasing, rounding).
+SLACK = 1.0
+
+
+def _extent(artist, renderer):
+    box = artist.get_window_extent(renderer)
+    return box if box.width > 0 and box.height > 0 else None
+
+
+def _drawn(fig, renderer):
+    """(name, window extent) of what must lie inside the figure: each visible panel with
+    its drawn tick labels, titles, axis labels and texts (its tight box), and the figure's
+    own texts and legends."""
+    out = [(f"panel {k}", ax.get_tightbbox(renderer)) for k, ax in enumerate(fig.axes)]
+    out = [(n, b) for (n, b), ax in zip(out, fig.axes, strict=True) if ax.get_visible()]
+    out += [(f"text {t.get_text()[:40]!r}", _extent(t, renderer)) for t in fig.texts]
+    out += [(f"figure legend {k}", _extent(g, renderer)) for k, g in enumerate(fig.legends)]
+    return [(n, b) for n, b in out if b is not None and b.width > 0 and b.height > 0]
+
+
+def _labels(fig):
+    """(name, artist) of the figure's title, footnotes, panel titles, axis labels, legends."""
+    out = []
+    if fig._suptitle is not None and fig._suptitle.get_text().strip():
+        out.append(("figure title", fig._suptitle))
+    out += [
+        (f"figure text {t.get_text()[:30]!r}", t)
+        for t in fig.texts
+        if t.get_text().strip() and t is not fig._suptitle
+    ]
+    out += [(f"figure legend {k}", leg) for k, leg in enumerate(fig.legends)]
+    for k, ax in enumerate(fig.axes):
+        if not ax.get_visible():
+            continue
+        for where in ("left", "center", "right"):
+            title = ax.get_title(loc=where)
+            if title.strip():
+                artist = {"left": ax._left_title, "center": ax.title, "right": ax._right_title}
+                out.append((f"axes {k} title {title[:30]!r}", artist[where]))
+        for name, lab in (("x label", ax.xaxis.label), ("y label", ax.yaxis.label)):
+            if lab.get_visible() and lab.get_text().strip():
+                out.append((f"axes {k} {name} {lab.get_text()[:30]!r}", lab))
+        if ax.get_legend() is not None:
+            out.append((f"axes {k} legend", ax.get_legend()))
+    return out
+
+
+def layout_problems(fig) -> list[str]:
+    """Texts that leave the figure and titles, labels, footnotes or legends that overlap."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    frame = fig.bbox
+    problems = []
+    for name, box in _drawn(fig, renderer):
+        if (
+            box.x0 < frame.x0 - SLACK
+            or box.y0 < frame.y0 - SLACK
+            or box.x1 > frame.x1 + SLACK
+            or box.y1 > frame.y1 + SLACK
+        ):
+            problems.append(f"{name} leaves the figure: {tuple(round(v) for v in box.extents)}")
+    labels = [(name, _extent(a, renderer)) for name, a in _labels(fig)]
+    labels = [(n, b) for n, b in labels if b is not None]
+    for i, (na, a) in enumerate(labels):
+        for nb, b in labels[i + 1 :]:
+            w = min(a.x1, b.x1) - max(a.x0, b.x0)
+            h = min(a.y1, b.y1) - max(a.y0, b.y0)
+            if w > SLACK and h > SLACK:
+                problems.append(f"{na} overlaps {nb}")
+    return problems

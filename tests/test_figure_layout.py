@@ -1,0 +1,107 @@
+"""Figures that fit (issue 25): the report's map figures of 1-, 2- and 3-axis studies keep
+every text inside the figure and their titles, labels, footnotes and legends apart; so do
+the instance, compare and basin figures. The check itself fails on a clipped figure."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+from figure_layout import layout_problems
+
+from gearsweep.study.figures import style
+from gearsweep.study.report import render, stability
+
+#: The regimes drawn at random in the synthetic datasets.
+REGIMES = ("periodic-NC", "periodic-SSI", "periodic-DSI", "chaotic", "aperiodic", "subharmonic")
+
+UNITS = {"D": "-", "speed_rph": "r/h", "load": "N", "dte_rms": "m", "force_std": "N"}
+
+
+def synthetic(grid: dict[str, list], replicates: int = 6, seed: int = 0) -> SimpleNamespace:
+    """A dataset-like object (what the map section reads) over the ``grid`` with random
+    regimes and statistics."""
+    rng = np.random.default_rng(seed)
+    cells = pd.MultiIndex.from_product(list(grid.values()), names=list(grid)).to_frame(index=False)
+    frame = cells.loc[cells.index.repeat(replicates)].reset_index(drop=True)
+    frame["cell"] = np.repeat(np.arange(len(cells)), replicates)
+    frame["replicate"] = np.tile(np.arange(replicates), len(cells))
+    frame["instance"] = np.arange(len(frame))
+    n = len(frame)
+    frame["regime"] = rng.choice(REGIMES, n)
+    frame["impact_class"] = rng.choice(["NC", "SSI", "DSI"], n)
+    frame["settled"] = rng.random(n) > 0.1
+    frame["diverged"] = rng.random(n) > 0.95
+    frame["force_mean"] = 150.0 + rng.random(n)
+    frame["force_std"] = 50.0 * rng.random(n)
+    frame["force_max"] = 400.0 * rng.random(n) + 150.0
+    frame["force_min"] = -100.0 * rng.random(n)
+    frame["frac_back"] = rng.random(n)
+    frame["impacts_drive"] = rng.random(n)
+    frame["impacts_back"] = rng.random(n)
+    frame["dte_max"] = 1e-5 * rng.random(n)
+    frame["dte_min"] = -1e-5 * rng.random(n)
+    frame["dte_rms"] = 5e-6 * rng.random(n)
+    frame["mesh_stiffness_used"] = 4e8
+    settings = {"load": 150.0, "te_amplitude": 4e-6}
+    return SimpleNamespace(
+        frame=frame,
+        grid_axes=list(grid),
+        drawn_axes=[],
+        units=UNITS,
+        name="synthetic",
+        n=n,
+        model={"lyapunov": "on"},
+        setting=lambda key: settings.get(key),
+    )
+
+
+class Figures(render.Report):
+    """A report that keeps each figure's layout problems instead of saving it."""
+
+    def __init__(self, out):
+        super().__init__(out)
+        self.problems: dict[str, list[str]] = {}
+
+    def figure(self, fig, stem: str) -> render.Figure:
+        self.problems[stem] = layout_problems(fig)
+        style.plt().close(fig)
+        return render.Figure(stem, "", (f"{stem}.png", f"{stem}.svg"))
+
+
+STUDIES = {
+    "1 axis": ({"D": [1.1, 1.5, 1.9]}, ["D"]),
+    "2 axes": ({"D": [1.1, 1.3, 1.5, 1.7, 1.9], "speed_rph": [12000.0, 18000.0]}, None),
+    "3 axes": (
+        {"D": [1.1, 1.5, 1.9], "speed_rph": [12000.0, 18000.0, 24000.0], "load": [0.0, 150.0]},
+        None,
+    ),
+    "2 axes, one mapped": ({"D": [1.1, 1.5, 1.9], "load": [0.0, 150.0]}, ["D"]),
+}
+
+
+@pytest.mark.parametrize("study", list(STUDIES))
+def test_map_figures_fit(study, tmp_path):
+    grid, axes = STUDIES[study]
+    data = synthetic(grid)
+    rep = Figures(tmp_path)
+    stability.map_section(rep, data, axes or list(grid)[:2], ["dte_rms"], 0, 100)
+    assert {s.split("_")[1] for s in rep.problems} >= {"irregular", "regimes", "severity"}
+    bad = {stem: p for stem, p in rep.problems.items() if p}
+    assert not bad, bad
+
+
+def test_layout_check_fails_on_a_clipped_figure():
+    plt = style.plt()
+    fig, ax = plt.subplots(figsize=(4, 3))
+    fig.text(0.6, 0.5, "a footnote far too long for this small figure, cut at the edge")
+    assert any("leaves the figure" in p for p in layout_problems(fig))
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(4, 3), layout="constrained")
+    ax.plot([0, 1], label="a line")
+    fig.suptitle("the title")
+    fig.legend(loc="upper center", title="legend title")  # on top of the title
+    assert any("overlaps" in p for p in layout_problems(fig))
+    plt.close(fig)
