@@ -25,16 +25,17 @@ def _drawn(fig, renderer):
 
 
 def _labels(fig):
-    """(name, artist) of the figure's title, footnotes, panel titles, axis labels, legends."""
+    """(name, artist, its panel or None) of the figure's title, footnotes, panel titles, axis
+    labels and legends."""
     out = []
     if fig._suptitle is not None and fig._suptitle.get_text().strip():
-        out.append(("figure title", fig._suptitle))
+        out.append(("figure title", fig._suptitle, None))
     out += [
-        (f"figure text {t.get_text()[:30]!r}", t)
+        (f"figure text {t.get_text()[:30]!r}", t, None)
         for t in fig.texts
         if t.get_text().strip() and t is not fig._suptitle
     ]
-    out += [(f"figure legend {k}", leg) for k, leg in enumerate(fig.legends)]
+    out += [(f"figure legend {k}", leg, None) for k, leg in enumerate(fig.legends)]
     for k, ax in enumerate(fig.axes):
         if not ax.get_visible():
             continue
@@ -42,12 +43,12 @@ def _labels(fig):
             title = ax.get_title(loc=where)
             if title.strip():
                 artist = {"left": ax._left_title, "center": ax.title, "right": ax._right_title}
-                out.append((f"axes {k} title {title[:30]!r}", artist[where]))
+                out.append((f"axes {k} title {title[:30]!r}", artist[where], ax))
         for name, lab in (("x label", ax.xaxis.label), ("y label", ax.yaxis.label)):
             if lab.get_visible() and lab.get_text().strip():
-                out.append((f"axes {k} {name} {lab.get_text()[:30]!r}", lab))
+                out.append((f"axes {k} {name} {lab.get_text()[:30]!r}", lab, ax))
         if ax.get_legend() is not None:
-            out.append((f"axes {k} legend", ax.get_legend()))
+            out.append((f"axes {k} legend", ax.get_legend(), ax))
     return out
 
 
@@ -65,12 +66,21 @@ def layout_problems(fig) -> list[str]:
             or box.y1 > frame.y1 + SLACK
         ):
             problems.append(f"{name} leaves the figure: {tuple(round(v) for v in box.extents)}")
-    labels = [(name, _extent(a, renderer)) for name, a in _labels(fig)]
-    labels = [(n, b) for n, b in labels if b is not None]
-    for i, (na, a) in enumerate(labels):
-        for nb, b in labels[i + 1 :]:
-            w = min(a.x1, b.x1) - max(a.x0, b.x0)
-            h = min(a.y1, b.y1) - max(a.y0, b.y0)
-            if w > SLACK and h > SLACK:
+    labels = [(name, _extent(a, renderer), ax) for name, a, ax in _labels(fig)]
+    labels = [(n, b, ax) for n, b, ax in labels if b is not None]
+    for i, (na, a, _) in enumerate(labels):
+        for nb, b, _ in labels[i + 1 :]:
+            if _overlap(a, b):
                 problems.append(f"{na} overlaps {nb}")
+    panels = [(k, ax) for k, ax in enumerate(fig.axes) if ax.get_visible()]
+    for name, box, own in labels:  # a label over another panel's plotting area
+        for k, ax in panels:
+            if ax is not own and _overlap(box, ax.bbox):
+                problems.append(f"{name} overlaps panel {k}")
     return problems
+
+
+def _overlap(a, b) -> bool:
+    w = min(a.x1, b.x1) - max(a.x0, b.x0)
+    h = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return w > SLACK and h > SLACK

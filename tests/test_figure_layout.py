@@ -105,3 +105,77 @@ def test_layout_check_fails_on_a_clipped_figure():
     fig.legend(loc="upper center", title="legend title")  # on top of the title
     assert any("overlaps" in p for p in layout_problems(fig))
     plt.close(fig)
+
+
+def _cells(grid: dict[str, list]) -> pd.DataFrame:
+    cells = pd.MultiIndex.from_product(list(grid.values()), names=list(grid)).to_frame(index=False)
+    return cells.assign(cell=np.arange(len(cells)))
+
+
+@pytest.mark.parametrize("study", list(STUDIES))
+def test_compare_and_basin_maps_fit(study):
+    from gearsweep.study.figures.analysis import cell_map
+    from gearsweep.study.figures.basins import basin_maps
+
+    grid, axes = STUDIES[study]
+    axes = axes or list(grid)
+    rng = np.random.default_rng(1)
+    cells = _cells(grid)
+    table = cells.assign(
+        dp=rng.uniform(-1, 1, len(cells)), dp_excludes_0=rng.random(len(cells)) > 0.5
+    )
+    fig = cell_map(
+        table,
+        axes,
+        "dp",
+        None,
+        text=lambda r: f"{r['dp']:+.2f}",
+        title="b - a",
+        label="ΔP(irregular)",
+        cmap="RdBu_r",
+        limits=(-1.0, 1.0),
+        units=UNITS,
+    )
+    problems = {"compare": layout_problems(fig)}
+    summary = cells.assign(
+        n=8,
+        n_attractors=rng.integers(1, 4, len(cells)),
+        safe_basin=0.5,
+        safe_basin_low=0.2,
+        safe_basin_high=0.8,
+    )
+    for stem, fig in basin_maps(summary, axes, "synthetic", units=UNITS).items():
+        problems[stem] = layout_problems(fig)
+        if stem == "n_attractors":  # one colour per whole number, integer ticks
+            bar = fig.axes[-1]
+            assert [float(t) for t in bar.get_yticks()] == [1.0, 2.0, 3.0]
+    style.plt().close("all")
+    assert not {k: v for k, v in problems.items() if v}, problems
+
+
+def test_instance_figure_fits_and_gives_each_spectrum_its_unit():
+    from gearsweep.study.figures.instance import Instance, instance_figure
+
+    f_mesh, n = 1000.0, 4000
+    t = np.arange(n) / (16 * f_mesh)
+    wave = np.sin(2 * np.pi * f_mesh * t)
+    history = pd.DataFrame(
+        {
+            "t": t,
+            "dte": 4e-6 * wave,
+            "backlash": np.full(n, 5e-6),
+            "omega_gear": 20.0 + 0.1 * wave,
+            "mesh_force": 500.0 * wave,
+            "torque_gear": 50.0 * wave,
+            "alpha_gear": 300.0 * wave,
+        }
+    )
+    strobe = np.column_stack([np.full(20, 1e-6), np.full(20, 1e-3)])
+    fig = instance_figure(
+        Instance("synthetic instance", history, f_mesh, strobe, "periodic-NC", 0.0)
+    )
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert any("[N]" in lab and "RMS" in lab for lab in labels)
+    assert any("[rad/s²]" in lab and "RMS" in lab for lab in labels)
+    assert not layout_problems(fig)
+    style.plt().close(fig)

@@ -109,7 +109,7 @@ def cell_map(
     rest = axes[2:]
     groups = list(table.groupby(rest, sort=False)) if rest else [((), table)]
     fig, panels = plt.subplots(
-        1, len(groups), figsize=(4.2 * len(groups) + 1.2, 3.6), squeeze=False
+        1, len(groups), figsize=(4.2 * len(groups) + 1.2, 3.6), squeeze=False, layout="constrained"
     )
     xs = list(dict.fromkeys(table[x]))
     ys = list(dict.fromkeys(table[y])) if y else [0]
@@ -132,14 +132,17 @@ def cell_map(
         scale = {"vmin": limits[0], "vmax": limits[1]} if norm is None else {"norm": norm}
         image = ax.imshow(grid, cmap=colours, origin="lower", aspect="auto", **scale)
         ax.set_xticks(range(len(xs)), [_tick(v, units.get(x, "")) for v in xs], fontsize=7)
-        ticks = [_tick(v, units.get(y, "")) for v in ys] if y else [""]
-        ax.set_yticks(range(len(ys)), ticks, fontsize=7)
-        ax.set_xlabel(style.label(x, _axis_unit(xs, units.get(x, ""))))
         if y:
+            ax.set_yticks(range(len(ys)), [_tick(v, units.get(y, "")) for v in ys], fontsize=7)
+        else:
+            ax.set_yticks([])
+        ax.set_xlabel(style.label(x, _axis_unit(xs, units.get(x, ""))))
+        if y and ax is panels[0, 0]:  # one y label: the panels share the axis
             ax.set_ylabel(style.label(y, _axis_unit(ys, units.get(y, ""))))
         if rest:
             key = key if isinstance(key, tuple) else (key,)
-            ax.set_title(", ".join(f"{n} = {v:g}" for n, v in zip(rest, key, strict=True)))
+            shown = [_setting(n, v, units.get(n, "")) for n, v in zip(rest, key, strict=True)]
+            ax.set_title(", ".join(shown), fontsize=9)
     bar = fig.colorbar(image, ax=panels[0].tolist(), label=label)
     if integer:
         bar.set_ticks(range(int(limits[0]), int(limits[1]) + 1))
@@ -158,3 +161,10 @@ def _tick(value, unit: str) -> str:
         return value
     factor, _ = maps.display_scale(unit)
     return f"{value * factor:g}"
+
+
+def _setting(name: str, value, unit: str) -> str:
+    """``load = 150 N`` (the value in the display unit)."""
+    _, shown = maps.display_scale(unit)
+    suffix = "" if isinstance(value, str) or shown in ("", "-") else f" {shown}"
+    return f"{name} = {_tick(value, unit)}{suffix}"

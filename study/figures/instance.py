@@ -42,6 +42,16 @@ def strobe_from_history(h: pd.DataFrame, f_mesh: float) -> np.ndarray:
     return np.column_stack([d[::per], v[::per]])
 
 
+#: Spectrum rows: (column, label, unit, colour), one panel each (their units differ).
+SPECTRA = (
+    ("mesh_force", "mesh force", "N", "C0"),
+    ("alpha_gear", "gear angular acc.", "rad/s²", "C3"),
+)
+
+#: Most decades of a spectrum shown below its peak.
+SPECTRUM_DECADES = 6
+
+
 #: Mesh periods of the time histories shown (the last ones of the record; the spectra use all).
 SHOWN_PERIODS = 10
 
@@ -69,22 +79,24 @@ def instance_figure(inst: Instance, periods: float = SHOWN_PERIODS):
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel(f"time t [s] (the last {periods:g} mesh periods of the record)", fontsize=8)
-    sp, po = right.subplots(2, 1)
+    spectra = right.subplots(3, 1, height_ratios=[1.0, 1.0, 1.5])
+    sp_axes, po = spectra[:2], spectra[2]
     t0 = inst.ramp_time + 10.0 / inst.mesh_frequency if inst.ramp_time > 0 else float(t.min())
-    for col, lab, colour in (
-        ("mesh_force", "mesh force [N]", "C0"),
-        ("alpha_gear", "gear angular acceleration [rad/s²]", "C3"),
-    ):
+    for sp, (col, lab, unit, colour) in zip(sp_axes, SPECTRA, strict=True):
         order, amp = dynamics.amplitude_spectrum(
             t, inst.history[col].to_numpy(), inst.mesh_frequency, t0
         )
         keep = (order > 0) & (order <= 20)
-        sp.semilogy(order[keep], amp[keep], lw=0.8, color=colour, label=lab)
-    sp.set_xlabel("frequency / mesh frequency (mesh order)", fontsize=8)
-    sp.set_ylabel("RMS amplitude", fontsize=8)
-    sp.legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.0), frameon=False)
-    sp.grid(alpha=0.3, which="both")
-    sp.tick_params(labelsize=7)
+        sp.semilogy(order[keep], amp[keep], lw=0.8, color=colour)
+        shown = amp[keep][np.isfinite(amp[keep]) & (amp[keep] > 0)]
+        if len(shown):  # at most the top decades, not the numerical noise floor
+            top = float(shown.max())
+            sp.set_ylim(max(float(shown.min()), top * 10.0**-SPECTRUM_DECADES) / 2.0, top * 2.0)
+        sp.set_ylabel(f"{lab}\nRMS [{unit}]", fontsize=8)
+        sp.grid(alpha=0.3, which="both")
+        sp.tick_params(labelsize=7)
+    sp_axes[0].set_title("amplitude spectra of the record", fontsize=9)
+    sp_axes[-1].set_xlabel("frequency / mesh frequency (mesh order)", fontsize=8)
     pts = inst.strobe[np.isfinite(inst.strobe).all(axis=1)] if len(inst.strobe) else inst.strobe
     po.scatter(
         pts[:, 0] * 1e6, pts[:, 1] * 1e3, s=8, color=maps.REGIME_COLOURS.get(inst.regime, "k")
