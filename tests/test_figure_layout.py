@@ -68,7 +68,7 @@ class Figures(render.Report):
     def figure(self, fig, stem: str) -> render.Figure:
         self.problems[stem] = layout_problems(fig)
         style.plt().close(fig)
-        return render.Figure(stem, "", (f"{stem}.png", f"{stem}.svg"))
+        return render.Figure(stem, (f"{stem}.png", f"{stem}.svg"))
 
 
 STUDIES = {

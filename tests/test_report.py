@@ -140,7 +140,7 @@ def test_report_builds_from_a_tiny_dataset(tiny, capsys):
     study_hash = (out / "_study.json").read_text().split('"hash": "')[1][:16]
     assert study_hash in page and "<title>gearsweep report: tiny (16 instances)</title>" in page
     srcs = re.findall(r'<img[^>]*src="([^"]*)"', page)
-    assert len(srcs) >= 8 and all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert len(srcs) >= 8 and all(s.endswith(".png") and (dest / s).exists() for s in srcs)
     assert "irregular = regime" in page and "warp" in page  # definition, versions
     assert "unstable = the old rule" in page and "dynamic factor K =" in page
 

@@ -110,6 +110,7 @@ def history_figure(
     ramp_time: float = 0.0,
     nominal: list[float] | None = None,
     windows: dict[str, tuple[float, float]] | list[dict[str, tuple[float, float]]] | None = None,
+    zoom: list[float] | None = None,
 ):
     """Paper-like time histories: one column per entry of ``columns`` (label, history rows
     of one instance), rows gear angular velocity, angular acceleration, mesh force and
@@ -117,7 +118,8 @@ def history_figure(
     speed [rad/s] of each column) a second row shows the velocity fluctuation about the
     nominal motion (ramp included). ``windows`` (label -> (start, end) [s], or one such dict
     per column where the windows differ by instance) shades the time windows the statistics
-    cover."""
+    cover. ``zoom`` (seconds per column) shows only the last ``zoom[c]`` s of each record, over a
+    grey band of the range over the whole record (a long record is a wall of colour)."""
     pyplot = plt()
     n = len(columns)
     rows = list(HISTORY_ROWS)
@@ -128,12 +130,13 @@ def history_figure(
         n,
         figsize=(1.2 + 2.5 * n, 1.0 + 1.75 * len(rows)),
         squeeze=False,
-        sharex=True,
+        sharex=True if zoom is None else "col",
         sharey="row",
         layout="constrained",
     )
     for c, (name, h) in enumerate(columns):
         t = h["t"].to_numpy()
+        shown = slice(None) if zoom is None else t >= t.max() - zoom[c]
         for r, (col, lab, unit) in enumerate(rows):
             ax = axes[r, c]
             if col == "omega_gear_fluct":
@@ -143,8 +146,10 @@ def history_figure(
             shaded = windows[c] if isinstance(windows, list) else windows
             for k, (wname, (t0, t1)) in enumerate((shaded or {}).items()):
                 ax.axvspan(t0, t1, color=WINDOW_COLOURS[k % 2], alpha=0.35, lw=0, label=wname)
-            ax.plot(t, y, lw=0.35, color="C0", rasterized=True)
-            if ramp_time > 0 and t.min() < ramp_time:
+            if zoom is not None:
+                ax.axhspan(np.nanmin(y), np.nanmax(y), color="0.88", lw=0, label="record's range")
+            ax.plot(t[shown], y[shown], lw=0.6 if zoom else 0.35, color="C0", rasterized=True)
+            if ramp_time > 0 and t[shown].min() < ramp_time:
                 ax.axvline(ramp_time, color="0.5", lw=0.6, ls="--")
             ax.grid(alpha=0.3)
             ax.tick_params(labelsize=7)
@@ -152,8 +157,8 @@ def history_figure(
                 ax.set_ylabel(f"{lab}\n[{unit}]", fontsize=8)
             if r == 0:
                 ax.set_title(name, fontsize=9)
-        axes[-1, c].set_xlabel("time t [s]", fontsize=8)
-    if windows and (windows[0] if isinstance(windows, list) else windows):
+        axes[-1, c].set_xlabel("time t [s]" + (", end of the record" if zoom else ""), fontsize=8)
+    if zoom is not None or (windows and (windows[0] if isinstance(windows, list) else windows)):
         axes[0, 0].legend(loc="lower right", fontsize=6, framealpha=0.9)
     suptitle(fig, title)
     return fig
@@ -179,6 +184,20 @@ def amplitude_spectrum(
     return freq / f_mesh, np.sqrt(power)
 
 
+#: Most decades a spectrum panel shows below its peak (the rest is the numerical noise floor).
+SPECTRUM_DECADES = 6
+
+
+def spectrum_limits(amplitudes: list[np.ndarray]) -> tuple[float, float] | None:
+    """y limits of a log spectrum panel: from its smallest positive amplitude, but at most
+    :data:`SPECTRUM_DECADES` below its peak, to twice the peak; None where nothing is positive."""
+    values = np.concatenate([a[np.isfinite(a) & (a > 0)] for a in amplitudes] or [np.zeros(0)])
+    if not len(values):
+        return None
+    top = float(values.max())
+    return max(float(values.min()), top * 10.0**-SPECTRUM_DECADES) / 2.0, top * 2.0
+
+
 def spectrum_figure(
     columns: list[tuple[str, pd.DataFrame, float]],
     *,
@@ -187,7 +206,8 @@ def spectrum_figure(
     max_order: float = 20.0,
 ):
     """Amplitude spectra in mesh orders of the mesh force, gear angular acceleration and gear
-    angular velocity, one line per entry (label, history, mesh frequency [Hz])."""
+    angular velocity, one line per entry (label, history, mesh frequency [Hz]); each panel
+    over at most :data:`SPECTRUM_DECADES` below its peak."""
     pyplot = plt()
     rows = (HISTORY_ROWS[2], HISTORY_ROWS[1], HISTORY_ROWS[0])
     fig, axes = pyplot.subplots(
@@ -202,11 +222,16 @@ def spectrum_figure(
     top = 0.0
     for r, (col, lab, unit) in enumerate(rows):
         ax = axes[r, 0]
+        drawn = []
         for (name, h, fm), colour in zip(columns, colours, strict=True):
             order, amp = amplitude_spectrum(h["t"].to_numpy(), h[col].to_numpy(), fm, t0)
             keep = (order > 0) & (order <= max_order)
             top = max(top, float(order[keep].max()) if keep.any() else 0.0)
             ax.semilogy(order[keep], amp[keep], lw=0.8, color=colour, label=name)
+            drawn.append(amp[keep])
+        limits = spectrum_limits(drawn)
+        if limits is not None:
+            ax.set_ylim(*limits)
         ax.set_ylabel(f"{lab}\nRMS amplitude [{unit}]", fontsize=8)
         ax.grid(alpha=0.3, which="both")
         ax.tick_params(labelsize=7)

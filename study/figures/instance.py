@@ -48,10 +48,6 @@ SPECTRA = (
     ("alpha_gear", "gear angular acc.", "rad/s²", "C3"),
 )
 
-#: Most decades of a spectrum shown below its peak.
-SPECTRUM_DECADES = 6
-
-
 #: Mesh periods of the time histories shown (the last ones of the record; the spectra use all).
 SHOWN_PERIODS = 10
 
@@ -88,10 +84,9 @@ def instance_figure(inst: Instance, periods: float = SHOWN_PERIODS):
         )
         keep = (order > 0) & (order <= 20)
         sp.semilogy(order[keep], amp[keep], lw=0.8, color=colour)
-        shown = amp[keep][np.isfinite(amp[keep]) & (amp[keep] > 0)]
-        if len(shown):  # at most the top decades, not the numerical noise floor
-            top = float(shown.max())
-            sp.set_ylim(max(float(shown.min()), top * 10.0**-SPECTRUM_DECADES) / 2.0, top * 2.0)
+        limits = dynamics.spectrum_limits([amp[keep]])
+        if limits is not None:  # at most the top decades, not the numerical noise floor
+            sp.set_ylim(*limits)
         sp.set_ylabel(f"{lab}\nRMS [{unit}]", fontsize=8)
         sp.grid(alpha=0.3, which="both")
         sp.tick_params(labelsize=7)

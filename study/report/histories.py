@@ -15,6 +15,9 @@ from gearsweep.study.report.render import Report, Section
 
 #: At most this many columns (e.g. D values) in a time-history figure.
 MAX_HISTORY_COLUMNS = 6
+#: Mesh periods at the end of a record that a history figure of the recorded window shows
+#: (over the record's range); a start-up history shows the whole record.
+ZOOM_PERIODS = 5
 #: Mesh periods after the ramp that the spectra skip (settling).
 SETTLE_PERIODS = 10
 
@@ -91,11 +94,13 @@ def _figures(rep: Report, data: Data, cols: _Columns, stem: str, head: str, wher
     ]
     shown = max(shown_each, key=lambda w: w.get("steady window", (0.0, 0.0))[0])
     in_ramp = ramp > 0 and t_min < ramp
+    zoom = None if in_ramp or shown else [ZOOM_PERIODS / f for _, _, f in cols.spectra]
     fig = dynamics.history_figure(
         cols.columns,
         ramp_time=ramp,
         nominal=cols.nominal if in_ramp else None,
         windows=shown_each,
+        zoom=zoom,
         title=f"{head}: time histories{on} ({len(cols.columns)} kept histories of "
         f"{data.n} instances)",
     )
@@ -115,6 +120,7 @@ def _figures(rep: Report, data: Data, cols: _Columns, stem: str, head: str, wher
         "history": history,
         "spectrum": spectrum,
         "in_ramp": in_ramp,
+        "zoom": ZOOM_PERIODS if zoom else None,
         "t0": t0,
         "windows": shown,
     }

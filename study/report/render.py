@@ -1,9 +1,8 @@
-"""The report's output directory and HTML: figures (PNG + SVG, the PNG embedded), CSV tables,
-and the page, rendered from the Jinja2 templates in ``templates/``."""
+"""The report's output directory and HTML: figures (PNG + SVG, the page links the PNG beside
+it), CSV tables, and the page, rendered from the Jinja2 templates in ``templates/``."""
 
 from __future__ import annotations
 
-import base64
 import math
 from dataclasses import dataclass, field
 from functools import cache
@@ -36,10 +35,9 @@ def render(template: str, **context) -> Markup:
 
 @dataclass
 class Figure:
-    """A saved figure: its stem, the embedded PNG and the two files."""
+    """A saved figure: its stem and its two files (PNG, SVG) beside the page."""
 
     stem: str
-    png: str  # base64
     files: tuple[str, str]
 
 
@@ -95,15 +93,14 @@ class Report:
         return s
 
     def figure(self, fig, stem: str) -> Figure:
-        """Save ``fig`` as ``stem.png`` / ``stem.svg``; the record the templates embed."""
+        """Save ``fig`` as ``stem.png`` / ``stem.svg``; the record the templates link."""
         if self.flag:
             style.flag_title(fig, self.flag)
         if self.on_figure is not None:
             self.on_figure(stem)
         paths = style.save(fig, self.out, stem)
         self.files.extend(paths)
-        png = base64.b64encode(paths[0].read_bytes()).decode()
-        return Figure(stem, png, (paths[0].name, paths[1].name))
+        return Figure(stem, (paths[0].name, paths[1].name))
 
     def csv(self, frame: pd.DataFrame, stem: str) -> str:
         """Write ``stem.csv``; its file name (for a link)."""
