@@ -158,6 +158,10 @@ def history_figure(
             if r == 0:
                 ax.set_title(name, fontsize=9)
         axes[-1, c].set_xlabel("time t [s]" + (", end of the record" if zoom else ""), fontsize=8)
+        if zoom is not None:  # long decimals: three ticks a column, not a run-together row
+            from matplotlib.ticker import MaxNLocator
+
+            axes[-1, c].xaxis.set_major_locator(MaxNLocator(3))
     if zoom is not None or (windows and (windows[0] if isinstance(windows, list) else windows)):
         axes[0, 0].legend(loc="lower right", fontsize=6, framealpha=0.9)
     suptitle(fig, title)

@@ -59,6 +59,8 @@ def save(fig, out_dir: Path, stem: str) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{stem}.png", out_dir / f"{stem}.svg"]
     fig.savefig(paths[0], dpi=DPI)
+    if fig.get_layout_engine() is not None:  # laid out by the PNG's draw: the SVG keeps it
+        fig.set_layout_engine("none")  # (a second constrained layout cost half the time)
     fig.savefig(paths[1])
     plt().close(fig)
     return paths
