@@ -252,14 +252,14 @@ def test_help_defaults_match_the_library_constants():
 
 
 def test_broken_pipe_is_quiet():
-    """``gearsweep keys | head -1``: one line read, then the pipe closes: no message, 141."""
+    """``gearsweep keys | head -1``: the reader closes the pipe (here before the first write,
+    so that it surely breaks): no message, exit 141."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "gearsweep.study.cli", "keys"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env={**__import__("os").environ, "COLUMNS": "60"},
     )
-    proc.stdout.readline()
     proc.stdout.close()
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 141 and err == "", err

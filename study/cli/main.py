@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from collections.abc import Sequence
@@ -101,8 +102,8 @@ def unknown_command(argv: Sequence[str], commands: Sequence[str]) -> str | None:
 def _quiet_pipe() -> int:
     """The reader of stdout went away (``gearsweep keys | head -1``): no message, and stdout
     pointed at /dev/null so that the exit's flush cannot fail again; 128 + SIGPIPE."""
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, sys.stdout.fileno())
+    with contextlib.suppress(OSError, ValueError):  # a captured stdout has no descriptor
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return faults.EXIT_BROKEN_PIPE
 
 
@@ -130,7 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"gearsweep: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        kept = RESUMABLE.get(argv[0] if argv else "", "")
+        kept = RESUMABLE.get(next((a for a in argv if not a.startswith("-")), ""), "")
         print(f"gearsweep: interrupted (Ctrl-C){kept}", file=sys.stderr)
         return faults.EXIT_INTERRUPTED
     except OSError as err:
