@@ -322,3 +322,18 @@ def test_tables_in_engineering_units_without_nan():
     assert differences({"grid": {"D": [1.1]}, "seed": 1}, {"grid": {"D": [1.1]}, "seed": 2}) == [
         ("seed", 1, 2)
     ]
+
+
+def test_sensitivity_rows_show_their_cells_grid_values():
+    from types import SimpleNamespace
+
+    from gearsweep.study.cli.sensitivity import with_cell_values
+
+    frame = pd.DataFrame({"cell": [0, 0, 1], "D": [1.1, 1.1, 1.9], "load": [0.0, 0.0, 150.0]})
+    data = SimpleNamespace(grid_axes=["D", "load"], frame=frame)
+    table = pd.DataFrame({"output": ["irregular"] * 2, "cell": [1, 0], "value": [0.1, 0.2]})
+    shown = with_cell_values(table, data)
+    assert list(shown.columns) == ["output", "cell", "D", "load", "value"]
+    assert shown["D"].tolist() == [1.9, 1.1] and shown["load"].tolist() == [150.0, 0.0]
+    pooled = table.assign(cell="all")
+    assert with_cell_values(pooled, data).equals(pooled)

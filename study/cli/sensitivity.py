@@ -37,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-sensitivity")
     table.to_csv(out / "sensitivity.csv", index=False)
     sensitivity_figure(table, out / "sensitivity.png", title=data.name)
-    print_frame(_with_cell_values(table, data) if not args.json else table, args)
+    print_frame(with_cell_values(table, data) if not args.json else table, args)
     console.note(f"wrote {out / 'sensitivity.csv'} and {out / 'sensitivity.png'}")
     return 0
 
@@ -65,13 +65,18 @@ def add_parser(sub) -> None:
     se.set_defaults(func=run)
 
 
-def _with_cell_values(table, data):
+def with_cell_values(table, data):
     """The table with the grid values of each per-cell row beside its ``cell`` id (text
-    output; the CSV and JSON keep the id)."""
+    output; the CSV and JSON keep the id; pooled rows, cell 'all', get none)."""
+    import pandas as pd
+
     axes = [a for a in data.grid_axes if a in data.frame]
-    if "cell" not in table or not axes or table["cell"].isna().all():
+    ids = pd.to_numeric(table["cell"], errors="coerce") if "cell" in table else None
+    if ids is None or not axes or ids.isna().all():
         return table
     grid = data.frame.drop_duplicates("cell").set_index("cell")[axes]
-    shown = table.join(grid, on="cell")
+    shown = table.copy()
     at = list(table.columns).index("cell") + 1
-    return shown[[*table.columns[:at], *axes, *table.columns[at:]]]
+    for k, axis in enumerate(axes):
+        shown.insert(at + k, axis, ids.map(grid[axis]))
+    return shown
