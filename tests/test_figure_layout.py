@@ -179,3 +179,40 @@ def test_instance_figure_fits_and_gives_each_spectrum_its_unit():
     assert any("[rad/s²]" in lab and "RMS" in lab for lab in labels)
     assert not layout_problems(fig)
     style.plt().close(fig)
+
+
+def _history(f_mesh: float, periods: int, t0: float = 0.0) -> pd.DataFrame:
+    t = t0 + np.arange(periods * 16) / (16 * f_mesh)
+    wave = np.sin(2 * np.pi * f_mesh * t)
+    return pd.DataFrame(
+        {
+            "t": t,
+            "omega_gear": 20.0 + 0.1 * wave,
+            "alpha_gear": 3000.0 * wave,
+            "mesh_force": 5000.0 * wave,
+            "torque_gear": 500.0 * wave,
+        }
+    )
+
+
+@pytest.mark.parametrize("n_columns", [1, 3, 5])
+@pytest.mark.parametrize("start_up", [False, True])
+def test_history_figures_fit(n_columns, start_up):
+    from gearsweep.study.figures import dynamics
+
+    f_mesh = 1000.0
+    columns = [
+        (f"D = {1.1 + 0.2 * k:.1f} (instance {k})", _history(f_mesh, 50)) for k in range(n_columns)
+    ]
+    fig = dynamics.history_figure(
+        columns,
+        title="synthetic: time histories — speed_rph = 12,000 r/h, load = 150 N (5 kept "
+        "histories of 1600 instances)",
+        ramp_time=0.01 if start_up else 0.0,
+        nominal=[20.0] * n_columns if start_up else None,
+        windows={"steady window": (0.02, 0.05)} if start_up else None,
+        zoom=None if start_up else [5 / f_mesh] * n_columns,
+    )
+    problems = layout_problems(fig)
+    style.plt().close(fig)
+    assert not problems, problems

@@ -154,11 +154,12 @@ def test_dominant_regime_map_has_its_legend_outside_the_panels(datasets):
     table = maps.probability_map(data.frame, spec, labels)
     fig = figures_maps.dominant_figure(table, spec, labels, units=data.units, title="t " * 200)
     fig.canvas.draw()
-    legend = fig.legends[0].get_window_extent()
+    (legend,) = [a.get_legend() for a in fig.axes if a.get_legend() is not None]  # top right
+    box = legend.get_window_extent()
     panels = [a for a in fig.axes if a.get_visible()]
     assert len(panels) == spec.n_facets == 2
-    assert all(not legend.overlaps(a.get_window_extent()) for a in panels)
-    assert {t.get_text() for t in fig.legends[0].get_texts()} <= set(labels)
+    assert all(not box.overlaps(a.get_window_extent()) for a in panels)
+    assert {t.get_text() for t in legend.get_texts()} <= set(labels)
     box = fig._suptitle.get_window_extent()
     assert box.x0 >= 0 and box.x1 <= fig.canvas.get_width_height()[0]
     assert re.search(r"\n", fig._suptitle.get_text())  # wrapped, not clipped

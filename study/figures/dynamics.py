@@ -132,7 +132,6 @@ def history_figure(
         squeeze=False,
         sharex=True if zoom is None else "col",
         sharey="row",
-        layout="constrained",
     )
     for c, (name, h) in enumerate(columns):
         t = h["t"].to_numpy()
@@ -165,7 +164,25 @@ def history_figure(
     if zoom is not None or (windows and (windows[0] if isinstance(windows, list) else windows)):
         axes[0, 0].legend(loc="lower right", fontsize=6, framealpha=0.9)
     suptitle(fig, title)
+    _history_margins(fig, title)
     return fig
+
+
+def _history_margins(fig, title: str) -> None:
+    """Fixed margins [inch] of the history grid instead of a constrained layout (the layout of
+    its 16-25 panels was half of the report's drawing time); tests/test_figure_layout.py checks
+    that nothing is clipped or overlaps."""
+    width, height = fig.get_size_inches()
+    lines = fit(title, fig, 10.0).count("\n") + 1
+    top = 0.42 + 0.17 * lines  # the title's lines and the column titles
+    fig.subplots_adjust(
+        left=1.0 / width,
+        right=1.0 - 0.12 / width,
+        bottom=0.5 / height,
+        top=1.0 - top / height,
+        wspace=0.08,
+        hspace=0.12,
+    )
 
 
 def amplitude_spectrum(
