@@ -177,7 +177,7 @@ def _history_margins(fig, title: str) -> None:
     top = 0.42 + 0.17 * lines  # the title's lines and the column titles
     fig.subplots_adjust(
         left=1.0 / width,
-        right=1.0 - 0.12 / width,
+        right=1.0 - 0.3 / width,  # half of a time tick label at the right edge
         bottom=0.5 / height,
         top=1.0 - top / height,
         wspace=0.08,
