@@ -337,3 +337,12 @@ def test_sensitivity_rows_show_their_cells_grid_values():
     assert shown["D"].tolist() == [1.9, 1.1] and shown["load"].tolist() == [150.0, 0.0]
     pooled = table.assign(cell="all")
     assert with_cell_values(pooled, data).equals(pooled)
+
+
+def test_main_in_process_leaves_the_verbosity_as_it_was(capsys):
+    from gearsweep.study import console
+    from gearsweep.study.cli import main
+
+    assert console.VERBOSITY == 0
+    assert main.main(["-q", "keys", "hertz_*"]) == 0
+    assert console.VERBOSITY == 0 and "hertz" in capsys.readouterr().out

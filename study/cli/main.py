@@ -119,6 +119,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_usage(sys.stderr)
         print(f"gearsweep: error: {wrong}", file=sys.stderr)
         return faults.EXIT_INPUT
+    before = console.VERBOSITY  # restored at the end: main() called in-process leaves none
     try:
         args = parser.parse_args(argv)  # --help and --version print here
         console.set_verbosity(getattr(args, "quiet", False), getattr(args, "verbose", 0))
@@ -142,6 +143,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"gearsweep: error: {faults.unexpected_line(err)}", file=sys.stderr)
         return faults.EXIT_INTERNAL
+    finally:
+        console.VERBOSITY = before
 
 
 if __name__ == "__main__":
