@@ -413,3 +413,22 @@ def test_paper_section_only_for_paper_studies_or_with_paper(tmp_path, capsys):
     assert build.paper_wanted("paper_case1", None) and build.paper_wanted("readings_rms", None)
     assert not build.paper_wanted("paper_case1", False) and build.paper_wanted("mine", True)
     assert not build.paper_wanted("default", None)
+
+
+def test_history_figures_drawn_in_processes_equal_those_drawn_here(tiny, tmp_path):
+    """The report draws its history and spectrum figures in parallel processes where it has
+    enough of them: the same files, byte for byte, as drawn in this process."""
+    from gearsweep.study.report import histories
+    from gearsweep.study.report.render import Report
+
+    data = read.load(tiny[1])
+    stems = {}
+    for workers in (1, 2):
+        rep = Report(tmp_path / f"w{workers}")
+        stems[workers] = histories.history_sections(rep, data, workers=workers)
+        assert len(rep.files) == 4 * len(stems[workers])  # history + spectrum, PNG + SVG
+    assert stems[1] == stems[2] and len(stems[1]) == 2
+    for stem in stems[1]:
+        for name in (f"{stem}.png", f"{stem.replace('history', 'spectrum', 1)}.png"):
+            assert (tmp_path / "w1" / name).read_bytes() == (tmp_path / "w2" / name).read_bytes()
+    assert histories.default_workers(2) == 1 and histories.default_workers(30) >= 1
