@@ -8,6 +8,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,32 @@ def note(message: str, *, level: int = 0) -> None:
 def warn(message: str) -> None:
     """A warning on stderr, shown even with ``-q`` (it changes what the result means)."""
     print(f"gearsweep: warning: {message}", file=sys.stderr, flush=True)
+
+
+def edit_distance(a: str, b: str) -> int:
+    """Levenshtein distance of two names (insertions, deletions, substitutions); hand-written
+    because the standard library's ``difflib`` ranks by matching blocks, not edits."""
+    row = list(range(len(b) + 1))
+    for i, ca in enumerate(a, 1):
+        prev, row[0] = row[0], i
+        for j, cb in enumerate(b, 1):
+            prev, row[j] = row[j], min(row[j] + 1, row[j - 1] + 1, prev + (ca != cb))
+    return row[-1]
+
+
+def did_you_mean(word: str, choices: Iterable[str], *, n: int = 3) -> str:
+    """`` (did you mean 'x'?)`` for a mistyped ``word``: the choices it begins (``speed`` ->
+    ``speed_rph``) first, then those a few edits away (``force_sd`` -> ``force_std``, at most a
+    third of the word's length, at least 1); '' where none is close."""
+    names = list(dict.fromkeys(str(c) for c in choices))
+    low = word.lower()
+    prefixed = [c for c in names if len(low) >= 2 and c.lower().startswith(low) and c != word]
+    limit = max(1, len(word) // 3)
+    near = sorted(
+        (d, c) for c in names if c not in prefixed and (d := edit_distance(low, c.lower())) <= limit
+    )
+    found = (prefixed + [c for _, c in near])[:n]
+    return f" (did you mean {' or '.join(repr(c) for c in found)}?)" if found else ""
 
 
 def strict(value: Any) -> Any:
@@ -84,9 +111,76 @@ def eng(value: Any, unit: str = "", digits: int = 4) -> str:
     return f"{text} {shown}" if shown else text
 
 
+def flatten(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested settings as one level (``{"grid": {"D": [1.1]}}`` -> ``{"grid.D": [1.1]}``)."""
+    out: dict[str, Any] = {}
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(flatten(value, f"{name}."))
+        else:
+            out[name] = value
+    return out
+
+
+def differences(a: Mapping[str, Any], b: Mapping[str, Any]) -> list[tuple[str, Any, Any]]:
+    """(setting, value in ``a``, value in ``b``) of every flattened setting that differs
+    (None where one side lacks it), in ``a``'s order then ``b``'s."""
+    fa, fb = flatten(a), flatten(b)
+    names = list(dict.fromkeys([*fa, *fb]))
+    return [(n, fa.get(n), fb.get(n)) for n in names if fa.get(n) != fb.get(n)]
+
+
+#: Endings of derived table columns (``dte_rms_median_a``, ``force_std_shift_low``): the unit is
+#: that of the column before them.
+DERIVED_ENDINGS = ("a", "b", "low", "high", "lo", "hi", "median", "mean", "shift", "up", "down")
+
+
+def column_unit(name: str, units: Mapping[str, str]) -> str:
+    """The unit of a table column: its own in ``units``, else that of the column it derives
+    from (``dte_rms_median_a`` -> ``dte_rms``'s m); '' where none is known."""
+    parts = name.split("_")
+    while parts:
+        unit = units.get("_".join(parts))
+        if unit is not None:
+            return "" if unit in ("-", "bool", "label") else unit
+        if parts[-1] not in DERIVED_ENDINGS:
+            return ""
+        parts = parts[:-1]
+    return ""
+
+
+def cell_text(value: Any, unit: str) -> str:
+    """One table cell: :func:`eng` with the unit for numbers, yes/no for flags, n/a for
+    missing values."""
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if value is None or (isinstance(value, (float, np.floating)) and not math.isfinite(value)):
+        return "n/a"
+    if isinstance(value, (int, np.integer)):
+        return f"{int(value)}"
+    if isinstance(value, (float, np.floating)):
+        return eng(value, unit)
+    return str(value)
+
+
+def table_text(
+    columns: Sequence[str], rows: Iterable[Sequence[Any]], units: Mapping[str, str]
+) -> str:
+    """A text table: the column names over right-aligned cells (:func:`cell_text`, units
+    from :func:`column_unit`), two spaces between columns."""
+    col_units = [column_unit(c, units) for c in columns]
+    body = [[cell_text(v, u) for v, u in zip(row, col_units, strict=True)] for row in rows]
+    widths = [max([len(c), *(len(r[i]) for r in body)]) for i, c in enumerate(columns)]
+    lines = [[c.rjust(w) for c, w in zip(columns, widths, strict=True)]]
+    lines += [[t.rjust(w) for t, w in zip(r, widths, strict=True)] for r in body]
+    return "\n".join("  ".join(line).rstrip() for line in lines)
+
+
 class Steps:
-    """Progress over named steps on stderr: a tqdm bar on a terminal, otherwise one quiet line
-    per step (``gearsweep report: 2/5 stability maps``); nothing with ``-q``."""
+    """Progress over named steps on stderr: a tqdm bar on a terminal, otherwise one line per
+    finished step with its duration (``gearsweep report: 2/5 stability maps (3.2 s)``);
+    nothing with ``-q``."""
 
     def __init__(self, total: int, what: str, *, stream=None):
         self.total = total
@@ -94,6 +188,7 @@ class Steps:
         self.done = 0
         self.stream = stream or sys.stderr
         self.start = time.perf_counter()
+        self.name: str | None = None
         self.bar = None
         if VERBOSITY >= 0 and getattr(self.stream, "isatty", lambda: False)():
             from tqdm import tqdm
@@ -101,22 +196,29 @@ class Steps:
             self.bar = tqdm(total=total, desc=what, file=self.stream, leave=False)
 
     def step(self, name: str) -> None:
-        """Start step ``name`` (the previous one is done)."""
+        """Start step ``name`` (the previous one is done: its line gives its duration)."""
+        self._finish()
         self.done += 1
-        if VERBOSITY < 0:
-            return
+        self.name = name
         if self.bar is not None:
             self.bar.set_postfix_str(name, refresh=False)
             self.bar.update(1)
-        else:
-            elapsed = time.perf_counter() - self.start
+
+    def _finish(self) -> None:
+        """The line of the step running now, with how long it took [s]."""
+        now = time.perf_counter()
+        if self.name is not None and self.bar is None and VERBOSITY >= 0:
             print(
-                f"{self.what}: {self.done}/{self.total} {name} ({elapsed:.0f} s)",
+                f"{self.what}: {self.done}/{self.total} {self.name} ({now - self.start:.1f} s)",
                 file=self.stream,
                 flush=True,
             )
+        self.start = now
 
-    def close(self) -> None:
-        """End the progress display."""
+    def close(self, *, done: bool = True) -> None:
+        """End the progress display (the last step's line, where it ``done``)."""
+        if done:
+            self._finish()
+        self.name = None
         if self.bar is not None:
             self.bar.close()

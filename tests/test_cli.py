@@ -209,3 +209,140 @@ def test_one_spelling_per_option():
                 assert a.nargs == 0, name  # a switch
     bench_json = next(a for a in subs.choices["bench"]._actions if "--json" in a.option_strings)
     assert bench_json.const is True and bench_json.default is False
+
+
+#: What the commands that only read or print must not import (issue 25: scipy alone cost
+#: about 1.6 s of every start when refine's constants were imported by the parser).
+HEAVY = ("scipy", "warp", "matplotlib", "pandas", "dask")
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["--version"], ["keys"], ["status", "no/such"]])
+def test_light_commands_import_nothing_heavy(argv):
+    code = (
+        "import sys\n"
+        "from gearsweep.study.cli.main import main\n"
+        "try:\n"
+        f"    main({argv!r})\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        f"print(' '.join(m for m in {HEAVY!r} if m in sys.modules), file=sys.stderr)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stderr.splitlines()[-1] == "", out.stderr
+
+
+def test_import_check_sees_a_heavy_import():
+    """The check above can fail: refine's constants (what the parser once imported) pull in
+    pandas, which shows in sys.modules."""
+    code = (
+        "import sys, gearsweep.study.analysis.refine\n"
+        f"print(any(m in sys.modules for m in {HEAVY!r}))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.strip() == "True"
+
+
+def test_help_defaults_match_the_library_constants():
+    from gearsweep.study.analysis.attractors import TOL
+    from gearsweep.study.analysis.refine import DEFAULT_BUDGET_FACTOR
+
+    refine_help = gearsweep("refine", "--help").stdout
+    assert f"default {DEFAULT_BUDGET_FACTOR} x" in " ".join(refine_help.split())
+    assert f"tolerance ({TOL:g})" in gearsweep("basins", "--help").stdout
+
+
+def test_broken_pipe_is_quiet():
+    """``gearsweep keys | head -1``: the reader closes the pipe (here before the first write,
+    so that it surely breaks): no message, exit 141."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gearsweep.study.cli", "keys"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env={**__import__("os").environ, "COLUMNS": "60"},
+    )
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141 and err == "", err
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["rn"], "unknown command 'rn' (did you mean 'run'?)"),
+        (["-q", "sensitivty"], "(did you mean 'sensitivity'?)"),
+        (["simulate", "--set", "speed=100"], "(did you mean 'speed_rph'"),
+    ],
+)
+def test_did_you_mean(argv, needle):
+    out = gearsweep(*argv)
+    lines = _error_lines(out.stderr)
+    assert out.returncode == 2 and needle in lines[-1], out.stderr
+
+
+def test_did_you_mean_by_prefix_and_by_edits():
+    from gearsweep.study.console import did_you_mean, edit_distance
+
+    assert edit_distance("force_sd", "force_std") == 1 and edit_distance("", "abc") == 3
+    assert did_you_mean("speed", ["seed", "speed_rph"]) == " (did you mean 'speed_rph' or 'seed'?)"
+    assert did_you_mean("force_sd", ["force_std", "dte_rms"]) == " (did you mean 'force_std'?)"
+    assert did_you_mean("zzz", ["force_std", "dte_rms"]) == ""
+
+
+def test_quiet_silences_run_progress_off_a_terminal(monkeypatch):
+    import io
+
+    from gearsweep.study import console
+    from gearsweep.study.run import context
+
+    monkeypatch.setattr(context, "LOG_INTERVAL", 0.0)
+    shown = {}
+    for quiet in (False, True):
+        monkeypatch.setattr(console, "VERBOSITY", -1 if quiet else 0)
+        stream = io.StringIO()  # not a terminal: plain lines
+        progress = context.Progress(10, 2, stream)
+        progress.update(1)
+        progress.close()
+        shown[quiet] = stream.getvalue()
+    assert "5/10 instances" in shown[False] and shown[True] == ""
+
+
+def test_tables_in_engineering_units_without_nan():
+    from gearsweep.study.console import column_unit, differences, table_text
+
+    units = {"dte_rms": "m", "speed_rph": "r/h", "D": "-"}
+    assert column_unit("dte_rms_median_a", units) == "m" and column_unit("dte_rms_n", units) == ""
+    text = table_text(
+        ["D", "speed_rph", "dte_rms_shift_low", "n", "excludes_0"],
+        [[1.3, 12000.0, -6.776e-7, 4, False], [1.7, float("nan"), float("inf"), 3, True]],
+        units,
+    )
+    lines = text.splitlines()
+    assert lines[1].split() == ["1.300", "12000", "r/h", "-677.6", "nm", "4", "no"]
+    assert "nan" not in text and "inf" not in text and lines[2].count("n/a") == 2
+    assert differences({"grid": {"D": [1.1]}, "seed": 1}, {"grid": {"D": [1.1]}, "seed": 2}) == [
+        ("seed", 1, 2)
+    ]
+
+
+def test_sensitivity_rows_show_their_cells_grid_values():
+    from types import SimpleNamespace
+
+    from gearsweep.study.cli.sensitivity import with_cell_values
+
+    frame = pd.DataFrame({"cell": [0, 0, 1], "D": [1.1, 1.1, 1.9], "load": [0.0, 0.0, 150.0]})
+    data = SimpleNamespace(grid_axes=["D", "load"], frame=frame)
+    table = pd.DataFrame({"output": ["irregular"] * 2, "cell": [1, 0], "value": [0.1, 0.2]})
+    shown = with_cell_values(table, data)
+    assert list(shown.columns) == ["output", "cell", "D", "load", "value"]
+    assert shown["D"].tolist() == [1.9, 1.1] and shown["load"].tolist() == [150.0, 0.0]
+    pooled = table.assign(cell="all")
+    assert with_cell_values(pooled, data).equals(pooled)
+
+
+def test_main_in_process_leaves_the_verbosity_as_it_was(capsys):
+    from gearsweep.study import console
+    from gearsweep.study.cli import main
+
+    assert console.VERBOSITY == 0
+    assert main.main(["-q", "keys", "hertz_*"]) == 0
+    assert console.VERBOSITY == 0 and "hertz" in capsys.readouterr().out

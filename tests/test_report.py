@@ -140,7 +140,7 @@ def test_report_builds_from_a_tiny_dataset(tiny, capsys):
     study_hash = (out / "_study.json").read_text().split('"hash": "')[1][:16]
     assert study_hash in page and "<title>gearsweep report: tiny (16 instances)</title>" in page
     srcs = re.findall(r'<img[^>]*src="([^"]*)"', page)
-    assert len(srcs) >= 8 and all(s.startswith("data:image/png;base64,") for s in srcs)
+    assert len(srcs) >= 8 and all(s.endswith(".png") and (dest / s).exists() for s in srcs)
     assert "irregular = regime" in page and "warp" in page  # definition, versions
     assert "unstable = the old rule" in page and "dynamic factor K =" in page
 
@@ -392,3 +392,46 @@ def test_history_windows_follow_the_study_settings():
     labels = fig.axes[0].get_legend_handles_labels()[1]
     assert labels == ["steady window"]
     style.plt().close(fig)
+
+
+def test_paper_section_only_for_paper_studies_or_with_paper(tmp_path, capsys):
+    """A user's study at the paper's operating point gets no paper section unless --paper;
+    a paper study gets it unless --no-paper; progress lines give each step's duration."""
+    out = _run(tmp_path, "mine", capsys, d="[1.1, 1.5, 1.9]")
+    plain, with_paper = tmp_path / "plain", tmp_path / "with"
+    assert main.main(["report", str(out), "-o", str(plain), "--bootstrap", "100"]) == 0
+    err = capsys.readouterr().err
+    assert "claims on this dataset" not in (plain / "index.html").read_text()
+    assert not (plain / "claims.csv").exists()
+    steps = re.findall(r"gearsweep report: (\d)/4 .* \((\d+\.\d) s\)", err)
+    assert [s[0] for s in steps] == ["1", "2", "3", "4"], err
+    assert (
+        main.main(["report", str(out), "-o", str(with_paper), "--paper", "--bootstrap", "100"]) == 0
+    )
+    assert "claim " in capsys.readouterr().out
+    assert "claims on this dataset" in (with_paper / "index.html").read_text()
+    assert (with_paper / "claims.csv").exists()
+    assert main.main(["report", str(out), "--paper", "--no-paper"]) == 2
+    assert "give one of them" in capsys.readouterr().err
+    assert build.paper_wanted("paper_case1", None) and build.paper_wanted("readings_rms", None)
+    assert not build.paper_wanted("paper_case1", False) and build.paper_wanted("mine", True)
+    assert not build.paper_wanted("default", None)
+
+
+def test_history_figures_drawn_in_processes_equal_those_drawn_here(tiny, tmp_path):
+    """The report draws its history and spectrum figures in parallel processes where it has
+    enough of them: the same files, byte for byte, as drawn in this process."""
+    from gearsweep.study.report import histories
+    from gearsweep.study.report.render import Report
+
+    data = read.load(tiny[1])
+    stems = {}
+    for workers in (1, 2):
+        rep = Report(tmp_path / f"w{workers}")
+        stems[workers] = histories.history_sections(rep, data, workers=workers)
+        assert len(rep.files) == 4 * len(stems[workers])  # history + spectrum, PNG + SVG
+    assert stems[1] == stems[2] and len(stems[1]) == 2
+    for stem in stems[1]:
+        for name in (f"{stem}.png", f"{stem.replace('history', 'spectrum', 1)}.png"):
+            assert (tmp_path / "w1" / name).read_bytes() == (tmp_path / "w2" / name).read_bytes()
+    assert histories.default_workers(2) == 1 and histories.default_workers(30) >= 1

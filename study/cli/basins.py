@@ -7,16 +7,18 @@ from pathlib import Path
 
 from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.analysis import attractors
 from gearsweep.study.cli.common import out_dir, print_frame, table_options
 
 
 def run(args: argparse.Namespace) -> int:
     """``gearsweep basins DATASET``."""
+    from gearsweep.study.analysis import attractors
     from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.basins import basin_figure, basin_maps
     from gearsweep.study.figures.style import save_or_return
 
+    if args.tol is None:
+        args.tol = attractors.TOL
     if not 0.0 < args.tol < 1.0:  # NaN fails too
         raise InputError(f"--tol {args.tol}: allowed 0 < tol < 1 (default {attractors.TOL})")
     if args.uncertainty:
@@ -53,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-basins")
     table.to_csv(out / "attractors.csv", index=False)
     if axes:
-        for stem, fig in basin_maps(summary, axes, data.name).items():
+        for stem, fig in basin_maps(summary, axes, data.name, units=data.units).items():
             save_or_return(fig, out / f"{stem}.png")
     where = ", ".join(f"{ax} = {summary.set_index('cell').loc[cell, ax]:g}" for ax in axes)
     uncertain = None
@@ -81,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         uncertain=uncertain,
     )
     summary.to_csv(out / "basins.csv", index=False)
-    print_frame(summary, args)
+    print_frame(summary, args, units=data.units)
     console.note(f"wrote {out}/attractors.csv, basins.csv and figures")
     return 0
 
@@ -105,7 +107,9 @@ def add_parser(sub) -> None:
     )
     ba.add_argument("dataset", metavar="DATASET")
     ba.add_argument("--cell", type=int, help="cell whose basin is drawn (default: most attractors)")
-    ba.add_argument("--tol", type=float, default=attractors.TOL, help="strobe tolerance (0.02)")
+    # the default (attractors.TOL, tests/test_cli.py checks the help) resolves in run(): the
+    # analysis modules import scipy, which `gearsweep --help` must not pay for
+    ba.add_argument("--tol", type=float, help="strobe tolerance (0.02)")
     ba.add_argument(
         "--uncertainty",
         action="store_true",

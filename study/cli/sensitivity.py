@@ -7,8 +7,7 @@ from pathlib import Path
 
 from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.analysis.sensitivity import PERMUTATIONS
-from gearsweep.study.cli.common import out_dir, print_frame, split_list, table_options
+from gearsweep.study.cli.common import check_of, out_dir, print_frame, split_list, table_options
 
 
 def run(args: argparse.Namespace) -> int:
@@ -19,11 +18,14 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resamples < 10 or args.resamples > 100_000:
         raise InputError(f"--resamples {args.resamples}: allowed 10 <= N <= 100000")
+    if args.permutations is None:  # resolved here: the analysis module imports scipy
+        args.permutations = sensitivity.PERMUTATIONS
     if args.permutations < 19 or args.permutations > 100_000:
         raise InputError(f"--permutations {args.permutations}: allowed 19 <= N <= 100000")
     data = load(args.dataset)
     method = data.study.get("sampling", {}).get("method", "random")
     of = split_list(args.of, ["irregular"])
+    check_of(of, [data.frame], extra=("irregular", "unstable"))
     if "unstable" in of:
         console.note(sensitivity.OLD_RULE_NOTE)
     table = sensitivity.analyze(
@@ -40,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-sensitivity")
     table.to_csv(out / "sensitivity.csv", index=False)
     sensitivity_figure(table, out / "sensitivity.png", title=data.name)
-    print_frame(table, args)
+    print_frame(with_cell_values(table, data) if not args.json else table, args)
     console.note(f"wrote {out / 'sensitivity.csv'} and {out / 'sensitivity.png'}")
     return 0
 
@@ -65,12 +67,28 @@ def add_parser(sub) -> None:
     se.add_argument(
         "--permutations",
         type=int,
-        default=PERMUTATIONS,
         metavar="N",
-        help=f"permutations per stratified null ({PERMUTATIONS})",
+        help="permutations per stratified null (999)",
     )
     se.add_argument("--seed", type=int, default=0, help="bootstrap and permutation seed (0)")
     table_options(
         se, what="the table", out="CSV and figure (reports/<dataset>-sensitivity)", old=True
     )
     se.set_defaults(func=run)
+
+
+def with_cell_values(table, data):
+    """The table with the grid values of each per-cell row beside its ``cell`` id (text
+    output; the CSV and JSON keep the id; pooled rows, cell 'all', get none)."""
+    import pandas as pd
+
+    axes = [a for a in data.grid_axes if a in data.frame]
+    ids = pd.to_numeric(table["cell"], errors="coerce") if "cell" in table else None
+    if ids is None or not axes or ids.isna().all():
+        return table
+    grid = data.frame.drop_duplicates("cell").set_index("cell")[axes]
+    shown = table.copy()
+    at = list(table.columns).index("cell") + 1
+    for k, axis in enumerate(axes):
+        shown.insert(at + k, axis, ids.map(grid[axis]))
+    return shown
