@@ -144,6 +144,7 @@ def test_compare_and_basin_maps_fit(study):
         safe_basin_low=0.2,
         safe_basin_high=0.8,
     )
+    summary["n_unsettled"] = rng.integers(0, 2, len(cells))  # "+k unsettled" must fit too
     for stem, fig in basin_maps(summary, axes, "synthetic", units=UNITS).items():
         problems[stem] = layout_problems(fig)
         if stem == "n_attractors":  # one colour per whole number, integer ticks
