@@ -54,7 +54,7 @@ HISTORY_OPTIONS = ("instances", "cells", "replicates", "samples_per_period", "fr
 MAX_INSTANCES = 100_000_000
 #: Largest total number of history samples (instances x samples) accepted.
 MAX_HISTORY_SAMPLES = 500_000_000
-NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 
 
 def _hint(name: str, choices) -> str:
@@ -222,7 +222,7 @@ def from_data(data: dict, source: str = "<study>") -> Study:
     name = data.get("name")
     if name is None:
         raise ck.fail("", "missing 'name' (e.g. name = \"my-study\"; it names data/<name>/)")
-    if not isinstance(name, str) or not NAME_RE.match(name):
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name):
         raise ck.fail(
             "name",
             f"{name!r} is not a valid study name: allowed letters, digits, "

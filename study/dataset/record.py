@@ -6,7 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import shutil
+import re
 import uuid
 from pathlib import Path
 
@@ -17,8 +17,8 @@ from gearsweep.study.dataset.layout import (
     FORMATS,
     HISTORIES,
     INSTANCES,
-    LAYOUT,
     LOCKS,
+    STRAY,
     STUDY_FILE,
     TMP,
     partition,
@@ -113,19 +113,20 @@ def check_output(root: Path, content: dict, overwrite: bool) -> str:
             return "replace"
         raise
     if old is None:
-        names = {p.name for p in root.iterdir()}
-        if names <= {LOCKS, TMP}:
-            return "new"
-        if names <= set(LAYOUT):  # a dataset that lost its _study.json
-            if overwrite:
-                return "replace"
+        if not own_files(root):
+            if all(_empty_layout_entry(p) for p in root.iterdir()):
+                return "new"
             raise DatasetError(
-                f"output '{root}' holds dataset files but no {STUDY_FILE} (damaged): use "
-                "--overwrite to start it over, or another --output"
+                f"output '{root}' is a non-empty directory without {STUDY_FILE} and without "
+                "gearsweep part files, not a gearsweep dataset (--overwrite deletes only a "
+                "dataset's own files): choose another --output"
             )
+        if overwrite:
+            return "replace"
         raise DatasetError(
-            f"output '{root}' is a non-empty directory without {STUDY_FILE}, "
-            "not a gearsweep dataset: choose another --output"
+            f"output '{root}' holds dataset files but no {STUDY_FILE} (damaged): use "
+            "--overwrite to start it over (it deletes only the dataset's own files), or "
+            "another --output"
         )
     if overwrite:
         return "replace"
@@ -150,14 +151,70 @@ def refuse_old_keying(root: Path, content: dict, what: str) -> None:
         )
 
 
-def clear(root: Path) -> None:
-    """Remove a dataset's contents (not its locks)."""
-    for name in (INSTANCES, HISTORIES, TMP, STUDY_FILE):
-        path = Path(root) / name
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        elif path.exists() or path.is_symlink():
+#: Names of the files a run writes, by folder: what ``--overwrite`` may delete.
+OWN_NAMES = {
+    INSTANCES: re.compile(r"part-\d{5,}\.parquet"),
+    HISTORIES: re.compile(r"part-\d{5,}\.pq"),
+    TMP: re.compile(r".+\.\d+\.[0-9a-f]{8}\.tmp"),
+}
+
+
+def _regular(path: Path) -> bool:
+    return path.is_file() and not path.is_symlink()
+
+
+def _folder(path: Path) -> bool:
+    return path.is_dir() and not path.is_symlink()
+
+
+def _empty_layout_entry(path: Path) -> bool:
+    """A layout entry a new run may start on: ``.locks``, ``.tmp``, or an empty
+    ``instances/`` or ``_histories/`` folder."""
+    if path.name in (LOCKS, TMP):
+        return True
+    return path.name in (INSTANCES, HISTORIES) and _folder(path) and not any(path.iterdir())
+
+
+def own_files(root: Path) -> list[Path]:
+    """The files of ``root`` that are provably a gearsweep dataset's own: ``_study.json`` and
+    the regular files in ``instances/``, ``_histories/`` and ``.tmp/`` (and its run folders)
+    named as a run names them. A user's file is never among them."""
+    root = Path(root)
+    found = [root / STUDY_FILE] if _regular(root / STUDY_FILE) else []
+    for name, pattern in OWN_NAMES.items():
+        folder = root / name
+        if not _folder(folder):
+            continue
+        entries = list(folder.iterdir())
+        if name == TMP:  # .tmp/<run>/ holds the parts being written
+            entries += [f for d in entries if _folder(d) for f in d.iterdir()]
+        found += sorted(f for f in entries if _regular(f) and pattern.fullmatch(f.name))
+    return found
+
+
+def clear(root: Path) -> tuple[int, list[Path]]:
+    """Delete a dataset's own files (:func:`own_files`; not its locks, not ``.stray``) and the
+    layout folders left empty; returns (files deleted, the entries left that are not its
+    own)."""
+    root = Path(root)
+    own = own_files(root)
+    for path in own:
+        with contextlib.suppress(FileNotFoundError):
             path.unlink()
+    tmp = root / TMP
+    folders = [d for d in tmp.iterdir() if _folder(d)] if _folder(tmp) else []
+    for folder in [*folders, tmp, root / INSTANCES, root / HISTORIES]:
+        with contextlib.suppress(OSError):  # only an empty folder goes
+            folder.rmdir()
+    left = []
+    for entry in sorted(root.iterdir()):
+        if entry.name in (LOCKS, STRAY):
+            continue
+        if entry.name in (INSTANCES, HISTORIES, TMP) and _folder(entry):
+            left += sorted(p for p in entry.rglob("*") if not _folder(p)) or [entry]
+        else:
+            left.append(entry)
+    return len(own), left
 
 
 def write_study_file(root: Path, content: dict) -> None:

@@ -17,8 +17,6 @@ from gearsweep.errors import InputError
 
 #: The file that marks a folder as a gearsweep report (what may be replaced).
 MARKER = ".gearsweep-report"
-#: Files an older report (before the marker) held.
-_REPORT_SUFFIXES = {".html", ".png", ".svg", ".csv", ".json"}
 #: ``renameat2`` flag that swaps two paths atomically (Linux).
 _RENAME_EXCHANGE = 2
 
@@ -28,23 +26,19 @@ def default_output(dataset: str | Path) -> Path:
     return Path("reports") / Path(dataset).resolve().name
 
 
-def _is_report(path: Path) -> bool:
-    if (path / MARKER).exists():
-        return True
-    files = list(path.iterdir())
-    return (path / "index.html").exists() and all(
-        f.is_file() and f.suffix in _REPORT_SUFFIXES for f in files
-    )
-
-
 def check_target(out: Path) -> None:
-    """Refuse an output folder that holds anything but an earlier report (one line)."""
+    """Refuse an output folder that holds anything but an earlier report (one line): only a
+    folder with the report's own marker file (a regular file) is ever replaced."""
+    if out.is_symlink():
+        raise InputError(f"--output '{out}' is a symbolic link: give the directory itself")
     if out.exists() and not out.is_dir():
         raise InputError(f"--output '{out}' is a file: give a directory")
-    if out.is_dir() and any(out.iterdir()) and not _is_report(out):
+    marker = out / MARKER
+    is_report = marker.is_file() and not marker.is_symlink()
+    if out.is_dir() and any(out.iterdir()) and not is_report:
         raise InputError(
-            f"--output '{out}' is not empty and is not a gearsweep report (no {MARKER}): "
-            "give a new or report directory"
+            f"--output '{out}' is not empty and is not a gearsweep report (no {MARKER} file): "
+            "nothing in it was changed; give a new or empty directory, or an earlier report"
         )
 
 

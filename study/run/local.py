@@ -123,16 +123,31 @@ def _run_prepared(ctx: RunContext, mode: str) -> int:
         raise
     try:
         if mode == "replace":
-            record.clear(root)
+            _clear(ctx)
         record.write_study_file(root, ctx.plan.content)
         move_aside_strays(ctx)
         tmp = ctx.layout.tmp_dir(ctx.shard.name)
-        if tmp.exists():
-            for path in tmp.iterdir():
-                path.unlink()
+        if tmp.is_dir():
+            for path in tmp.iterdir():  # a run's own temporary files, nothing else
+                if path.is_file() and record.OWN_NAMES[dataset_layout.TMP].fullmatch(path.name):
+                    path.unlink()
         return run_locked(ctx)
     finally:
         ctx.lock.release()
+
+
+def _clear(ctx: RunContext) -> None:
+    """``--overwrite``: delete the old dataset's own files, and say what was left."""
+    removed, left = record.clear(ctx.layout.root)
+    if not left:
+        return
+    names = [str(p.relative_to(ctx.layout.root)) for p in left]
+    more = f" and {len(names) - 3} more" if len(names) > 3 else ""
+    print(
+        f"gearsweep: --overwrite deleted {removed} files of the old dataset and left "
+        f"{len(names)} entries that are not its own: {', '.join(names[:3])}{more}",
+        file=ctx.err,
+    )
 
 
 def move_aside_strays(ctx: RunContext) -> None:
