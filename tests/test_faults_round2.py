@@ -9,7 +9,9 @@ and inputs that used to end in a traceback. ``FAULTS`` lists the classes and the
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import threading
 from pathlib import Path
 
 import pytest
@@ -31,6 +33,21 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "test_overwrite_deletes_only_the_datasets_own_files",
         ),
         ("continuation name '../../victim', '/abs', 'tiny\\n'", "test_names_are_checked_whole"),
+    ],
+    "2 silent wrong results": [
+        (
+            "_study.json hand-edited: reversed grid D, resolved_model.load, history_instances",
+            "test_edited_record_is_detected",
+        ),
+        (
+            "a record without its hash (older): the rows' own grid values checked against it",
+            "test_edited_record_is_detected",
+        ),
+        ("a stray history file of a part that keeps none", "test_stray_history_file_is_reported"),
+        ("study name 'tiny\\n'", "test_names_are_checked_whole"),
+    ],
+    "3 hangs": [
+        ("a FIFO as the study file, in .locks/, as a part file", "test_fifos_are_never_opened"),
     ],
 }
 
@@ -151,3 +168,112 @@ def test_names_are_checked_whole(tmp_path, name):
         studyfile.loads(body)
     assert "is not a valid study name" in str(info.value)
     assert json.dumps(str(info.value))  # one line, JSON-safe
+
+
+# --- 2 silent wrong results --------------------------------------------------------------------
+
+
+def _edit(root: Path, change, *, keep_hash: bool = True) -> None:
+    path = root / "_study.json"
+    content = json.loads(path.read_text())
+    change(content)
+    if not keep_hash:
+        content.pop("record_hash")
+    path.write_text(json.dumps(content, indent=2))
+
+
+def _reverse_d(c: dict) -> None:
+    c["study"]["grid"]["D"] = c["study"]["grid"]["D"][::-1]
+
+
+EDITS = {
+    "reversed D": _reverse_d,
+    "load": lambda c: c["study"]["resolved_model"].update(load=300.0),
+    "history_instances": lambda c: c.update(history_instances=[]),
+}
+
+
+@pytest.mark.parametrize("edit", list(EDITS))
+def test_edited_record_is_detected(tiny, tmp_path, capsys, edit):
+    import gearsweep as api
+
+    _, src = tiny
+    root = _copy(src, tmp_path / "d")
+    assert "record_hash" in json.loads((root / "_study.json").read_text())
+    _edit(root, EDITS[edit])
+    for args in (
+        ["status", str(root), "--verify"],
+        ["export", str(root), "--netcdf", str(tmp_path / "x.nc")],
+    ):
+        code, _, err = _main(capsys, *args)
+        line = _one_line(err)
+        assert code == 2 and "was changed after gearsweep wrote it" in line, line
+    with pytest.raises(InputError, match="was changed after gearsweep wrote it"):
+        api.open_dataset(root)
+    if edit != "reversed D":
+        return
+    # an older record has no hash: the rows' own grid values are checked against it
+    root = _copy(src, tmp_path / "old")
+    _edit(root, _reverse_d, keep_hash=False)
+    code, out, _ = _main(capsys, "status", str(root), "--verify")
+    assert code == 0 and "broken part 0: row 0 (cell 0) holds D = 1.3, the record 1.7" in out
+    assert "incomplete" in out
+    with pytest.raises(InputError, match=r"part 0 .* is broken \(row 0 \(cell 0\) holds D = 1.3"):
+        api.open_dataset(root)
+
+
+def test_stray_history_file_is_reported(tiny, tmp_path, capsys):
+    import pandas as pd
+
+    _, src = tiny
+    root = _copy(src, tmp_path / "d")
+    content = json.loads((root / "_study.json").read_text())
+    hist = sorted((root / "_histories").iterdir())
+    assert content["n_parts"] == 6 and len(hist) < 6  # some parts keep no history
+    names = {p.name for p in hist}
+    free = next(f"part-{k:05d}.pq" for k in range(6) if f"part-{k:05d}.pq" not in names)
+    shutil.copy(hist[0], root / "_histories" / free)
+    code, out, _ = _main(capsys, "status", str(root))
+    assert code == 0 and f"not a part of this study: _histories/{free}" in out
+    assert "incomplete" in out
+    n_before = len(pd.read_parquet(src / "_histories"))
+    study = tmp_path / "tiny.toml"
+    shutil.copy(Path(str(tiny[0])), study)
+    code, out, err = _main(capsys, "run", str(study), "--output", str(root))
+    assert code == 0 and "complete, 6 of 6 parts" in out and "moved 1 entries" in err
+    assert len(pd.read_parquet(root / "_histories")) == n_before
+
+
+# --- 3 hangs -----------------------------------------------------------------------------------
+
+
+def _within(seconds: float, call):
+    """``call()``'s result; fails where it does not return within ``seconds`` (a hang)."""
+    got: list = []
+    thread = threading.Thread(target=lambda: got.append(call()), daemon=True)
+    thread.start()
+    thread.join(seconds)
+    assert not thread.is_alive(), "hangs"
+    return got[0]
+
+
+def test_fifos_are_never_opened(tiny, tmp_path, capsys):
+    study, src = tiny
+    fifo = tmp_path / "study.toml"
+    os.mkfifo(fifo)
+    code, _, err = _within(20, lambda: _main(capsys, "run", str(fifo), "-o", str(tmp_path / "x")))
+    assert code == 2 and "is not a regular file" in _one_line(err)
+    root = _copy(src, tmp_path / "d")
+    (root / ".locks").mkdir(exist_ok=True)
+    os.mkfifo(root / ".locks" / "all.lock")
+    code, out, _ = _within(20, lambda: _main(capsys, "status", str(root)))
+    assert code == 0 and "6 complete" in out
+    part = root / "instances" / "part-00002.parquet"
+    part.unlink()
+    os.mkfifo(part)
+    code, out, _ = _within(20, lambda: _main(capsys, "status", str(root), "--verify"))
+    assert code == 0 and "broken part 2: not a regular file" in out
+    os.unlink(root / ".locks" / "all.lock")
+    code, out, err = _within(120, lambda: _main(capsys, "run", str(study), "-o", str(root)))
+    assert code == 0 and "moved 1 entries" in err and "instances/part-00002.parquet" in err
+    assert "complete, 6 of 6 parts" in out

@@ -186,6 +186,8 @@ class _Checker:
 def load(path: str | Path) -> Study:
     """Read and validate a study file."""
     path = Path(path)
+    if path.exists() and not path.is_file():  # a FIFO would block the read, a folder fail
+        raise StudyError(f"study file '{path}' is not a regular file: give the TOML file")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

@@ -9,6 +9,7 @@ import fcntl
 import json
 import os
 import socket
+import stat
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -67,14 +68,27 @@ def _holder(path: Path) -> str:
         return "unknown process"
 
 
+def _open_regular(path: Path, flags: int, mode: int = 0o644) -> int | None:
+    """A descriptor of ``path`` where it is a regular file, else None (a FIFO is opened
+    without blocking and closed: nothing waits on it)."""
+    fd = os.open(path, flags | os.O_NONBLOCK, mode)
+    if stat.S_ISREG(os.fstat(fd).st_mode):
+        return fd
+    os.close(fd)
+    return None
+
+
 def running(root: Path) -> dict[str, str]:
-    """Runs holding a lock on ``root`` now: run name -> who."""
+    """Runs holding a lock on ``root`` now: run name -> who (a lock name that is not a
+    regular file holds no lock and is skipped)."""
     out = {}
     lock_dir = Path(root) / LOCKS
     if not lock_dir.is_dir():
         return out
     for path in sorted(lock_dir.glob("*.lock")):
-        fd = os.open(path, os.O_RDONLY)
+        fd = _open_regular(path, os.O_RDONLY)
+        if fd is None:
+            continue
         try:
             if not _try_flock(fd, fcntl.LOCK_SH):
                 out[path.stem] = _holder(path)
@@ -89,15 +103,19 @@ def lock_live(root: str | Path, run: str, token: str) -> bool:
     written after its client stopped or released the lock."""
     path = Path(root) / LOCKS / f"{run}.lock"
     try:
-        info = json.loads(path.read_text())
-        fd = os.open(path, os.O_RDONLY)
-    except (OSError, ValueError):
+        fd = _open_regular(path, os.O_RDONLY)
+    except OSError:
+        return False
+    if fd is None:
         return False
     try:
+        info = json.loads(path.read_text())
         if not isinstance(info, dict) or info.get("token") != token or info.get("stopping"):
             return False
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)  # succeeds only where nobody holds it
         fcntl.flock(fd, fcntl.LOCK_UN)
+        return False
+    except ValueError:
         return False
     except OSError as err:
         return err.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK)
@@ -113,7 +131,13 @@ def acquire(root: Path, run: str, conflicts) -> RunLock:
     lock_dir = Path(root) / LOCKS
     lock_dir.mkdir(parents=True, exist_ok=True)
     path = lock_dir / f"{run}.lock"
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    fd = _open_regular(path, os.O_RDWR | os.O_CREAT)
+    if fd is None:
+        raise DatasetError(
+            f"'{path}' is not a regular file (a FIFO, device or folder where the run's lock "
+            "file belongs): remove it"
+        )
+    os.set_blocking(fd, True)
     if not _try_flock(fd, fcntl.LOCK_EX):
         who = _holder(path)
         os.close(fd)

@@ -4,6 +4,7 @@ what an output folder may hold before a run writes into it."""
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import re
@@ -28,6 +29,21 @@ from gearsweep.study.dataset.layout import (
 STUDY_KEYS = ("format", "hash", "study", "n_instances", "part_size", "n_parts", "history_instances")
 
 
+#: The key of ``_study.json`` that holds the hash of the rest of its content.
+RECORD_HASH = "record_hash"
+
+
+def record_hash(content: dict) -> str:
+    """SHA-256 (16 hex digits) of a study record's content without its own ``record_hash``."""
+    rest = {k: v for k, v in content.items() if k != RECORD_HASH}
+    return hashlib.sha256(json.dumps(rest, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _with_hash(content: dict) -> str:
+    """The text of ``_study.json``: ``content`` with its record hash."""
+    return json.dumps({**content, RECORD_HASH: record_hash(content)}, indent=2) + "\n"
+
+
 def read_study_file(root: Path) -> dict | None:
     """Contents of ``_study.json``, or None where there is none."""
     path = Path(root) / STUDY_FILE
@@ -37,7 +53,7 @@ def read_study_file(root: Path) -> dict | None:
         raise DatasetError(f"{path} is not a file: remove it, or use --overwrite to start over")
     try:
         content = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, RecursionError) as err:
         raise DatasetError(
             f"{path} is unreadable ({err}): use --overwrite to start the dataset over"
         ) from None
@@ -47,6 +63,12 @@ def read_study_file(root: Path) -> dict | None:
         raise DatasetError(
             f"{path} is not a gearsweep study record ({what}; it holds "
             f"{type(content).__name__}): use --overwrite to start the dataset over"
+        )
+    if RECORD_HASH in content and content[RECORD_HASH] != record_hash(content):
+        raise DatasetError(
+            f"{path} was changed after gearsweep wrote it (its {RECORD_HASH} "
+            f"{content[RECORD_HASH]!r} is not the hash of its content, {record_hash(content)}): "
+            "restore it, or use --overwrite to start the dataset over"
         )
     return content
 
@@ -224,7 +246,7 @@ def write_study_file(root: Path, content: dict) -> None:
     tmp_dir = root / TMP
     tmp_dir.mkdir(parents=True, exist_ok=True)
     tmp = tmp_dir / f"{STUDY_FILE}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
-    tmp.write_text(json.dumps(content, indent=2, sort_keys=False) + "\n", encoding="utf-8")
+    tmp.write_text(_with_hash(content), encoding="utf-8")
     try:
         os.link(tmp, path)  # atomic create-if-absent
     except FileExistsError:
@@ -246,7 +268,7 @@ def update_study_file(root: Path, content: dict) -> None:
     tmp = tmp_dir / f"{STUDY_FILE}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
     try:
         with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(content, indent=2, sort_keys=False) + "\n")
+            fh.write(_with_hash(content))
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, root / STUDY_FILE)

@@ -20,12 +20,16 @@ def _survey(root: Path, content: dict, verify: bool) -> tuple[dict, dict]:
     n_parts, n = content["n_parts"], content["n_instances"]
     layout = dataset_layout.Layout(root, n_parts)
     hist = np.asarray(content["history_instances"], dtype=np.int64)
-    checks = [
-        dataset_verify.check_part(layout, k, ids, content["hash"], hist, full=verify)
-        for k, ids in enumerate(dataset_layout.partition(content))
-    ]
+    checks = []
+    for k, ids in enumerate(dataset_layout.partition(content)):
+        check = dataset_verify.check_part(
+            layout, k, ids, content["hash"], hist, full=verify, keep=verify
+        )
+        check = dataset_verify.with_grid(check, content)
+        check.table = check.history = None
+        checks.append(check)
     by = {s: [c for c in checks if c.state == s] for s in ("complete", "missing", "broken")}
-    stray = [str(p.relative_to(root)) for p in dataset_verify.strays(root, n_parts)]
+    stray = [str(p.relative_to(root)) for p in dataset_verify.strays(root, content)]
     report = {
         "dataset": str(root),
         "study": content["study"]["name"],

@@ -61,6 +61,8 @@ def check_part(
     path = layout.instance_part(k)
     if not path.exists():
         return PartCheck(k, "missing")
+    if not path.is_file():  # a FIFO would block the read
+        return PartCheck(k, "broken", "not a regular file")
     start, stop, n_rows = int(ids.min()), int(ids.max()) + 1, len(ids)
     try:
         meta = read_metadata(path)
@@ -96,6 +98,8 @@ def check_part(
             hpath = layout.history_part(k)
             if not hpath.exists():
                 return PartCheck(k, "broken", "its history file is missing")
+            if not hpath.is_file():
+                return PartCheck(k, "broken", "its history file is not a regular file")
             htable = pq.read_table(hpath)
             if digest(htable.replace_schema_metadata(None)) != part["history_checksum"]:
                 return PartCheck(k, "broken", "history checksum mismatch")
@@ -110,23 +114,71 @@ def check_part(
         return PartCheck(k, "broken", f"unreadable ({type(err).__name__}: {err})")
 
 
+def with_grid(check: PartCheck, content: dict) -> PartCheck:
+    """``check`` of a complete part read back (``keep=True``), turned broken where its rows'
+    own grid values are not those the record gives their cells (a hand-edited record)."""
+    if check.state != "complete" or check.table is None:
+        return check
+    reason = grid_mismatch(check.table, content)
+    return PartCheck(check.index, "broken", reason) if reason else check
+
+
+def grid_mismatch(table: pa.Table, content: dict) -> str:
+    """Where the rows' grid values differ from ``_study.json``'s grid (cells in C order over
+    the axes, the last fastest): a one-line reason, or '' where they agree."""
+    grid = content["study"].get("grid") or {}
+    if not grid or table.num_rows == 0:
+        return ""
+    shape = tuple(len(v) for v in grid.values())
+    cell = table.column("cell").to_numpy()
+    if cell.min() < 0 or cell.max() >= np.prod(shape):
+        return f"cell {int(cell.max())} is outside the recorded grid of {int(np.prod(shape))}"
+    index = np.unravel_index(cell, shape)
+    for axis, (name, values) in zip(index, grid.items(), strict=True):
+        col = f"{name}_requested" if f"{name}_requested" in table.column_names else name
+        if col not in table.column_names:
+            return f"grid axis '{name}' of the record has no column"
+        got = table.column(col)
+        if pa.types.is_integer(got.type) or pa.types.is_floating(got.type):
+            try:
+                want = np.asarray(values, dtype=float)[axis]
+            except (TypeError, ValueError):
+                return f"grid axis '{name}': the record's values {values!r} are not numbers"
+            bad = got.to_numpy().astype(float) != want
+        else:
+            want = np.asarray([str(v) for v in values], dtype=object)[axis]
+            bad = np.asarray([str(v) for v in got.to_pylist()], dtype=object) != want
+        if bad.any():
+            i = int(np.argmax(bad))
+            recorded = want[i].item() if isinstance(want[i], np.generic) else want[i]
+            return (
+                f"row {i} (cell {int(cell[i])}) holds {name} = {got[i].as_py()!r}, the record "
+                f"{recorded!r}: _study.json or the part was edited"
+            )
+    return ""
+
+
 def remove_part(layout: Layout, k: int) -> None:
     for path in (layout.instance_part(k), layout.history_part(k)):
         with contextlib.suppress(FileNotFoundError):
             path.unlink()
 
 
-def strays(root: Path, n_parts: int) -> list[Path]:
+def strays(root: Path, content: dict) -> list[Path]:
     """Everything in a dataset that is not part of its layout: files and folders beside the
-    layout's entries, layout entries of the wrong type, and in ``instances/`` and
-    ``_histories/`` anything but the part files of parts 0 .. ``n_parts`` - 1 (copies, junk,
-    parts of another partition). pandas, pyarrow and duckdb would read these; gearsweep's own
-    readers never do. ``.tmp``, ``.locks`` and ``.stray`` are not looked into."""
+    layout's entries, layout entries of the wrong type, in ``instances/`` anything but the
+    part files of parts 0 .. ``n_parts`` - 1 (copies, junk, parts of another partition), and in
+    ``_histories/`` anything but the history files of the parts that keep histories. pandas,
+    pyarrow and duckdb would read these; gearsweep's own readers never do. ``.tmp``,
+    ``.locks`` and ``.stray`` are not looked into."""
     root = Path(root)
+    n_parts = content["n_parts"]
     layout = Layout(root, n_parts)
+    hist = np.asarray(content["history_instances"], dtype=np.int64)
+    keeping = [k for k, ids in enumerate(partition(content)) if np.isin(hist, ids).any()]
     wanted = {
         INSTANCES: {layout.instance_part(k).name for k in range(n_parts)},
-        HISTORIES: {layout.history_part(k).name for k in range(n_parts)},
+        HISTORIES: {layout.history_part(k).name for k in keeping},
     }
     out: list[Path] = []
     for entry in sorted(root.iterdir()):
@@ -199,9 +251,9 @@ def read_verified(root: Path, content: dict) -> Verified:
     n_parts = content["n_parts"]
     layout = Layout(root, n_parts)
     hist = np.asarray(content["history_instances"], dtype=np.int64)
-    got = Verified(content, [], [], [], strays(root, n_parts))
+    got = Verified(content, [], [], [], strays(root, content))
     for k, ids in enumerate(partition(content)):
-        check = check_part(layout, k, ids, content["hash"], hist, keep=True)
+        check = with_grid(check_part(layout, k, ids, content["hash"], hist, keep=True), content)
         if check.state == "complete":
             got.parts.append(check)
         elif check.state == "broken":

@@ -152,7 +152,7 @@ def _clear(ctx: RunContext) -> None:
 
 def move_aside_strays(ctx: RunContext) -> None:
     """Move files that are not parts of the study aside (readers would count them)."""
-    found = verify.strays(ctx.layout.root, ctx.plan.n_parts)
+    found = verify.strays(ctx.layout.root, ctx.plan.content)
     if not found:
         return
     dest = verify.move_strays(ctx.layout.root, found)
@@ -169,7 +169,7 @@ def _read_only(ctx: RunContext, mode: str, err: OSError) -> int:
     """A dataset this process may not write: fine where it is complete, else one line."""
     if mode == "resume":
         got = _survey(ctx, repair=False)
-        if not got.todo and not verify.strays(ctx.layout.root, ctx.plan.n_parts):
+        if not got.todo and not verify.strays(ctx.layout.root, ctx.plan.content):
             _announce(ctx, got)
             _summary(ctx, got, [], 0.0)
             return 0
@@ -262,7 +262,7 @@ def _summary(ctx: RunContext, got: _Survey, results: list[PartResult], wall: flo
     rate = n_run / wall if wall > 0 else 0.0
     srate = steps / wall if wall > 0 else 0.0
     which = f" (shard {shard.index}/{shard.count})" if shard.count > 1 else ""
-    stray = verify.strays(ctx.layout.root, plan.n_parts)
+    stray = verify.strays(ctx.layout.root, plan.content)
     state = "complete" if complete == plan.n_parts and not stray else "incomplete"
     if stray:
         state += f" ({len(stray)} entries that are not parts of the study: see gearsweep status)"
