@@ -116,7 +116,7 @@ def test_refine_budget_and_growth_refusals(datasets, tmp_path, capsys):
     assert "--target-width 1.5: allowed 0 < width < 1" in capsys.readouterr().err
     content = json.loads((small / "_study.json").read_text())
     content["study"]["sampling"]["method"] = "lhs"
-    (small / "_study.json").write_text(json.dumps(content))
+    record.update_study_file(small, content)  # a record of an lhs study (with its hash)
     assert main.main(["refine", str(small)]) == 2
     err = capsys.readouterr().err
     assert "method = 'lhs'" in err and "replicates cannot be added" in err
