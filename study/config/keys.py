@@ -7,6 +7,7 @@ Per-gear keys (``per_gear=True``) may be set as ``KEY`` (both gears) or ``KEY_pi
 
 from __future__ import annotations
 
+import decimal
 import difflib
 import math
 from collections.abc import Mapping
@@ -41,12 +42,16 @@ class Key:
         """Human-readable allowed range, e.g. ``1 < D < 2``."""
         if self.kind == "choice":
             return "one of " + ", ".join(repr(c) for c in self.choices)
+
+        def num(v: float) -> str:  # integer bounds exactly (2**62, not 4.61169e+18)
+            return str(int(v)) if self.kind == "int" else f"{v:g}"
+
         parts = []
         if self.lo > -math.inf:
-            parts.append(f"{self.lo:g} {'<' if self.lo_open else '<='} ")
+            parts.append(f"{num(self.lo)} {'<' if self.lo_open else '<='} ")
         parts.append(self.name)
         if self.hi < math.inf:
-            parts.append(f" {'<' if self.hi_open else '<='} {self.hi:g}")
+            parts.append(f" {'<' if self.hi_open else '<='} {num(self.hi)}")
         text = "".join(parts)
         if self.kind == "int":
             text += " (integer)"
@@ -639,34 +644,84 @@ def column_names_of(key: Key) -> list[str]:
     return [f"{key.name}_{g}" for g in GEARS] if key.per_gear else [key.name]
 
 
+#: Largest value an integer key's column (int64) holds.
+INT64_MAX = 2**63 - 1
+
+
+def _shown(value: object) -> str:
+    """``repr(value)``, a long literal cut (a 400-digit number stays one readable line)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:24]}... ({len(text)} characters)"
+
+
+def _out_of_range(key: Key, name: str, value: object) -> InputError:
+    return InputError(f"key '{name}' = {_shown(value)} is out of range: allowed {key.range_text()}")
+
+
+def _exact_number(key: Key, name: str, text: str) -> decimal.Decimal | float:
+    """A number typed as text, exactly (``Decimal`` for an integer key: no float round trip,
+    so ``9007199254740993`` stays itself)."""
+    what = "an integer" if key.kind == "int" else "a number"
+    try:
+        if key.kind == "float":
+            return float(text)
+        return decimal.Decimal(text)
+    except (ValueError, decimal.InvalidOperation):
+        raise InputError(
+            f"key '{name}' = {_shown(text)} is not {what}: allowed {key.range_text()}"
+        ) from None
+
+
+def _parse_int(key: Key, name: str, value: object, shown: object) -> int:
+    """An integer key's value, exactly: an int, an integral float or a Decimal; infinite,
+    NaN, fractional and too large values are refused with the key and its range."""
+    if isinstance(value, float | np.floating | decimal.Decimal):
+        exact = isinstance(value, decimal.Decimal)
+        if not (value.is_finite() if exact else math.isfinite(value)):
+            raise _out_of_range(key, name, shown)
+        # compare before converting: a 400-digit or 1e999999999 literal never becomes an int
+        if value > min(key.hi, INT64_MAX) or value < max(key.lo, -INT64_MAX - 1):
+            raise _out_of_range(key, name, shown)
+        if value != int(value):
+            raise InputError(
+                f"key '{name}' = {_shown(shown)} is not an integer: {key.range_text()}"
+            )
+    value = int(value)
+    low_bad = value < key.lo or (key.lo_open and value == key.lo)
+    high_bad = value > key.hi or (key.hi_open and value == key.hi)
+    if low_bad or high_bad or not -INT64_MAX - 1 <= value <= INT64_MAX:
+        raise _out_of_range(key, name, shown)
+    return value
+
+
 def _parse_scalar(key: Key, name: str, value: object) -> object:
     if key.kind == "choice":
         if not isinstance(value, str) or value not in key.choices:
             raise InputError(f"key '{name}' = {value!r} is not allowed: {key.range_text()}")
         return value
+    shown = value
     if isinstance(value, str):
         text = value.strip()
         if key.auto and text.lower() == "auto":
             return math.nan
-        try:
-            value = float(text) if key.kind == "float" else int(float(text))
-            if key.kind == "int" and float(text) != int(float(text)):
-                raise ValueError
-        except ValueError:
-            what = "an integer" if key.kind == "int" else "a number"
-            raise InputError(
-                f"key '{name}' = {text!r} is not {what}: allowed {key.range_text()}"
-            ) from None
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InputError(f"key '{name}' = {value!r} is not a number: allowed {key.range_text()}")
-    if key.kind == "int" and float(value) != int(value):
-        raise InputError(f"key '{name}' = {value!r} is not an integer: {key.range_text()}")
-    v = float(value)
+        shown = text
+        value = _exact_number(key, name, text)
+    number = (int, float, np.integer, np.floating, decimal.Decimal)
+    if isinstance(value, bool | np.bool_) or not isinstance(value, number):
+        raise InputError(
+            f"key '{name}' = {_shown(value)} is not a number: allowed {key.range_text()}"
+        )
+    if key.kind == "int":
+        return _parse_int(key, name, value, shown)
+    try:
+        v = float(value)
+    except OverflowError:  # an int beyond any float
+        raise _out_of_range(key, name, shown) from None
     low_bad = v < key.lo or (key.lo_open and v == key.lo)
     high_bad = v > key.hi or (key.hi_open and v == key.hi)
     if not math.isfinite(v) or low_bad or high_bad:
-        raise InputError(f"key '{name}' = {value!r} is out of range: allowed {key.range_text()}")
-    return int(value) if key.kind == "int" else v
+        raise _out_of_range(key, name, shown)
+    return v
 
 
 def _column(key: Key, name: str, value: object, n: int) -> np.ndarray:

@@ -367,15 +367,21 @@ def _grid(ck: _Checker, table: dict, const: dict) -> dict[str, list]:
             )
         if not values:
             raise ck.fail(where, "empty axis: a grid axis needs at least one value")
-        seen = []
+        seen: dict[str, object] = {}
+        col = keys.lookup(name)[1][0]
         for v in values:
             try:
-                keys.resolve({**const, name: v}, 1)
+                resolved = keys.resolve({**const, name: v}, 1)[col][0]
             except InputError as err:
                 raise ck.fail(where, str(err)) from None
-            if v in seen:
-                raise ck.fail(where, f"value {v!r} appears twice on the axis")
-            seen.append(v)
+            same = repr(resolved)  # resolved values: "1.3" is 1.3, "AUTO" is "auto" (NaN)
+            if same in seen:
+                raise ck.fail(
+                    where,
+                    f"value {v!r} appears twice on the axis (as {seen[same]!r} too: the "
+                    "same value once resolved)",
+                )
+            seen[same] = v
         grid[name] = list(values)
     return grid
 
