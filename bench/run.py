@@ -69,6 +69,7 @@ from gearsweep.bench.common import (
     steps_per_period,
     warp_steps,
 )
+from gearsweep.errors import InputError
 from gearsweep.study.run import engine
 
 try:  # Numba is optional (the `bench` / `test` extras)
@@ -381,16 +382,36 @@ def _memory_specs(sizes: list[int], main_n: int, with_numba: bool) -> list[dict]
     return memory
 
 
+def _positive_ints(option: str, text: str) -> list[int]:
+    """``N,N,...`` as integers >= 1 (one line naming the option on bad input)."""
+    try:
+        values = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        values = []
+    if not values or min(values) < 1:
+        raise InputError(f"{option} {text!r}: allowed a comma-separated list of integers >= 1")
+    return values
+
+
+def _check_rounds(args: argparse.Namespace) -> None:
+    """Refuse a ``--repeat`` below 1 and a ``--target`` that is not a positive time."""
+    if args.repeat is not None and args.repeat < 1:
+        raise InputError(f"--repeat {args.repeat}: allowed --repeat >= 1")
+    if args.target is not None and not (math.isfinite(args.target) and args.target > 0):
+        raise InputError(f"--target {args.target}: allowed a number of seconds > 0")
+
+
 def make_plan(args: argparse.Namespace) -> Plan:
     """The plan of the parsed ``gearsweep bench`` arguments (``--quick``: tiny sizes)."""
     ncpu = os.cpu_count() or 1
+    _check_rounds(args)
     if args.threads:
-        threads = sorted({int(t) for t in args.threads.split(",")})
+        threads = sorted(set(_positive_ints("--threads", args.threads)))
     else:
         threads = sorted({1, ncpu})
     with_numba = numba is not None and not args.no_numba
     if args.quick:
-        sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else [64]
+        sizes = _positive_ints("--sizes", args.sizes) if args.sizes else [64]
         main_n = sizes[-1]
         memory = [{"impl": WARP, "precision": "float32", "n": main_n, "steps": 10}]
         return Plan(
@@ -408,7 +429,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
             memory,
             ("float32",),
         )
-    sizes = [int(s) for s in (args.sizes or "100,1000,10000,100000").split(",")]
+    sizes = _positive_ints("--sizes", args.sizes or "100,1000,10000,100000")
     main_n = 10000 if 10000 in sizes else sizes[len(sizes) // 2]
     return Plan(
         False,

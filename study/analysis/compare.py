@@ -40,6 +40,12 @@ def _cells(frame: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
     )
 
 
+def pooled_axes(frame: pd.DataFrame, grid_axes: list[str], shared: list[str]) -> list[str]:
+    """The grid axes of a dataset that are not among the ``shared`` ones and take more than
+    one value: its cells pool their values in a comparison on the shared axes."""
+    return [ax for ax in grid_axes if ax not in shared and frame[ax].nunique() > 1]
+
+
 def compare(
     a: pd.DataFrame,
     b: pd.DataFrame,

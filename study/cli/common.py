@@ -17,9 +17,21 @@ if TYPE_CHECKING:
     import pandas as pd
 
 
-def split_list(text: str | None, default: list[str]) -> list[str]:
-    """``A,B`` -> ``["A", "B"]``; ``default`` for an empty option."""
-    return [s.strip() for s in text.split(",") if s.strip()] if text else default
+def split_list(text: str | None, default: list[str], option: str = "--of") -> list[str]:
+    """``A,B`` -> ``["A", "B"]``; ``default`` where the option is not given; an option that
+    names nothing (``--of ,``) is refused in one line."""
+    if text is None:
+        return default
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    if not items:
+        raise InputError(f"{option} {text!r} names nothing: give NAME[,NAME...]")
+    return items
+
+
+def check_seed(seed: int) -> None:
+    """Refuse a bootstrap ``--seed`` that NumPy's generator does not take."""
+    if not 0 <= seed < 2**128:
+        raise InputError(f"--seed {seed}: allowed 0 <= seed < 2**128")
 
 
 def print_frame(frame: pd.DataFrame, args: argparse.Namespace, out=None) -> None:

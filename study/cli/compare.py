@@ -7,7 +7,7 @@ from pathlib import Path
 
 from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.cli.common import out_dir, print_frame, split_list, table_options
+from gearsweep.study.cli.common import check_seed, out_dir, print_frame, split_list, table_options
 
 
 def run(args: argparse.Namespace) -> int:
@@ -16,6 +16,7 @@ def run(args: argparse.Namespace) -> int:
     from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.analysis import compare_figure
 
+    check_seed(args.seed)
     a, b = load(args.a), load(args.b)
     axes = [ax for ax in a.grid_axes if ax in b.grid_axes]
     if not axes:
@@ -23,6 +24,14 @@ def run(args: argparse.Namespace) -> int:
             f"'{args.a}' (grid {', '.join(a.grid_axes) or 'none'}) and '{args.b}' (grid "
             f"{', '.join(b.grid_axes) or 'none'}) have no grid axis in common: nothing to match"
         )
+    for label, data in (("A", a), ("B", b)):
+        pooled = compare.pooled_axes(data.frame, data.grid_axes, axes)
+        if pooled:
+            console.warn(
+                f"{label} ('{data.root}') also varies {', '.join(pooled)}, which the other "
+                f"dataset does not: each of {label}'s cells pools over {', '.join(pooled)} "
+                f"(its n counts every value), compared on {', '.join(axes)} only"
+            )
     table = compare.compare(a.frame, b.frame, axes, of=split_list(args.of, []), seed=args.seed)
     name = f"{Path(args.a).resolve().name}-vs-{Path(args.b).resolve().name}"
     out = out_dir(args.out, name)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.cli.common import out_dir, print_frame, split_list, table_options
+from gearsweep.study.cli.common import check_seed, out_dir, print_frame, split_list, table_options
 
 
 def run(args: argparse.Namespace) -> int:
@@ -18,6 +18,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resamples < 10 or args.resamples > 100_000:
         raise InputError(f"--resamples {args.resamples}: allowed 10 <= N <= 100000")
+    check_seed(args.seed)
     data = load(args.dataset)
     method = data.study.get("sampling", {}).get("method", "random")
     of = split_list(args.of, ["irregular"])

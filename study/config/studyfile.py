@@ -204,6 +204,10 @@ def loads(text: str, source: str = "<study>") -> Study:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ck.fail("", f"not valid TOML: {err}") from None
+    except RecursionError:  # tomllib recurses per nesting level
+        raise ck.fail(
+            "", "nested too deeply to read (thousands of levels): not a study file"
+        ) from None
     return from_data(data, source)
 
 

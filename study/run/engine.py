@@ -86,6 +86,8 @@ def check_device(device: str) -> str:
     names = [d.alias for d in wp.get_devices()]
     if device == "cuda" and "cuda:0" in names:
         return "cuda:0"
+    if not isinstance(device, str):
+        raise InputError(f"device = {device!r} is not a device name: allowed {', '.join(names)}")
     if device not in names:
         why = " (no NVIDIA CUDA driver found)" if device.startswith("cuda") and no_driver else ""
         raise InputError(

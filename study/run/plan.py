@@ -94,6 +94,8 @@ def _slurm_shard(env) -> Shard:
         raise InputError(
             "SLURM_ARRAY_TASK_* variables are not integers: pass --shard I/N"
         ) from None
+    if step < 1:
+        raise InputError(f"SLURM_ARRAY_TASK_STEP={step}: allowed a step >= 1 (or pass --shard I/N)")
     index = (task - low) // step + 1
     if (task - low) % step or not 1 <= index <= count:
         raise InputError(
