@@ -180,6 +180,14 @@ def outputs_of(frame: pd.DataFrame, of: list[str]) -> dict[str, np.ndarray]:
     return out
 
 
+def _levels(column: pd.Series) -> np.ndarray:
+    """An input column as numbers: its values, or for a choice-valued grid axis (``contact =
+    ["linear", "hertz"]``) the code of each level (PAWN conditions on levels, not on order)."""
+    if pd.api.types.is_numeric_dtype(column):
+        return column.to_numpy(dtype=float)
+    return pd.factorize(column.astype(str))[0].astype(float)
+
+
 def _varying(frame: pd.DataFrame, columns: list[str]) -> list[str]:
     return [c for c in columns if c in frame and frame[c].nunique() > 1]
 
@@ -215,7 +223,7 @@ def analyze(
     names = _varying(frame, [*grid, *drawn])
     if not names:
         raise InputError("the dataset varies no parameter: nothing to analyse")
-    x = frame[names].to_numpy(dtype=float)
+    x = np.column_stack([_levels(frame[c]) for c in names])
     for out, y in ys.items():
         ok = np.isfinite(y)
         if not ok.any() or np.ptp(y[ok]) == 0:

@@ -15,7 +15,7 @@ def run(args: argparse.Namespace) -> int:
     """``gearsweep basins DATASET``."""
     from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.basins import basin_figure, basin_maps
-    from gearsweep.study.figures.style import save_or_return
+    from gearsweep.study.figures.style import level_text, save_or_return
 
     data = load(args.dataset)
     frame = data.frame
@@ -42,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
     )
     if cell not in set(summary["cell"]):
         raise InputError(f"--cell {cell}: allowed one of the cells 0..{summary['cell'].max()}")
-    where = ", ".join(f"{ax} = {summary.set_index('cell').loc[cell, ax]:g}" for ax in axes)
+    levels = summary.set_index("cell").loc[cell]
+    where = ", ".join(f"{ax} = {level_text(levels[ax])}" for ax in axes)
     basin_figure(frame, label, cell, out / f"basin_cell{cell}.png", f"{data.name}: {where}")
     print_frame(summary, args)
     console.note(f"wrote {out}/attractors.csv, basins.csv and figures")

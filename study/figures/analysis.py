@@ -111,14 +111,16 @@ def cell_map(
         image = ax.imshow(
             grid, cmap=cmap, vmin=limits[0], vmax=limits[1], origin="lower", aspect="auto"
         )
-        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=7)
-        ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys] if y else [""], fontsize=7)
+        ax.set_xticks(range(len(xs)), [style.level_text(v) for v in xs], fontsize=7)
+        ax.set_yticks(range(len(ys)), [style.level_text(v) for v in ys] if y else [""], fontsize=7)
         ax.set_xlabel(x)
         if y:
             ax.set_ylabel(y)
         if rest:
             key = key if isinstance(key, tuple) else (key,)
-            ax.set_title(", ".join(f"{n} = {v:g}" for n, v in zip(rest, key, strict=True)))
+            ax.set_title(
+                ", ".join(f"{n} = {style.level_text(v)}" for n, v in zip(rest, key, strict=True))
+            )
     fig.colorbar(image, ax=panels[0].tolist(), label=label)
     fig.suptitle(title, fontsize=10)
     return style.save_or_return(fig, path)

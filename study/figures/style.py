@@ -4,6 +4,7 @@ labels with units, titles that fit."""
 from __future__ import annotations
 
 import math
+import numbers
 from pathlib import Path
 
 import numpy as np
@@ -100,6 +101,13 @@ def flag_title(fig, flag: str) -> None:
     """Put ``flag`` (e.g. INCOMPLETE DATASET ...) in front of the figure title, in red."""
     old = fig._suptitle.get_text() if fig._suptitle is not None else ""
     suptitle(fig, f"{flag}\n{old}" if old else flag, color="#a94442")
+
+
+def level_text(value: object) -> str:
+    """A grid level as a label: a number in ``:g`` form, a choice (``'hertz'``) as it is."""
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return f"{value:g}"
+    return str(value)
 
 
 def text_colour(value: float, cmap, vmin: float, vmax: float) -> str:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from gearsweep.study.analysis import attractors
 from gearsweep.study.dataset.read import Data
+from gearsweep.study.figures import style
 from gearsweep.study.figures.basins import basin_figure, basin_maps
 from gearsweep.study.report.render import Report, table
 
@@ -49,7 +50,8 @@ def attractor_section(rep: Report, data: Data) -> bool:
         maps["count"] = rep.figure(figs["n_attractors"], "attractors_count")
         maps["safe"] = rep.figure(figs["safe_basin"], "attractors_safe_basin")
     cell = int(summary.loc[summary["n_attractors"].idxmax(), "cell"])
-    where = ", ".join(f"{ax} = {summary.set_index('cell').loc[cell, ax]:g}" for ax in axes)
+    levels = summary.set_index("cell").loc[cell]
+    where = ", ".join(f"{ax} = {style.level_text(levels[ax])}" for ax in axes)
     basin = rep.figure(
         basin_figure(frame, label, cell, None, f"{data.name}: {where or 'the study'}"),
         "attractors_basin",

@@ -13,8 +13,13 @@ from gearsweep.study.report.render import Report
 
 
 def default_axis(data: Data) -> str | None:
-    """``speed_rph`` where it has more than 2 levels, else the grid axis with most levels."""
-    swept = [g for g in data.grid_axes + data.drawn_axes if data.frame[g].nunique() > 1]
+    """``speed_rph`` where it has more than 2 levels, else the numeric grid axis with most
+    levels (a choice such as ``contact`` has no order to draw against)."""
+    swept = [
+        g
+        for g in data.grid_axes + data.drawn_axes
+        if data.frame[g].nunique() > 1 and pd.api.types.is_numeric_dtype(data.frame[g])
+    ]
     if "speed_rph" in swept and data.frame["speed_rph"].nunique() > 2:
         return "speed_rph"
     if swept:

@@ -144,6 +144,11 @@ def _check(data: Data, bifurcation: str | None, n_boot: int) -> None:
             f"--bifurcation: '{bifurcation}' is not a swept axis of study "
             f"'{data.name}': allowed {', '.join(swept) or 'none'}"
         )
+    if bifurcation is not None and not pd.api.types.is_numeric_dtype(data.frame[bifurcation]):
+        raise InputError(
+            f"--bifurcation: '{bifurcation}' takes choices, not numbers: a bifurcation diagram "
+            "needs a numeric axis"
+        )
     if n_boot < 100:
         raise InputError(f"--bootstrap {n_boot}: allowed >= 100")
 
