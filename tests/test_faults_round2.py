@@ -45,9 +45,37 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ),
         ("a stray history file of a part that keeps none", "test_stray_history_file_is_reported"),
         ("study name 'tiny\\n'", "test_names_are_checked_whole"),
+        (
+            "integer keys through float(): seed=9007199254740993, 2**62+1, study-file seed",
+            "test_integer_keys_are_exact",
+        ),
+        (
+            "duplicate grid values spelled differently: '1.3'/1.3, auto/AUTO, 20/'20'",
+            "test_duplicate_grid_values_compared_resolved",
+        ),
+        ("compare of a D x speed dataset with a D-only one", "test_compare_says_what_it_pools"),
     ],
     "3 hangs": [
         ("a FIFO as the study file, in .locks/, as a part file", "test_fifos_are_never_opened"),
+    ],
+    "4 tracebacks": [
+        (
+            "integer keys given inf / nan / 400-digit literals (CLI, study file, API)",
+            "test_integer_keys_are_exact",
+        ),
+        ("5,000-deep TOML, 100,000-deep _study.json", "test_deep_nesting_is_one_line"),
+        (
+            "bench --sizes/--threads abc, --repeat -1; --seed -1 and --of , on the analyses",
+            "test_bad_options_are_one_line",
+        ),
+        (
+            "SLURM_ARRAY_TASK_STEP=0; run_ensemble(device=None)",
+            "test_bad_shard_step_and_device",
+        ),
+        (
+            "report, sensitivity, compare, basins on a choice-valued grid axis",
+            "test_analyses_on_a_choice_axis",
+        ),
     ],
 }
 
@@ -277,3 +305,143 @@ def test_fifos_are_never_opened(tiny, tmp_path, capsys):
     code, out, err = _within(120, lambda: _main(capsys, "run", str(study), "-o", str(root)))
     assert code == 0 and "moved 1 entries" in err and "instances/part-00002.parquet" in err
     assert "complete, 6 of 6 parts" in out
+
+
+def test_integer_keys_are_exact(tmp_path, capsys):
+    import numpy as np
+
+    from gearsweep.study.config import design, keys
+
+    assert keys.resolve({"seed": "9007199254740993"})["seed"][0] == 9007199254740993
+    assert keys.resolve({"seed": 2**62})["seed"][0] == 2**62
+    for value in (2**62 + 1, "4611686018427387905"):
+        with pytest.raises(InputError, match="is out of range: allowed 0 <= seed <= 46116"):
+            keys.resolve({"seed": value})
+    for value in ("inf", "nan", np.inf, float("nan"), "1" * 400, 10**400, "1e999999999"):
+        with pytest.raises(InputError) as info:
+            keys.resolve({"teeth": value})
+        msg = str(info.value)
+        assert "key 'teeth'" in msg and "8 <= teeth <= 500" in msg and len(msg) < 140, msg
+    with pytest.raises(InputError, match="'teeth' = 10000000000000000000000000000000 is out of"):
+        keys.resolve({"teeth": 10**31})
+    for args in (["--set", "teeth=inf"], ["--set", "teeth=" + "9" * 400]):
+        code, out, err = _main(capsys, "simulate", *args)
+        assert code == 2 and "8 <= teeth <= 500" in _one_line(err) and out == ""
+    # a study file: the seed exact, a bad integer labelled with its own table
+    text = 'name = "s"\nseed = 9007199254740993\n[model]\nn_max = 6\n'
+    study = studyfile.loads(text)
+    assert design.build_design(study).cell_cols["seed"][0] == 9007199254740993
+    with pytest.raises(InputError, match=r"\[model\]: key 'teeth' = nan is out of range"):
+        studyfile.loads('name = "s"\n[model]\nteeth = nan\n')
+
+
+@pytest.mark.parametrize(
+    "axis",
+    ['D = ["1.3", 1.3]', 'dt = ["auto", "AUTO"]', 'teeth = [20, "20"]', "load = [150, 150.0]"],
+)
+def test_duplicate_grid_values_compared_resolved(axis):
+    text = f'name = "s"\nreplicates = 2\n[model]\nn_max = 6\n[grid]\n{axis}\n'
+    with pytest.raises(InputError, match="appears twice on the axis"):
+        studyfile.loads(text)
+
+
+# --- 4 tracebacks ------------------------------------------------------------------------------
+
+
+def test_deep_nesting_is_one_line(tiny, tmp_path, capsys):
+    deep = tmp_path / "deep.toml"
+    deep.write_text('name = "deep"\nx = ' + "[" * 5000 + "]" * 5000 + "\n")
+    code, _, err = _main(capsys, "run", str(deep), "-o", str(tmp_path / "x"))
+    assert code == 2 and "nested too deeply" in _one_line(err)
+    root = _copy(tiny[1], tmp_path / "d")
+    (root / "_study.json").write_text("[" * 100_000 + "]" * 100_000)
+    code, _, err = _main(capsys, "status", str(root))
+    assert code == 2 and "_study.json is unreadable" in _one_line(err)
+
+
+def test_bad_options_are_one_line(tiny, capsys):
+    _, src = tiny
+    cases = [
+        (["bench", "--sizes", "abc"], "--sizes 'abc'"),
+        (["bench", "--threads", "abc"], "--threads 'abc'"),
+        (["bench", "--sizes", "0"], "integers >= 1"),
+        (["bench", "--repeat", "-1"], "--repeat -1"),
+        (["bench", "--target", "nan"], "--target nan"),
+        (["sensitivity", str(src), "--seed", "-1"], "--seed -1"),
+        (["compare", str(src), str(src), "--seed", "-1"], "--seed -1"),
+        (["sensitivity", str(src), "--of", ","], "--of ',' names nothing"),
+        (["compare", str(src), str(src), "--of", ","], "--of ',' names nothing"),
+    ]
+    for args, needle in cases:
+        code, out, err = _main(capsys, *args)
+        assert code == 2 and needle in _one_line(err) and out == "", args
+
+
+def test_bad_shard_step_and_device():
+    import gearsweep as api
+    from gearsweep.study.config import keys
+    from gearsweep.study.run import plan
+
+    env = {"SLURM_ARRAY_TASK_ID": "3", "SLURM_ARRAY_TASK_COUNT": "4", "SLURM_ARRAY_TASK_STEP": "0"}
+    with pytest.raises(InputError, match="SLURM_ARRAY_TASK_STEP=0: allowed a step >= 1"):
+        plan.parse_shard(None, env)
+    cols = keys.resolve({"warmup_periods": 1, "record_periods": 1}, 2)
+    with pytest.raises(InputError, match="device = None is not a device name"):
+        api.run_ensemble(cols, [0, 1], device=None)
+
+
+CHOICE = """\
+name = "{name}"
+replicates = 2
+
+[model]
+n_max = 6
+
+[grid]
+{axes}
+
+[integration]
+warmup_periods = 2
+record_periods = 2
+"""
+
+
+def _choice_study(tmp_path: Path, name: str, axes: str) -> Path:
+    study = tmp_path / f"{name}.toml"
+    study.write_text(CHOICE.format(name=name, axes=axes))
+    return study
+
+
+def test_analyses_on_a_choice_axis(tmp_path, capsys):
+    study = _choice_study(tmp_path, "choice", 'contact = ["linear", "hertz"]\nD = [1.3, 1.7]')
+    root = tmp_path / "ch"
+    code, _, err = _main(capsys, "run", str(study), "-o", str(root))
+    assert code == 0, err
+    for args, made in (
+        (["sensitivity", str(root), "-o", str(tmp_path / "s")], "s/sensitivity.csv"),
+        (["compare", str(root), str(root), "-o", str(tmp_path / "c")], "c/compare.csv"),
+        (["basins", str(root), "-o", str(tmp_path / "b")], "b/basins.csv"),
+        (["report", str(root), "-o", str(tmp_path / "r")], "r/index.html"),
+    ):
+        code, out, err = _main(capsys, *args)
+        assert code == 0 and "Traceback" not in err, err
+        assert (tmp_path / made).is_file()
+    assert "contact" in (tmp_path / "s" / "sensitivity.csv").read_text()
+    code, _, err = _main(capsys, "report", str(root), "--bifurcation", "contact")
+    assert code == 2 and "takes choices, not numbers" in _one_line(err)
+
+
+def test_compare_says_what_it_pools(tmp_path, capsys):
+    both = _choice_study(tmp_path, "both", "D = [1.3, 1.7]\nspeed_rph = [12000, 18000]")
+    only = _choice_study(tmp_path, "only", "D = [1.3, 1.7]")
+    for study in (both, only):
+        code, _, err = _main(capsys, "run", str(study), "-o", str(tmp_path / study.stem))
+        assert code == 0, err
+    a, b = str(tmp_path / "both"), str(tmp_path / "only")
+    code, out, err = _main(capsys, "compare", a, b, "-o", str(tmp_path / "c"), "--json")
+    assert code == 0
+    warning = [ln for ln in err.splitlines() if ln.startswith("gearsweep: warning:")]
+    assert len(warning) == 1 and "also varies speed_rph" in warning[0]
+    assert "compared on D only" in warning[0] and "A (" in warning[0]
+    rows = json.loads(out)
+    assert [r["n_a"] for r in rows] == [4, 4] and [r["n_b"] for r in rows] == [2, 2]
