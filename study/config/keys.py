@@ -680,7 +680,7 @@ def _parse_int(key: Key, name: str, value: object, shown: object) -> int:
         if not (value.is_finite() if exact else math.isfinite(value)):
             raise _out_of_range(key, name, shown)
         # compare before converting: a 400-digit or 1e999999999 literal never becomes an int
-        if value > min(key.hi, INT64_MAX) or value < max(key.lo, -INT64_MAX - 1):
+        if not -INT64_MAX - 1 <= value <= INT64_MAX:
             raise _out_of_range(key, name, shown)
         if value != int(value):
             raise InputError(
@@ -690,7 +690,7 @@ def _parse_int(key: Key, name: str, value: object, shown: object) -> int:
     low_bad = value < key.lo or (key.lo_open and value == key.lo)
     high_bad = value > key.hi or (key.hi_open and value == key.hi)
     if low_bad or high_bad or not -INT64_MAX - 1 <= value <= INT64_MAX:
-        raise _out_of_range(key, name, shown)
+        raise _out_of_range(key, name, value)
     return value
 
 
@@ -720,7 +720,7 @@ def _parse_scalar(key: Key, name: str, value: object) -> object:
     low_bad = v < key.lo or (key.lo_open and v == key.lo)
     high_bad = v > key.hi or (key.hi_open and v == key.hi)
     if not math.isfinite(v) or low_bad or high_bad:
-        raise _out_of_range(key, name, shown)
+        raise _out_of_range(key, name, v if isinstance(shown, str) else shown)
     return v
 
 
