@@ -11,11 +11,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import subprocess
+import sys
 import threading
 from pathlib import Path
 
 import pytest
-from test_study_common import error_lines, gearsweep, write_study
+from test_study_common import cli_env, error_lines, gearsweep, write_study
 
 from gearsweep.errors import InputError
 from gearsweep.study.cli import main
@@ -76,6 +78,7 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "report, sensitivity, compare, basins on a choice-valued grid axis",
             "test_analyses_on_a_choice_axis",
         ),
+        ("Ctrl-C while the commands load (before main's try)", "test_ctrl_c_while_loading"),
     ],
 }
 
@@ -445,3 +448,23 @@ def test_compare_says_what_it_pools(tmp_path, capsys):
     assert "compared on D only" in warning[0] and "A (" in warning[0]
     rows = json.loads(out)
     assert [r["n_a"] for r in rows] == [4, 4] and [r["n_b"] for r in rows] == [2, 2]
+
+
+def test_ctrl_c_while_loading(capsys, monkeypatch):
+    import importlib
+
+    def interrupted(name):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(importlib, "import_module", interrupted)
+    code, out, err = _main(capsys, "keys")
+    assert code == 130 and "interrupted" in err and "Traceback" not in err and out == ""
+    # the console script imports only light modules before main's try
+    proc = subprocess.run(
+        [sys.executable, "-X", "importtime", "-c", "import gearsweep.study.cli.main"],
+        capture_output=True,
+        text=True,
+        env=cli_env(),
+    )
+    loaded = {ln.split("|")[-1].strip() for ln in proc.stderr.splitlines() if "|" in ln}
+    assert not {"numpy", "pandas", "warp", "matplotlib"} & loaded, sorted(loaded)

@@ -3,47 +3,32 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 from collections.abc import Sequence
 
 from gearsweep.errors import InputError
-from gearsweep.study import console
-from gearsweep.study.cli import (
-    basins,
-    bench,
-    compare,
-    continuation,
-    converge,
-    export,
-    faults,
-    keys,
-    plot,
-    refine,
-    report,
-    run,
-    sensitivity,
-    simulate,
-    status,
-)
+from gearsweep.study.cli import faults
 
 #: The subcommands in the order ``gearsweep --help`` lists them: each module registers its
 #: parser with ``add_parser(sub)`` and runs with ``run(args)`` (lazy imports inside ``run``).
+#: They are imported by :func:`build_parser`, inside :func:`main`'s handling of Ctrl-C.
 COMMANDS = (
-    simulate,
-    plot,
-    keys,
-    run,
-    status,
-    report,
-    bench,
-    sensitivity,
-    compare,
-    export,
-    basins,
-    continuation,
-    refine,
-    converge,
+    "simulate",
+    "plot",
+    "keys",
+    "run",
+    "status",
+    "report",
+    "bench",
+    "sensitivity",
+    "compare",
+    "export",
+    "basins",
+    "continuation",
+    "refine",
+    "converge",
 )
 
 
@@ -58,8 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"gearsweep {gearsweep.__version__}")
     _verbosity_flags(parser, 0)
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in COMMANDS:
-        command.add_parser(sub)
+    for name in COMMANDS:
+        importlib.import_module(f"gearsweep.study.cli.{name}").add_parser(sub)
     return parser
 
 
@@ -80,12 +65,14 @@ def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit code (2 for bad input)."""
-    parser = build_parser()
-    for choice in _subparsers(parser):
-        _verbosity_flags(choice, argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-    console.set_verbosity(getattr(args, "quiet", False), getattr(args, "verbose", 0))
-    try:
+    try:  # from the start: Ctrl-C while the commands load is one line too
+        from gearsweep.study import console
+
+        parser = build_parser()
+        for choice in _subparsers(parser):
+            _verbosity_flags(choice, argparse.SUPPRESS)
+        args = parser.parse_args(argv)
+        console.set_verbosity(getattr(args, "quiet", False), getattr(args, "verbose", 0))
         return args.func(args)
     except InputError as err:
         print(f"gearsweep: error: {err}", file=sys.stderr)
