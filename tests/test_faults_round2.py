@@ -80,6 +80,13 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ),
         ("Ctrl-C while the commands load (before main's try)", "test_ctrl_c_while_loading"),
     ],
+    "5 degraded": [
+        (
+            "kill -9 during report leaves .NAME.building-* / .old-*: removed on the next start",
+            "test_report_replaces_only_reports",
+        ),
+        ("np.array(1.5) as a setting; open_table(None)", "test_zero_d_settings_and_no_path"),
+    ],
 }
 
 
@@ -118,6 +125,9 @@ def _copy(src: Path, dst: Path) -> Path:
     return dst
 
 
+_TEXT = {"capture_output": True, "text": True, "check": True}
+
+
 def _snapshot(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
@@ -140,8 +150,14 @@ def test_report_replaces_only_reports(tiny, tmp_path, capsys):
     assert code == 0, err
     assert (report / ".gearsweep-report").is_file()
     (report / "mine.txt").write_text("a report folder is the report's: replaced whole")
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], **_TEXT)
+    pid = int(dead.stdout)  # a process that has ended: its builds were killed
+    for stale in (f".r.building-{pid}-1", f".r.old-{pid}-2", f".r.building-{os.getpid()}-3"):
+        (tmp_path / stale).mkdir()
     code, _, err = _main(capsys, "report", str(src), "-o", str(report))
     assert code == 0 and not (report / "mine.txt").exists() and (report / "index.html").is_file()
+    left = sorted(p.name for p in tmp_path.glob(".r.*"))
+    assert left == [f".r.building-{os.getpid()}-3"]  # a live process's build is kept
 
 
 def test_overwrite_deletes_only_the_datasets_own_files(tiny, tmp_path, capsys):
@@ -468,3 +484,17 @@ def test_ctrl_c_while_loading(capsys, monkeypatch):
     )
     loaded = {ln.split("|")[-1].strip() for ln in proc.stderr.splitlines() if "|" in ln}
     assert not {"numpy", "pandas", "warp", "matplotlib"} & loaded, sorted(loaded)
+
+
+def test_zero_d_settings_and_no_path():
+    import numpy as np
+
+    import gearsweep as api
+    from gearsweep.study.config import keys
+
+    cols = keys.resolve({"D": np.array(1.5), "teeth": np.array(20), "contact": np.array("hertz")})
+    assert cols["D_pinion"][0] == 1.5 and cols["teeth_gear"][0] == 20
+    assert cols["contact"][0] == "hertz"
+    for bad in (None, 5):
+        with pytest.raises(InputError, match="is not a path"):
+            api.open_table(bad)

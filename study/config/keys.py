@@ -695,6 +695,8 @@ def _parse_int(key: Key, name: str, value: object, shown: object) -> int:
 
 
 def _parse_scalar(key: Key, name: str, value: object) -> object:
+    if isinstance(value, np.ndarray) and value.ndim == 0:  # np.array(1.5) is the number 1.5
+        value = value.item()
     if key.kind == "choice":
         if not isinstance(value, str) or value not in key.choices:
             raise InputError(f"key '{name}' = {value!r} is not allowed: {key.range_text()}")

@@ -5,6 +5,7 @@ paper cases, the amplitude-convention study, the default study)."""
 from __future__ import annotations
 
 import json
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -108,6 +109,8 @@ def load(path: str | Path) -> Data:
     """Read a dataset (instance table, histories, study file, units, versions): exactly its
     verified parts (:func:`gearsweep.study.dataset.verify.readable`); refused where a part is
     broken."""
+    if not isinstance(path, str | os.PathLike):
+        raise InputError(f"dataset = {path!r} is not a path: give the dataset folder")
     root = Path(path)
     if not root.is_dir():
         raise InputError(f"dataset '{root}' does not exist (run `gearsweep run STUDY.toml` first)")

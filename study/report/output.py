@@ -9,6 +9,7 @@ import ctypes
 import ctypes.util
 import json
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -42,9 +43,35 @@ def check_target(out: Path) -> None:
         )
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale(out: Path) -> list[Path]:
+    """Remove the ``.<name>.building-<pid>-*`` and ``.<name>.old-<pid>-*`` folders beside
+    ``out`` that a killed build (kill -9) left, those whose process no longer runs; returns
+    them."""
+    pattern = re.compile(rf"\.{re.escape(out.name)}\.(building|old)-(\d+)-\d+")
+    gone = []
+    for path in out.parent.iterdir() if out.parent.is_dir() else ():
+        match = pattern.fullmatch(path.name)
+        if match and path.is_dir() and not path.is_symlink() and not _alive(int(match[2])):
+            shutil.rmtree(path, ignore_errors=True)
+            gone.append(path)
+    return gone
+
+
 def staging(out: Path) -> Path:
-    """A fresh temporary folder beside ``out`` (same file system, so the swap is a rename)."""
+    """A fresh temporary folder beside ``out`` (same file system, so the swap is a rename);
+    the leftovers of killed builds of ``out`` are removed first."""
     out.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale(out)
     tmp = out.parent / f".{out.name}.building-{os.getpid()}-{time.monotonic_ns()}"
     tmp.mkdir()
     return tmp
