@@ -86,6 +86,11 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "test_report_replaces_only_reports",
         ),
         ("np.array(1.5) as a setting; open_table(None)", "test_zero_d_settings_and_no_path"),
+        (
+            "report / basins write before refusing a flag; basins --tol nan/-1; -o '' and "
+            "--dask '' taken as absent",
+            "test_refusals_write_nothing",
+        ),
     ],
 }
 
@@ -498,3 +503,19 @@ def test_zero_d_settings_and_no_path():
     for bad in (None, 5):
         with pytest.raises(InputError, match="is not a path"):
             api.open_table(bad)
+
+
+def test_refusals_write_nothing(tiny, tmp_path, capsys):
+    study, src = tiny
+    cases = [
+        (["report", str(src), "-o", str(tmp_path / "r"), "--axes", "nope"], "nope"),
+        (["basins", str(src), "-o", str(tmp_path / "b"), "--cell", "99"], "--cell 99"),
+        (["basins", str(src), "-o", str(tmp_path / "b"), "--tol", "nan"], "--tol nan"),
+        (["basins", str(src), "-o", str(tmp_path / "b"), "--tol", "-1"], "--tol -1.0"),
+        (["run", str(study), "-o", ""], "--output '' is empty"),
+        (["run", str(study), "-o", str(tmp_path / "d"), "--dask", ""], "--dask '' is empty"),
+    ]
+    for args, needle in cases:
+        code, out, err = _main(capsys, *args)
+        assert code == 2 and needle in _one_line(err) and out == "", (args, err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from gearsweep.errors import InputError
@@ -17,6 +18,8 @@ def run(args: argparse.Namespace) -> int:
     from gearsweep.study.figures.basins import basin_figure, basin_maps
     from gearsweep.study.figures.style import level_text, save_or_return
 
+    if not (math.isfinite(args.tol) and args.tol > 0):
+        raise InputError(f"--tol {args.tol}: allowed a tolerance > 0 (default {attractors.TOL})")
     data = load(args.dataset)
     frame = data.frame
     needed = ("dte_initial", "dte_rate_initial", "poincare_dte")
@@ -29,12 +32,6 @@ def run(args: argparse.Namespace) -> int:
     axes = list(data.grid_axes)
     table = attractors.basins(frame, label, axes)
     summary = attractors.cell_summary(table, axes)
-    out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-basins")
-    table.to_csv(out / "attractors.csv", index=False)
-    summary.to_csv(out / "basins.csv", index=False)
-    if axes:
-        for stem, fig in basin_maps(summary, axes, data.name).items():
-            save_or_return(fig, out / f"{stem}.png")
     cell = (
         args.cell
         if args.cell is not None
@@ -42,6 +39,12 @@ def run(args: argparse.Namespace) -> int:
     )
     if cell not in set(summary["cell"]):
         raise InputError(f"--cell {cell}: allowed one of the cells 0..{summary['cell'].max()}")
+    out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-basins")
+    table.to_csv(out / "attractors.csv", index=False)
+    summary.to_csv(out / "basins.csv", index=False)
+    if axes:
+        for stem, fig in basin_maps(summary, axes, data.name).items():
+            save_or_return(fig, out / f"{stem}.png")
     levels = summary.set_index("cell").loc[cell]
     where = ", ".join(f"{ax} = {level_text(levels[ax])}" for ax in axes)
     basin_figure(frame, label, cell, out / f"basin_cell{cell}.png", f"{data.name}: {where}")

@@ -80,11 +80,17 @@ def check_writable_file(path: str, option: str) -> None:
 
 
 def check_out_dir(path: str) -> None:
-    """Refuse, before any computing, an output folder that cannot be written."""
+    """Refuse, before any computing, an output folder that cannot be written (a folder this
+    check had to create is removed again: a later refusal leaves nothing behind)."""
     if os.path.exists(path) and not os.path.isdir(path):
         raise InputError(f"--output {path}: is a file, not a folder: remove it or choose another")
+    made = not os.path.exists(path)
     os.makedirs(path, exist_ok=True)
-    check_writable_file(os.path.join(path, ".gearsweep-write-check"), "--output")
+    try:
+        check_writable_file(os.path.join(path, ".gearsweep-write-check"), "--output")
+    finally:
+        if made:
+            os.rmdir(path)
 
 
 def table_options(parser: argparse.ArgumentParser, *, what: str, out: str, old: bool) -> None:

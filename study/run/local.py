@@ -69,6 +69,9 @@ def run(study_path: str, options: RunOptions, out=None, err=None) -> int:
     err = err or sys.stderr
     t0 = time.perf_counter()
     check_environment()
+    for option, value in (("--output", options.output), ("--dask", options.dask)):
+        if value is not None and not str(value).strip():
+            raise InputError(f"{option} {value!r} is empty: give a value or leave the option out")
     study = load(study_path)
     shard = parse_shard(options.shard)
     if options.threads is not None and options.threads < 1:
