@@ -91,6 +91,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "--dask '' taken as absent",
             "test_refusals_write_nothing",
         ),
+        (
+            "compare / basins (sensitivity) -o where the file system refuses: exit 3, not 2",
+            "test_output_the_file_system_refuses",
+        ),
     ],
 }
 
@@ -519,3 +523,14 @@ def test_refusals_write_nothing(tiny, tmp_path, capsys):
         code, out, err = _main(capsys, *args)
         assert code == 2 and needle in _one_line(err) and out == "", (args, err)
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_output_the_file_system_refuses(tiny, tmp_path, capsys):
+    _, src = tiny
+    (tmp_path / "afile").write_text("x")
+    target = str(tmp_path / "afile" / "out")
+    for args in (["compare", str(src), str(src)], ["basins", str(src)]):  # common.out_dir
+        code, out, err = _main(capsys, *args, "-o", target)
+        line = _one_line(err)
+        assert code == 3 and "afile/out" in line and "a file stands where a folder" in line, line
+    assert (tmp_path / "afile").read_text() == "x"

@@ -44,12 +44,13 @@ def print_frame(frame: pd.DataFrame, args: argparse.Namespace, out=None) -> None
 
 
 def out_dir(arg: str | None, default: str) -> Path:
-    """The output folder ``arg`` (default ``reports/<default>``), created."""
+    """The output folder ``arg`` (default ``reports/<default>``), created; a file system that
+    refuses (read-only, a file in the way) is an ``OSError`` naming the folder (exit 3)."""
     path = Path(arg) if arg else Path("reports") / default
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise InputError(f"--output {path}: cannot create the folder ({err.strerror})") from None
+        raise OSError(err.errno, err.strerror, str(path)) from None
     return path
 
 
