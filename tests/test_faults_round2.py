@@ -95,6 +95,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "compare / basins (sensitivity) -o where the file system refuses: exit 3, not 2",
             "test_output_the_file_system_refuses",
         ),
+        (
+            "Dask worker with --nthreads 2: the first task builds the kernels alone",
+            "test_first_dask_task_runs_alone",
+        ),
     ],
 }
 
@@ -534,3 +538,45 @@ def test_output_the_file_system_refuses(tiny, tmp_path, capsys):
         line = _one_line(err)
         assert code == 3 and "afile/out" in line and "a file stands where a folder" in line, line
     assert (tmp_path / "afile").read_text() == "x"
+
+
+def test_first_dask_task_runs_alone(monkeypatch):
+    import time
+
+    from gearsweep.study.run import cluster
+
+    monkeypatch.setattr(cluster, "_WARM", [])
+    running, seen = [0], []
+    guard = threading.Lock()
+
+    def task(result):
+        def call():
+            with guard:
+                running[0] += 1
+                seen.append(running[0])
+            time.sleep(0.2)
+            with guard:
+                running[0] -= 1
+            return result
+
+        return call
+
+    first = [threading.Thread(target=cluster.first_alone, args=(task([]),)) for _ in range(2)]
+    for t in first:  # calls that compute nothing (stopped) leave the process cold
+        t.start()
+    for t in first:
+        t.join()
+    assert seen == [1, 1] and not cluster._WARM
+    threads = [threading.Thread(target=cluster.first_alone, args=(task([1]),)) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert cluster._WARM and seen[2] == 1  # the first computing call ran alone
+    warm = [threading.Thread(target=cluster.first_alone, args=(task([1]),)) for _ in range(3)]
+    seen.clear()
+    for t in warm:
+        t.start()
+    for t in warm:
+        t.join()
+    assert max(seen) > 1  # once warm, tasks run side by side

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import threading
 import time
 
 from gearsweep.errors import InputError
@@ -51,6 +52,26 @@ def connect_dask(address: str):
         ) from None
 
 
+#: Held by a worker process's first task while it builds and compiles the kernels: Warp's
+#: code generation is not thread-safe (a worker with ``--nthreads 2`` failed tasks with "AST
+#: constructor recursion depth mismatch"), so the other threads wait for the cached modules.
+_FIRST_TASK = threading.Lock()
+_WARM: list[bool] = []
+
+
+def first_alone(call):
+    """``call()``, alone in this process until one call has computed a part (the kernels are
+    then built, loaded and cached); later calls run side by side."""
+    if not _WARM:
+        with _FIRST_TASK:
+            if not _WARM:
+                done = call()
+                if done:
+                    _WARM.append(True)
+                return done
+    return call()
+
+
 def dask_compute(task: PartTask, threads_by_worker: dict[str, int]) -> list[dict]:
     """Entry point on a Dask worker: engine threads as the client planned for this worker;
     stops (and writes nothing) once the client's lock is no longer live."""
@@ -69,7 +90,9 @@ def dask_compute(task: PartTask, threads_by_worker: dict[str, int]) -> list[dict
 
     if not live():
         return []
-    done = compute(task, threads=threads, should_stop=lambda: not live(), may_write=live)
+    done = first_alone(
+        lambda: compute(task, threads=threads, should_stop=lambda: not live(), may_write=live)
+    )
     return [r.__dict__ for r in done]
 
 
