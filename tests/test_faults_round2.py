@@ -99,6 +99,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "Dask worker with --nthreads 2: the first task builds the kernels alone",
             "test_first_dask_task_runs_alone",
         ),
+        (
+            "a real Dask worker with --nthreads 2 (every task failed on a Warp codegen race)",
+            "test_dask_worker_with_two_threads",
+        ),
     ],
 }
 
@@ -580,3 +584,35 @@ def test_first_dask_task_runs_alone(monkeypatch):
     for t in warm:
         t.join()
     assert max(seen) > 1  # once warm, tasks run side by side
+
+
+def test_dask_worker_with_two_threads(tmp_path):
+    pytest.importorskip("distributed")
+    import distributed
+    from test_study_dask import _dask, _free_port
+
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    common = ["--host", "127.0.0.1", "--no-dashboard"]
+    procs = []
+    try:
+        for name, args in (
+            ("scheduler", ["scheduler", "--port", str(port), *common]),
+            ("worker", ["worker", address, "--nthreads", "2", "--no-nanny", *common]),
+        ):
+            log = open(tmp_path / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+            procs.append(subprocess.Popen(_dask(*args), stdout=log, stderr=log, env=cli_env()))
+            if name == "scheduler":
+                with distributed.Client(address, timeout=60):
+                    pass
+        study = write_study(tmp_path, part_size=1)  # 16 parts: both threads take tasks
+        proc = gearsweep("run", str(study), "--output", str(tmp_path / "d"), "--dask", address)
+        assert proc.returncode == 0, proc.stderr
+        assert "complete, 16 of 16 parts" in proc.stdout
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
