@@ -95,6 +95,7 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "compare / basins (sensitivity) -o where the file system refuses: exit 3, not 2",
             "test_output_the_file_system_refuses",
         ),
+        ("export --netcdf failing mid-write leaves its .x.nc.tmp", "test_export_leaves_no_tmp"),
         (
             "Dask worker with --nthreads 2: the first task builds the kernels alone",
             "test_first_dask_task_runs_alone",
@@ -616,3 +617,18 @@ def test_dask_worker_with_two_threads(tmp_path):
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_export_leaves_no_tmp(tiny, tmp_path, capsys, monkeypatch):
+    import errno
+
+    import xarray as xr
+
+    def full(self, path, **kwargs):
+        Path(path).write_bytes(b"partial")
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", full)
+    code, _, err = _main(capsys, "export", str(tiny[1]), "--netcdf", str(tmp_path / "x.nc"))
+    assert code == 3 and "No space left on device" in _one_line(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == []

@@ -122,7 +122,11 @@ def export_netcdf(path: str | Path, out: str | Path) -> Path:
     """Write :func:`open_dataset` of ``path`` to the netCDF-4 file ``out`` (h5netcdf)."""
     ds = open_dataset(path)
     out = Path(out)
-    tmp = out.with_name(f".{out.name}.tmp")
-    ds.to_netcdf(tmp, engine="h5netcdf")
-    tmp.replace(out)
+    tmp = out.with_name(f".{out.name}.tmp")  # a killed export's is overwritten by the next
+    try:
+        ds.to_netcdf(tmp, engine="h5netcdf")
+        tmp.replace(out)
+    except BaseException:  # a full disk, Ctrl-C: no partial file is left
+        tmp.unlink(missing_ok=True)
+        raise
     return out
