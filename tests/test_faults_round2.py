@@ -56,6 +56,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "test_duplicate_grid_values_compared_resolved",
         ),
         ("compare of a D x speed dataset with a D-only one", "test_compare_says_what_it_pools"),
+        (
+            "a grid cell with wm_phases = 'zero' and replicates > 1: identical replicates",
+            "test_duplicate_grid_values_compared_resolved",
+        ),
     ],
     "3 hangs": [
         ("a FIFO as the study file, in .locks/, as a part file", "test_fifos_are_never_opened"),
@@ -380,6 +384,11 @@ def test_duplicate_grid_values_compared_resolved(axis):
     text = f'name = "s"\nreplicates = 2\n[model]\nn_max = 6\n[grid]\n{axis}\n'
     with pytest.raises(InputError, match="appears twice on the axis"):
         studyfile.loads(text)
+    # identical replicates in some cells: refused like the same setting in [model]
+    zero = 'name = "s"\nreplicates = 2\n[grid]\nwm_phases = ["random", "zero"]\n'
+    with pytest.raises(InputError, match=r"\[grid\] wm_phases: 'zero' with replicates > 1"):
+        studyfile.loads(zero)
+    assert studyfile.loads(zero.replace("replicates = 2", "replicates = 1")).n_cells == 2
 
 
 # --- 4 tracebacks ------------------------------------------------------------------------------

@@ -281,6 +281,12 @@ def from_data(data: dict, source: str = "<study>") -> Study:
             "'zero' with replicates > 1 and no [random] draws "
             "makes every replicate identical: use wm_phases = 'random' or replicates = 1",
         )
+    if replicates > 1 and not random and "zero" in grid.get("wm_phases", []):
+        raise ck.fail(
+            "[grid] wm_phases",
+            "'zero' with replicates > 1 and no [random] draws makes every replicate of "
+            "those cells identical: keep wm_phases = 'random', or use replicates = 1",
+        )
     return Study(
         source,
         name,
