@@ -57,6 +57,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ),
         ("compare of a D x speed dataset with a D-only one", "test_compare_says_what_it_pools"),
         (
+            "basins on a study whose instances all start at equilibrium",
+            "test_analyses_on_a_choice_axis",
+        ),
+        (
             "a grid cell with wm_phases = 'zero' and replicates > 1: identical replicates",
             "test_duplicate_grid_values_compared_resolved",
         ),
@@ -472,6 +476,8 @@ def test_analyses_on_a_choice_axis(tmp_path, capsys):
         code, out, err = _main(capsys, *args)
         assert code == 0 and "Traceback" not in err, err
         assert (tmp_path / made).is_file()
+        if args[0] == "basins":  # every instance started at the equilibrium: said so
+            assert "gearsweep: warning: every instance of each cell" in err
     assert "contact" in (tmp_path / "s" / "sensitivity.csv").read_text()
     code, _, err = _main(capsys, "report", str(root), "--bifurcation", "contact")
     assert code == 2 and "takes choices, not numbers" in _one_line(err)

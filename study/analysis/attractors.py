@@ -89,6 +89,13 @@ def _cell_groups(part: pd.DataFrame, tol: float, rms_tol: float) -> np.ndarray:
     return label
 
 
+def one_start_per_cell(frame: pd.DataFrame) -> bool:
+    """Whether every instance of each cell started from the same state (e.g. all from the
+    static equilibrium): its basin tables then measure no basin of attraction."""
+    start = frame.groupby("cell")[["dte_initial", "dte_rate_initial"]].nunique()
+    return bool((start <= 1).all().all())
+
+
 def assign(frame: pd.DataFrame, *, tol: float = TOL, rms_tol: float = RMS_TOL) -> np.ndarray:
     """Attractor number per instance of ``frame`` (within its cell; see the module rule)."""
     out = np.full(len(frame), -1, dtype=np.int64)

@@ -28,6 +28,12 @@ def run(args: argparse.Namespace) -> int:
             f"'{args.dataset}' has no initial-state columns (made before they existed): "
             "rerun it with --overwrite"
         )
+    if attractors.one_start_per_cell(frame):
+        console.warn(
+            f"every instance of each cell of '{args.dataset}' started from the same state "
+            "(initial = 'equilibrium'?): the tables show where the W-M phases lead, not basins "
+            "of attraction; set initial = 'random' for basin stability (docs/study.md)"
+        )
     label = attractors.assign(frame, tol=args.tol)
     axes = list(data.grid_axes)
     table = attractors.basins(frame, label, axes)
