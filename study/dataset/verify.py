@@ -174,11 +174,9 @@ def strays(root: Path, content: dict) -> list[Path]:
     root = Path(root)
     n_parts = content["n_parts"]
     layout = Layout(root, n_parts)
-    hist = np.asarray(content["history_instances"], dtype=np.int64)
-    keeping = [k for k, ids in enumerate(partition(content)) if np.isin(hist, ids).any()]
     wanted = {
         INSTANCES: {layout.instance_part(k).name for k in range(n_parts)},
-        HISTORIES: {layout.history_part(k).name for k in keeping},
+        HISTORIES: {layout.history_part(k).name for k in history_parts(content)},
     }
     out: list[Path] = []
     for entry in sorted(root.iterdir()):
@@ -193,6 +191,14 @@ def strays(root: Path, content: dict) -> list[Path]:
                 if p.name not in wanted[entry.name] or not p.is_file() or p.is_symlink()
             )
     return out
+
+
+def history_parts(content: dict) -> list[int]:
+    """The parts that keep histories (hold an id of ``history_instances``)."""
+    hist = np.asarray(content["history_instances"], dtype=np.int64)
+    if not content.get("rounds"):  # part k holds ids k * part_size ... (k + 1) * part_size - 1
+        return sorted(set((hist // int(content["part_size"])).tolist()))
+    return [k for k, ids in enumerate(partition(content)) if np.isin(hist, ids).any()]
 
 
 def move_strays(root: Path, found: list[Path]) -> Path:
