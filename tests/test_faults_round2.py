@@ -87,6 +87,7 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "test_analyses_on_a_choice_axis",
         ),
         ("Ctrl-C while the commands load (before main's try)", "test_ctrl_c_while_loading"),
+        ("a second SIGINT while a stopped run shuts down (exit -2)", "test_second_sigint"),
     ],
     "5 degraded": [
         (
@@ -647,3 +648,30 @@ def test_export_leaves_no_tmp(tiny, tmp_path, capsys, monkeypatch):
     code, _, err = _main(capsys, "export", str(tiny[1]), "--netcdf", str(tmp_path / "x.nc"))
     assert code == 3 and "No space left on device" in _one_line(err)
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_second_sigint(tmp_path):
+    import signal
+    import time
+
+    study = write_study(tmp_path)
+    text = study.read_text().replace("replicates = 4", "replicates = 64")
+    study.write_text(text.replace("record_periods = 3", "record_periods = 200"))
+    for k, delay in enumerate((0.2, 0.5)):
+        out = tmp_path / f"d{k}"
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "gearsweep.study.cli", "run", str(study), "-o", str(out)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=cli_env(),
+        )
+        end = time.monotonic() + 60
+        while not (out / "instances").exists() and time.monotonic() < end:
+            time.sleep(0.05)
+        time.sleep(1.0)  # computing
+        proc.send_signal(signal.SIGINT)
+        time.sleep(delay)  # the run stops and the process shuts down
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 130 and "Traceback" not in err, (delay, proc.returncode, err)

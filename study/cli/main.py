@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -64,7 +65,17 @@ def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit code (2 for bad input)."""
+    """Entry point; returns the exit code (2 for bad input). Called as the process itself
+    (``argv`` None), a Ctrl-C after the command has returned (while the process shuts down,
+    e.g. a second one after a run stopped) no longer changes its exit code."""
+    code = _dispatch(argv)
+    if argv is None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return code
+
+
+def _dispatch(argv: Sequence[str] | None) -> int:
+    """Parse ``argv`` and run the command: every error is one line and an exit code."""
     try:  # from the start: Ctrl-C while the commands load is one line too
         from gearsweep.study import console
 
