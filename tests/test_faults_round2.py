@@ -8,6 +8,7 @@ and inputs that used to end in a traceback. ``FAULTS`` lists the classes and the
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -112,6 +113,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         (
             "a real Dask worker with --nthreads 2 (every task failed on a Warp codegen race)",
             "test_dask_worker_with_two_threads",
+        ),
+        (
+            "a killed Dask scheduler: ~30 logged traceback lines and 'N parts failed'",
+            "test_killed_dask_scheduler_is_one_line",
         ),
     ],
 }
@@ -603,7 +608,10 @@ def test_first_dask_task_runs_alone(monkeypatch):
     assert max(seen) > 1  # once warm, tasks run side by side
 
 
-def test_dask_worker_with_two_threads(tmp_path):
+@contextlib.contextmanager
+def _cluster(tmp_path: Path, nthreads: int):
+    """A ``dask scheduler`` and one worker with ``nthreads`` threads on 127.0.0.1; yields
+    (address, the scheduler's process)."""
     pytest.importorskip("distributed")
     import distributed
     from test_study_dask import _dask, _free_port
@@ -611,21 +619,19 @@ def test_dask_worker_with_two_threads(tmp_path):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     common = ["--host", "127.0.0.1", "--no-dashboard"]
+    worker = ["worker", address, "--nthreads", str(nthreads), "--no-nanny", "--death-timeout", "10"]
     procs = []
     try:
         for name, args in (
             ("scheduler", ["scheduler", "--port", str(port), *common]),
-            ("worker", ["worker", address, "--nthreads", "2", "--no-nanny", *common]),
+            ("worker", [*worker, *common]),
         ):
             log = open(tmp_path / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
             procs.append(subprocess.Popen(_dask(*args), stdout=log, stderr=log, env=cli_env()))
             if name == "scheduler":
                 with distributed.Client(address, timeout=60):
                     pass
-        study = write_study(tmp_path, part_size=1)  # 16 parts: both threads take tasks
-        proc = gearsweep("run", str(study), "--output", str(tmp_path / "d"), "--dask", address)
-        assert proc.returncode == 0, proc.stderr
-        assert "complete, 16 of 16 parts" in proc.stdout
+        yield address, procs[0]
     finally:
         for p in reversed(procs):
             p.terminate()
@@ -633,6 +639,40 @@ def test_dask_worker_with_two_threads(tmp_path):
                 p.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+def test_dask_worker_with_two_threads(tmp_path):
+    with _cluster(tmp_path, 2) as (address, _):
+        study = write_study(tmp_path, part_size=1)  # 16 parts: both threads take tasks
+        proc = gearsweep("run", str(study), "--output", str(tmp_path / "d"), "--dask", address)
+        assert proc.returncode == 0, proc.stderr
+        assert "complete, 16 of 16 parts" in proc.stdout
+
+
+def test_killed_dask_scheduler_is_one_line(tmp_path):
+    import time
+
+    study = write_study(tmp_path, part_size=1)
+    study.write_text(study.read_text().replace("replicates = 4", "replicates = 64"))
+    out = tmp_path / "d"
+    with _cluster(tmp_path, 1) as (address, scheduler):
+        cmd = [sys.executable, "-m", "gearsweep.study.cli", "run", str(study), "-o", str(out)]
+        proc = subprocess.Popen(
+            [*cmd, "--dask", address],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=cli_env(),
+        )
+        end = time.monotonic() + 120
+        while len(list(out.glob("instances/part-*"))) < 3 and time.monotonic() < end:
+            time.sleep(0.1)
+        scheduler.kill()
+        _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in err, err
+    line = _one_line(err)
+    assert "the connection to the Dask scheduler was lost" in line and "failed" not in line
+    assert len(err.strip().splitlines()) <= 5, err
 
 
 def test_export_leaves_no_tmp(tiny, tmp_path, capsys, monkeypatch):

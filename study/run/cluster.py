@@ -14,6 +14,7 @@ stopped."""
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import threading
 import time
@@ -43,13 +44,18 @@ def connect_dask(address: str):
         ) from None
     timeout = env_seconds("GEARSWEEP_DASK_TIMEOUT", 20.0, positive=True)
     try:
-        return Client(address, timeout=timeout)
+        client = Client(address, timeout=timeout)
     except Exception as exc:  # OSError, TimeoutError, ValueError for a bad address, ...
         raise InputError(
             f"--dask {address}: no Dask scheduler answers there within {timeout:g} s "
             f"({type(exc).__name__}: {exc}); start one or check the address "
             "(GEARSWEEP_DASK_TIMEOUT sets the wait)"
         ) from None
+    # a lost scheduler is one line of ours (run_dask), not distributed's logged tracebacks
+    for name in list(logging.root.manager.loggerDict):
+        if name == "distributed" or name.startswith("distributed."):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
+    return client
 
 
 #: Held by a worker process's first task while it builds and compiles the kernels: Warp's
@@ -112,6 +118,8 @@ def _wait_for_workers(ctx: RunContext, stopper, since: float, pending: int) -> b
         now = time.monotonic()
         if stopper():
             return False
+        if ctx.client.status != "running":  # the scheduler itself is gone
+            raise OSError("the client lost its Dask scheduler")
         if now - since > limit:
             raise InputError(
                 f"--dask {ctx.options.dask}: no Dask worker for {limit:g} s, {pending} parts "
@@ -153,15 +161,19 @@ def _stop(ctx: RunContext, futures) -> None:
     time.sleep(STOP_GRACE)
 
 
-def _collect(fut, part: int, results: list[PartResult], failed: list[str]) -> bool:
+def _collect(fut, part: int, results: list[PartResult], failed: list[str], lost: list) -> bool:
     """Take a finished future's parts into ``results``; False where its result cannot be
-    fetched now (its worker died after finishing: Dask reschedules it, so it stays pending)."""
+    fetched now (its worker died after finishing: Dask reschedules it, so it stays pending).
+    A task cancelled because the client lost its scheduler goes to ``lost``."""
     try:
         done = [PartResult(**r) for r in fut.result(timeout=RESULT_TIMEOUT)]
     except TimeoutError:
         return False
     except Exception as exc:  # a task's error, reported after the others finish
-        failed.append(f"part {part}: {type(exc).__name__}: {exc}")
+        if "scheduler-connection-lost" in str(exc):  # not the task's fault: it never ran
+            lost.append(part)
+        else:
+            failed.append(f"part {part}: {type(exc).__name__}: {exc}")
         return True
     results.extend(done)
     return True
@@ -173,9 +185,14 @@ def run_dask(ctx: RunContext, todo: list[int], progress: Progress, stopper) -> l
     if not todo:
         return results
     client, plan = ctx.client, ctx.plan
-    if not _wait_for_workers(ctx, stopper, time.monotonic(), len(todo)):
-        return results
-    threads = _threads_by_worker(client)
+    try:
+        if not _wait_for_workers(ctx, stopper, time.monotonic(), len(todo)):
+            return results
+        threads = _threads_by_worker(client)
+    except OSError:  # the scheduler went away before any task was submitted
+        if client.status == "running":
+            raise
+        _lost(ctx, results, todo)
     futures = {
         client.submit(
             dask_compute,
@@ -186,21 +203,37 @@ def run_dask(ctx: RunContext, todo: list[int], progress: Progress, stopper) -> l
         ): k
         for k in todo
     }
-    pending, failed = dict(futures), []
+    pending, failed, lost = dict(futures), [], []
     try:
-        _poll(ctx, pending, results, failed, progress, stopper)
+        _poll(ctx, pending, results, (failed, lost), progress, stopper)
+    except OSError:  # the scheduler's connection closed under a call of the client
+        if ctx.client.status == "running":
+            raise
+        lost.extend(pending.values())
     finally:
         if pending:
             _stop(ctx, pending)
+    if lost:
+        _lost(ctx, results, lost)
     if failed:
         raise InputError(f"{len(failed)} parts failed on the Dask cluster; first: {failed[0]}")
     return results
 
 
-def _poll(ctx: RunContext, pending: dict, results: list, failed: list, progress, stopper) -> None:
-    """Collect finished futures until none is pending or a signal came."""
+def _lost(ctx: RunContext, results: list, lost: list) -> None:
+    raise InputError(
+        f"--dask {ctx.options.dask}: the connection to the Dask scheduler was lost with "
+        f"{len(lost)} parts not reported back ({len(results)} were; parts written stay, "
+        "`gearsweep status` counts them): restart the scheduler and its workers and run the "
+        "same command again"
+    )
+
+
+def _poll(ctx: RunContext, pending: dict, results: list, failed: tuple, progress, stopper) -> None:
+    """Collect finished futures until none is pending or a signal came (``failed``: the
+    lists of failed and lost tasks)."""
     while pending and not stopper():
-        finished = [f for f in pending if f.done() and _collect(f, pending[f], results, failed)]
+        finished = [f for f in pending if f.done() and _collect(f, pending[f], results, *failed)]
         for fut in finished:
             pending.pop(fut)
         progress.update(sum(ctx.plan.part_steps(r.index) for r in results))
