@@ -107,8 +107,8 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ),
         ("export --netcdf failing mid-write leaves its .x.nc.tmp", "test_export_leaves_no_tmp"),
         (
-            "Dask worker with --nthreads 2: the first task builds the kernels alone",
-            "test_first_dask_task_runs_alone",
+            "Dask worker with --nthreads 2: a process's tasks compute one at a time",
+            "test_dask_tasks_of_a_process_run_one_at_a_time",
         ),
         (
             "a real Dask worker with --nthreads 2 (every task failed on a Warp codegen race)",
@@ -566,46 +566,29 @@ def test_output_the_file_system_refuses(tiny, tmp_path, capsys):
     assert (tmp_path / "afile").read_text() == "x"
 
 
-def test_first_dask_task_runs_alone(monkeypatch):
+def test_dask_tasks_of_a_process_run_one_at_a_time():
     import time
 
     from gearsweep.study.run import cluster
 
-    monkeypatch.setattr(cluster, "_WARM", [])
     running, seen = [0], []
     guard = threading.Lock()
 
-    def task(result):
-        def call():
-            with guard:
-                running[0] += 1
-                seen.append(running[0])
-            time.sleep(0.2)
-            with guard:
-                running[0] -= 1
-            return result
+    def call():
+        with guard:
+            running[0] += 1
+            seen.append(running[0])
+        time.sleep(0.1)
+        with guard:
+            running[0] -= 1
+        return [1]
 
-        return call
-
-    first = [threading.Thread(target=cluster.first_alone, args=(task([]),)) for _ in range(2)]
-    for t in first:  # calls that compute nothing (stopped) leave the process cold
-        t.start()
-    for t in first:
-        t.join()
-    assert seen == [1, 1] and not cluster._WARM
-    threads = [threading.Thread(target=cluster.first_alone, args=(task([1]),)) for _ in range(3)]
+    threads = [threading.Thread(target=cluster.one_at_a_time, args=(call,)) for _ in range(4)]
     for t in threads:
         t.start()
     for t in threads:
         t.join()
-    assert cluster._WARM and seen[2] == 1  # the first computing call ran alone
-    warm = [threading.Thread(target=cluster.first_alone, args=(task([1]),)) for _ in range(3)]
-    seen.clear()
-    for t in warm:
-        t.start()
-    for t in warm:
-        t.join()
-    assert max(seen) > 1  # once warm, tasks run side by side
+    assert seen == [1, 1, 1, 1]
 
 
 @contextlib.contextmanager

@@ -58,24 +58,17 @@ def connect_dask(address: str):
     return client
 
 
-#: Held by a worker process's first task while it builds and compiles the kernels: Warp's
-#: code generation is not thread-safe (a worker with ``--nthreads 2`` failed tasks with "AST
-#: constructor recursion depth mismatch"), so the other threads wait for the cached modules.
-_FIRST_TASK = threading.Lock()
-_WARM: list[bool] = []
+#: Held by a worker process's task while it computes: Warp's kernel building is not
+#: thread-safe (a worker with ``--nthreads 2`` failed tasks with mismatched Warp struct types, as
+#: two threads built the same kernel variant at once), so the tasks of one process run one at a
+#: time; ``--nthreads 1`` workers (one per core group) lose nothing.
+_TASK_LOCK = threading.Lock()
 
 
-def first_alone(call):
-    """``call()``, alone in this process until one call has computed a part (the kernels are
-    then built, loaded and cached); later calls run side by side."""
-    if not _WARM:
-        with _FIRST_TASK:
-            if not _WARM:
-                done = call()
-                if done:
-                    _WARM.append(True)
-                return done
-    return call()
+def one_at_a_time(call):
+    """``call()`` while no other task of this worker process computes."""
+    with _TASK_LOCK:
+        return call()
 
 
 def dask_compute(task: PartTask, threads_by_worker: dict[str, int]) -> list[dict]:
@@ -96,7 +89,7 @@ def dask_compute(task: PartTask, threads_by_worker: dict[str, int]) -> list[dict
 
     if not live():
         return []
-    done = first_alone(
+    done = one_at_a_time(
         lambda: compute(task, threads=threads, should_stop=lambda: not live(), may_write=live)
     )
     return [r.__dict__ for r in done]
