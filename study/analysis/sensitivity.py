@@ -379,6 +379,14 @@ def outputs_of(frame: pd.DataFrame, of: list[str]) -> dict[str, np.ndarray]:
     return out
 
 
+def _levels(column: pd.Series) -> np.ndarray:
+    """An input column as numbers: its values, or for a choice-valued grid axis (``contact =
+    ["linear", "hertz"]``) the code of each level (PAWN conditions on levels, not on order)."""
+    if pd.api.types.is_numeric_dtype(column):
+        return column.to_numpy(dtype=float)
+    return pd.factorize(column.astype(str))[0].astype(float)
+
+
 def _varying(frame: pd.DataFrame, columns: list[str]) -> list[str]:
     return [c for c in columns if c in frame and frame[c].nunique() > 1]
 
@@ -432,6 +440,7 @@ def analyze(
     if not names:
         raise InputError("the dataset varies no parameter: nothing to analyse")
     grid_v = [g for g in grid if g in names]
+    levels = np.column_stack([_levels(frame[c]) for c in names])
     for out, y in ys.items():
         ok = np.isfinite(y)
         n, dropped = int(ok.sum()), int((~ok).sum())
@@ -443,7 +452,7 @@ def analyze(
         strata = [
             _strata(codes[:, [b for b, g in enumerate(grid_v) if g != name]]) for name in names
         ]
-        x = sub[names].to_numpy(dtype=float)
+        x = levels[ok]
         res = pawn_given_data(
             x, yo, names, resamples=resamples, seed=seed, strata=strata, permutations=permutations
         )

@@ -15,7 +15,7 @@ def run(args: argparse.Namespace) -> int:
     from gearsweep.study.analysis import attractors
     from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.basins import basin_figure, basin_maps
-    from gearsweep.study.figures.style import save_or_return
+    from gearsweep.study.figures.style import level_text, save_or_return
 
     if args.tol is None:
         args.tol = attractors.TOL
@@ -57,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     if axes:
         for stem, fig in basin_maps(summary, axes, data.name, units=data.units).items():
             save_or_return(fig, out / f"{stem}.png")
-    where = ", ".join(f"{ax} = {summary.set_index('cell').loc[cell, ax]:g}" for ax in axes)
+    levels = summary.set_index("cell").loc[cell]
+    where = ", ".join(f"{ax} = {level_text(levels[ax])}" for ax in axes)
     uncertain = None
     if args.uncertainty:
         found = boundaries.measure(args.dataset, cell, eps=eps, dt_half=args.dt_half, tol=args.tol)

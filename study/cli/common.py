@@ -17,9 +17,21 @@ if TYPE_CHECKING:
     import pandas as pd
 
 
-def split_list(text: str | None, default: list[str]) -> list[str]:
-    """``A,B`` -> ``["A", "B"]``; ``default`` for an empty option."""
-    return [s.strip() for s in text.split(",") if s.strip()] if text else default
+def split_list(text: str | None, default: list[str], option: str = "--of") -> list[str]:
+    """``A,B`` -> ``["A", "B"]``; ``default`` where the option is not given; an option that
+    names nothing (``--of ,``) is refused in one line."""
+    if text is None:
+        return default
+    items = [s.strip() for s in text.split(",") if s.strip()]
+    if not items:
+        raise InputError(f"{option} {text!r} names nothing: give NAME[,NAME...]")
+    return items
+
+
+def check_seed(seed: int) -> None:
+    """Refuse a bootstrap ``--seed`` that NumPy's generator does not take."""
+    if not 0 <= seed < 2**128:
+        raise InputError(f"--seed {seed}: allowed 0 <= seed < 2**128")
 
 
 def print_frame(
@@ -35,12 +47,13 @@ def print_frame(
 
 
 def out_dir(arg: str | None, default: str) -> Path:
-    """The output folder ``arg`` (default ``reports/<default>``), created."""
+    """The output folder ``arg`` (default ``reports/<default>``), created; a file system that
+    refuses (read-only, a file in the way) is an ``OSError`` naming the folder (exit 3)."""
     path = Path(arg) if arg else Path("reports") / default
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise InputError(f"--output {path}: cannot create the folder ({err.strerror})") from None
+        raise OSError(err.errno, err.strerror, str(path)) from None
     return path
 
 
@@ -86,11 +99,17 @@ def check_writable_file(path: str, option: str) -> None:
 
 
 def check_out_dir(path: str) -> None:
-    """Refuse, before any computing, an output folder that cannot be written."""
+    """Refuse, before any computing, an output folder that cannot be written (a folder this
+    check had to create is removed again: a later refusal leaves nothing behind)."""
     if os.path.exists(path) and not os.path.isdir(path):
         raise InputError(f"--output {path}: is a file, not a folder: remove it or choose another")
+    made = not os.path.exists(path)
     os.makedirs(path, exist_ok=True)
-    check_writable_file(os.path.join(path, ".gearsweep-write-check"), "--output")
+    try:
+        check_writable_file(os.path.join(path, ".gearsweep-write-check"), "--output")
+    finally:
+        if made:
+            os.rmdir(path)
 
 
 def table_options(parser: argparse.ArgumentParser, *, what: str, out: str, old: bool) -> None:

@@ -4,47 +4,33 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import os
+import signal
 import sys
 from collections.abc import Sequence
 
 from gearsweep.errors import InputError
-from gearsweep.study import console
-from gearsweep.study.cli import (
-    basins,
-    bench,
-    compare,
-    continuation,
-    converge,
-    export,
-    faults,
-    keys,
-    plot,
-    refine,
-    report,
-    run,
-    sensitivity,
-    simulate,
-    status,
-)
+from gearsweep.study.cli import faults
 
 #: The subcommands in the order ``gearsweep --help`` lists them: each module registers its
 #: parser with ``add_parser(sub)`` and runs with ``run(args)`` (lazy imports inside ``run``).
+#: They are imported by :func:`build_parser`, inside :func:`main`'s handling of Ctrl-C.
 COMMANDS = (
-    simulate,
-    plot,
-    keys,
-    run,
-    status,
-    report,
-    bench,
-    sensitivity,
-    compare,
-    export,
-    basins,
-    continuation,
-    refine,
-    converge,
+    "simulate",
+    "plot",
+    "keys",
+    "run",
+    "status",
+    "report",
+    "bench",
+    "sensitivity",
+    "compare",
+    "export",
+    "basins",
+    "continuation",
+    "refine",
+    "converge",
 )
 
 
@@ -69,8 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"gearsweep {gearsweep.__version__}")
     _verbosity_flags(parser, 0)
     sub = parser.add_subparsers(dest="command", required=True)
-    for command in COMMANDS:
-        command.add_parser(sub)
+    for name in COMMANDS:
+        importlib.import_module(f"gearsweep.study.cli.{name}").add_parser(sub)
     return parser
 
 
@@ -92,6 +78,8 @@ def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser
 def unknown_command(argv: Sequence[str], commands: Sequence[str]) -> str | None:
     """The error line for a mistyped command (``gearsweep rn`` -> did you mean 'run'?), None
     where the first word is a command (or there is none: argparse answers)."""
+    from gearsweep.study import console
+
     word = next((a for a in argv if not a.startswith("-")), None)
     if word is None or word in commands:
         return None
@@ -108,19 +96,32 @@ def _quiet_pipe() -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit code (2 for bad input)."""
-    parser = build_parser()
-    subparsers = _subparsers(parser)
-    for choice in subparsers:
-        _verbosity_flags(choice, argparse.SUPPRESS)
+    """Entry point; returns the exit code (2 for bad input). Called as the process itself
+    (``argv`` None), a Ctrl-C after the command has returned (while the process shuts down,
+    e.g. a second one after a run stopped) no longer changes its exit code."""
+    code = _dispatch(argv)
+    if argv is None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return code
+
+
+def _dispatch(argv: Sequence[str] | None) -> int:
+    """Parse ``argv`` and run the command: every error is one line and an exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    wrong = unknown_command(argv, [p.prog.split()[-1] for p in subparsers])
-    if wrong:
-        parser.print_usage(sys.stderr)
-        print(f"gearsweep: error: {wrong}", file=sys.stderr)
-        return faults.EXIT_INPUT
-    before = console.VERBOSITY  # restored at the end: main() called in-process leaves none
-    try:
+    before = None
+    try:  # from the start: Ctrl-C while the commands load is one line too
+        from gearsweep.study import console
+
+        before = console.VERBOSITY  # restored at the end: main() called in-process leaves none
+        parser = build_parser()
+        subparsers = _subparsers(parser)
+        for choice in subparsers:
+            _verbosity_flags(choice, argparse.SUPPRESS)
+        wrong = unknown_command(argv, [p.prog.split()[-1] for p in subparsers])
+        if wrong:
+            parser.print_usage(sys.stderr)
+            print(f"gearsweep: error: {wrong}", file=sys.stderr)
+            return faults.EXIT_INPUT
         args = parser.parse_args(argv)  # --help and --version print here
         console.set_verbosity(getattr(args, "quiet", False), getattr(args, "verbose", 0))
         code = args.func(args)
@@ -144,7 +145,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"gearsweep: error: {faults.unexpected_line(err)}", file=sys.stderr)
         return faults.EXIT_INTERNAL
     finally:
-        console.VERBOSITY = before
+        if before is not None:
+            console.VERBOSITY = before
 
 
 if __name__ == "__main__":

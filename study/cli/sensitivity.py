@@ -7,7 +7,14 @@ from pathlib import Path
 
 from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.cli.common import check_of, out_dir, print_frame, split_list, table_options
+from gearsweep.study.cli.common import (
+    check_of,
+    check_seed,
+    out_dir,
+    print_frame,
+    split_list,
+    table_options,
+)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -22,6 +29,7 @@ def run(args: argparse.Namespace) -> int:
         args.permutations = sensitivity.PERMUTATIONS
     if args.permutations < 19 or args.permutations > 100_000:
         raise InputError(f"--permutations {args.permutations}: allowed 19 <= N <= 100000")
+    check_seed(args.seed)
     data = load(args.dataset)
     method = data.study.get("sampling", {}).get("method", "random")
     of = split_list(args.of, ["irregular"])

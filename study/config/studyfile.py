@@ -55,7 +55,7 @@ HISTORY_OPTIONS = ("instances", "cells", "replicates", "samples_per_period", "fr
 MAX_INSTANCES = 100_000_000
 #: Largest total number of history samples (instances x samples) accepted.
 MAX_HISTORY_SAMPLES = 500_000_000
-NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
+NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
 
 
 def _hint(name: str, choices) -> str:
@@ -187,6 +187,8 @@ class _Checker:
 def load(path: str | Path) -> Study:
     """Read and validate a study file."""
     path = Path(path)
+    if path.exists() and not path.is_file():  # a FIFO would block the read, a folder fail
+        raise StudyError(f"study file '{path}' is not a regular file: give the TOML file")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -203,6 +205,10 @@ def loads(text: str, source: str = "<study>") -> Study:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ck.fail("", f"not valid TOML: {err}") from None
+    except RecursionError:  # tomllib recurses per nesting level
+        raise ck.fail(
+            "", "nested too deeply to read (thousands of levels): not a study file"
+        ) from None
     return from_data(data, source)
 
 
@@ -225,7 +231,7 @@ def from_data(data: dict, source: str = "<study>") -> Study:
     name = data.get("name")
     if name is None:
         raise ck.fail("", "missing 'name' (e.g. name = \"my-study\"; it names data/<name>/)")
-    if not isinstance(name, str) or not NAME_RE.match(name):
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name):
         raise ck.fail(
             "name",
             f"{name!r} is not a valid study name: allowed letters, digits, "
@@ -284,6 +290,12 @@ def from_data(data: dict, source: str = "<study>") -> Study:
             "'zero' with replicates > 1 and no [random] draws "
             "makes every replicate identical: use wm_phases = 'random', initial = 'random' or "
             "replicates = 1",
+        )
+    if replicates > 1 and not random and "zero" in grid.get("wm_phases", []):
+        raise ck.fail(
+            "[grid] wm_phases",
+            "'zero' with replicates > 1 and no [random] draws makes every replicate of "
+            "those cells identical: keep wm_phases = 'random', or use replicates = 1",
         )
     return Study(
         source,
@@ -375,15 +387,21 @@ def _grid(ck: _Checker, table: dict, const: dict) -> dict[str, list]:
             )
         if not values:
             raise ck.fail(where, "empty axis: a grid axis needs at least one value")
-        seen = []
+        seen: dict[str, object] = {}
+        col = keys.lookup(name)[1][0]
         for v in values:
             try:
-                keys.resolve({**const, name: v}, 1)
+                resolved = keys.resolve({**const, name: v}, 1)[col][0]
             except InputError as err:
                 raise ck.fail(where, str(err)) from None
-            if v in seen:
-                raise ck.fail(where, f"value {v!r} appears twice on the axis")
-            seen.append(v)
+            same = repr(resolved)  # resolved values: "1.3" is 1.3, "AUTO" is "auto" (NaN)
+            if same in seen:
+                raise ck.fail(
+                    where,
+                    f"value {v!r} appears twice on the axis (as {seen[same]!r} too: the "
+                    "same value once resolved)",
+                )
+            seen[same] = v
         grid[name] = list(values)
     return grid
 

@@ -4,9 +4,10 @@ what an output folder may hold before a run writes into it."""
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
-import shutil
+import re
 import uuid
 from pathlib import Path
 
@@ -17,8 +18,8 @@ from gearsweep.study.dataset.layout import (
     FORMATS,
     HISTORIES,
     INSTANCES,
-    LAYOUT,
     LOCKS,
+    STRAY,
     STUDY_FILE,
     TMP,
     partition,
@@ -26,6 +27,21 @@ from gearsweep.study.dataset.layout import (
 
 #: Keys every ``_study.json`` holds (a file without them is damaged).
 STUDY_KEYS = ("format", "hash", "study", "n_instances", "part_size", "n_parts", "history_instances")
+
+
+#: The key of ``_study.json`` that holds the hash of the rest of its content.
+RECORD_HASH = "record_hash"
+
+
+def record_hash(content: dict) -> str:
+    """SHA-256 (16 hex digits) of a study record's content without its own ``record_hash``."""
+    rest = {k: v for k, v in content.items() if k != RECORD_HASH}
+    return hashlib.sha256(json.dumps(rest, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _with_hash(content: dict) -> str:
+    """The text of ``_study.json``: ``content`` with its record hash."""
+    return json.dumps({**content, RECORD_HASH: record_hash(content)}, indent=2) + "\n"
 
 
 def read_study_file(root: Path) -> dict | None:
@@ -37,7 +53,7 @@ def read_study_file(root: Path) -> dict | None:
         raise DatasetError(f"{path} is not a file: remove it, or use --overwrite to start over")
     try:
         content = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, RecursionError) as err:
         raise DatasetError(
             f"{path} is unreadable ({err}): use --overwrite to start the dataset over"
         ) from None
@@ -47,6 +63,12 @@ def read_study_file(root: Path) -> dict | None:
         raise DatasetError(
             f"{path} is not a gearsweep study record ({what}; it holds "
             f"{type(content).__name__}): use --overwrite to start the dataset over"
+        )
+    if RECORD_HASH in content and content[RECORD_HASH] != record_hash(content):
+        raise DatasetError(
+            f"{path} was changed after gearsweep wrote it (its {RECORD_HASH} "
+            f"{content[RECORD_HASH]!r} is not the hash of its content, {record_hash(content)}): "
+            "restore it, or use --overwrite to start the dataset over"
         )
     return content
 
@@ -113,19 +135,20 @@ def check_output(root: Path, content: dict, overwrite: bool) -> str:
             return "replace"
         raise
     if old is None:
-        names = {p.name for p in root.iterdir()}
-        if names <= {LOCKS, TMP}:
-            return "new"
-        if names <= set(LAYOUT):  # a dataset that lost its _study.json
-            if overwrite:
-                return "replace"
+        if not own_files(root):
+            if all(_empty_layout_entry(p) for p in root.iterdir()):
+                return "new"
             raise DatasetError(
-                f"output '{root}' holds dataset files but no {STUDY_FILE} (damaged): use "
-                "--overwrite to start it over, or another --output"
+                f"output '{root}' is a non-empty directory without {STUDY_FILE} and without "
+                "gearsweep part files, not a gearsweep dataset (--overwrite deletes only a "
+                "dataset's own files): choose another --output"
             )
+        if overwrite:
+            return "replace"
         raise DatasetError(
-            f"output '{root}' is a non-empty directory without {STUDY_FILE}, "
-            "not a gearsweep dataset: choose another --output"
+            f"output '{root}' holds dataset files but no {STUDY_FILE} (damaged): use "
+            "--overwrite to start it over (it deletes only the dataset's own files), or "
+            "another --output"
         )
     if overwrite:
         return "replace"
@@ -150,14 +173,70 @@ def refuse_old_keying(root: Path, content: dict, what: str) -> None:
         )
 
 
-def clear(root: Path) -> None:
-    """Remove a dataset's contents (not its locks)."""
-    for name in (INSTANCES, HISTORIES, TMP, STUDY_FILE):
-        path = Path(root) / name
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        elif path.exists() or path.is_symlink():
+#: Names of the files a run writes, by folder: what ``--overwrite`` may delete.
+OWN_NAMES = {
+    INSTANCES: re.compile(r"part-\d{5,}\.parquet"),
+    HISTORIES: re.compile(r"part-\d{5,}\.pq"),
+    TMP: re.compile(r".+\.\d+\.[0-9a-f]{8}\.tmp"),
+}
+
+
+def _regular(path: Path) -> bool:
+    return path.is_file() and not path.is_symlink()
+
+
+def _folder(path: Path) -> bool:
+    return path.is_dir() and not path.is_symlink()
+
+
+def _empty_layout_entry(path: Path) -> bool:
+    """A layout entry a new run may start on: ``.locks``, ``.tmp``, or an empty
+    ``instances/`` or ``_histories/`` folder."""
+    if path.name in (LOCKS, TMP):
+        return True
+    return path.name in (INSTANCES, HISTORIES) and _folder(path) and not any(path.iterdir())
+
+
+def own_files(root: Path) -> list[Path]:
+    """The files of ``root`` that are provably a gearsweep dataset's own: ``_study.json`` and
+    the regular files in ``instances/``, ``_histories/`` and ``.tmp/`` (and its run folders)
+    named as a run names them. A user's file is never among them."""
+    root = Path(root)
+    found = [root / STUDY_FILE] if _regular(root / STUDY_FILE) else []
+    for name, pattern in OWN_NAMES.items():
+        folder = root / name
+        if not _folder(folder):
+            continue
+        entries = list(folder.iterdir())
+        if name == TMP:  # .tmp/<run>/ holds the parts being written
+            entries += [f for d in entries if _folder(d) for f in d.iterdir()]
+        found += sorted(f for f in entries if _regular(f) and pattern.fullmatch(f.name))
+    return found
+
+
+def clear(root: Path) -> tuple[int, list[Path]]:
+    """Delete a dataset's own files (:func:`own_files`; not its locks, not ``.stray``) and the
+    layout folders left empty; returns (files deleted, the entries left that are not its
+    own)."""
+    root = Path(root)
+    own = own_files(root)
+    for path in own:
+        with contextlib.suppress(FileNotFoundError):
             path.unlink()
+    tmp = root / TMP
+    folders = [d for d in tmp.iterdir() if _folder(d)] if _folder(tmp) else []
+    for folder in [*folders, tmp, root / INSTANCES, root / HISTORIES]:
+        with contextlib.suppress(OSError):  # only an empty folder goes
+            folder.rmdir()
+    left = []
+    for entry in sorted(root.iterdir()):
+        if entry.name in (LOCKS, STRAY):
+            continue
+        if entry.name in (INSTANCES, HISTORIES, TMP) and _folder(entry):
+            left += sorted(p for p in entry.rglob("*") if not _folder(p)) or [entry]
+        else:
+            left.append(entry)
+    return len(own), left
 
 
 def write_study_file(root: Path, content: dict) -> None:
@@ -167,7 +246,7 @@ def write_study_file(root: Path, content: dict) -> None:
     tmp_dir = root / TMP
     tmp_dir.mkdir(parents=True, exist_ok=True)
     tmp = tmp_dir / f"{STUDY_FILE}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
-    tmp.write_text(json.dumps(content, indent=2, sort_keys=False) + "\n", encoding="utf-8")
+    tmp.write_text(_with_hash(content), encoding="utf-8")
     try:
         os.link(tmp, path)  # atomic create-if-absent
     except FileExistsError:
@@ -189,7 +268,7 @@ def update_study_file(root: Path, content: dict) -> None:
     tmp = tmp_dir / f"{STUDY_FILE}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
     try:
         with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(json.dumps(content, indent=2, sort_keys=False) + "\n")
+            fh.write(_with_hash(content))
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, root / STUDY_FILE)

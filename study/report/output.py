@@ -9,6 +9,7 @@ import ctypes
 import ctypes.util
 import json
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -17,8 +18,6 @@ from gearsweep.errors import InputError
 
 #: The file that marks a folder as a gearsweep report (what may be replaced).
 MARKER = ".gearsweep-report"
-#: Files an older report (before the marker) held.
-_REPORT_SUFFIXES = {".html", ".png", ".svg", ".csv", ".json"}
 #: ``renameat2`` flag that swaps two paths atomically (Linux).
 _RENAME_EXCHANGE = 2
 
@@ -28,29 +27,51 @@ def default_output(dataset: str | Path) -> Path:
     return Path("reports") / Path(dataset).resolve().name
 
 
-def _is_report(path: Path) -> bool:
-    if (path / MARKER).exists():
-        return True
-    files = list(path.iterdir())
-    return (path / "index.html").exists() and all(
-        f.is_file() and f.suffix in _REPORT_SUFFIXES for f in files
-    )
-
-
 def check_target(out: Path) -> None:
-    """Refuse an output folder that holds anything but an earlier report (one line)."""
+    """Refuse an output folder that holds anything but an earlier report (one line): only a
+    folder with the report's own marker file (a regular file) is ever replaced."""
+    if out.is_symlink():
+        raise InputError(f"--output '{out}' is a symbolic link: give the directory itself")
     if out.exists() and not out.is_dir():
         raise InputError(f"--output '{out}' is a file: give a directory")
-    if out.is_dir() and any(out.iterdir()) and not _is_report(out):
+    marker = out / MARKER
+    is_report = marker.is_file() and not marker.is_symlink()
+    if out.is_dir() and any(out.iterdir()) and not is_report:
         raise InputError(
-            f"--output '{out}' is not empty and is not a gearsweep report (no {MARKER}): "
-            "give a new or report directory"
+            f"--output '{out}' is not empty and is not a gearsweep report (no {MARKER} file): "
+            "nothing in it was changed; give a new or empty directory, or an earlier report"
         )
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def remove_stale(out: Path) -> list[Path]:
+    """Remove the ``.<name>.building-<pid>-*`` and ``.<name>.old-<pid>-*`` folders beside
+    ``out`` that a killed build (kill -9) left, those whose process no longer runs; returns
+    them."""
+    pattern = re.compile(rf"\.{re.escape(out.name)}\.(building|old)-(\d+)-\d+")
+    gone = []
+    for path in out.parent.iterdir() if out.parent.is_dir() else ():
+        match = pattern.fullmatch(path.name)
+        if match and path.is_dir() and not path.is_symlink() and not _alive(int(match[2])):
+            shutil.rmtree(path, ignore_errors=True)
+            gone.append(path)
+    return gone
+
+
 def staging(out: Path) -> Path:
-    """A fresh temporary folder beside ``out`` (same file system, so the swap is a rename)."""
+    """A fresh temporary folder beside ``out`` (same file system, so the swap is a rename);
+    the leftovers of killed builds of ``out`` are removed first."""
     out.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale(out)
     tmp = out.parent / f".{out.name}.building-{os.getpid()}-{time.monotonic_ns()}"
     tmp.mkdir()
     return tmp

@@ -86,6 +86,9 @@ def run(
     print the plan and its cost (:func:`gearsweep.study.run.plan.summary`), write nothing."""
     t0 = time.perf_counter()
     check_environment()
+    for option, value in (("--output", options.output), ("--dask", options.dask)):
+        if value is not None and not str(value).strip():
+            raise InputError(f"{option} {value!r} is empty: give a value or leave the option out")
     study = load_study(study_path, sets)
     return run_study(study, options, out, err, dry_run=dry_run, started=t0)
 
@@ -221,24 +224,39 @@ def _run_prepared(ctx: RunContext, mode: str) -> int:
         raise
     try:
         if mode == "replace":
-            record.clear(root)
+            _clear(ctx)
         if mode == "grow":  # the new replicates, as a round, before their parts are computed
             record.update_study_file(root, ctx.plan.content)
         else:
             record.write_study_file(root, ctx.plan.content)
         move_aside_strays(ctx)
         tmp = ctx.layout.tmp_dir(ctx.shard.name)
-        if tmp.exists():
-            for path in tmp.iterdir():
-                path.unlink()
+        if tmp.is_dir():
+            for path in tmp.iterdir():  # a run's own temporary files, nothing else
+                if path.is_file() and record.OWN_NAMES[dataset_layout.TMP].fullmatch(path.name):
+                    path.unlink()
         return run_locked(ctx)
     finally:
         ctx.lock.release()
 
 
+def _clear(ctx: RunContext) -> None:
+    """``--overwrite``: delete the old dataset's own files, and say what was left."""
+    removed, left = record.clear(ctx.layout.root)
+    if not left:
+        return
+    names = [str(p.relative_to(ctx.layout.root)) for p in left]
+    more = f" and {len(names) - 3} more" if len(names) > 3 else ""
+    print(
+        f"gearsweep: --overwrite deleted {removed} files of the old dataset and left "
+        f"{len(names)} entries that are not its own: {', '.join(names[:3])}{more}",
+        file=ctx.err,
+    )
+
+
 def move_aside_strays(ctx: RunContext) -> None:
     """Move files that are not parts of the study aside (readers would count them)."""
-    found = verify.strays(ctx.layout.root, ctx.plan.n_parts)
+    found = verify.strays(ctx.layout.root, ctx.plan.content)
     if not found:
         return
     dest = verify.move_strays(ctx.layout.root, found)
@@ -255,7 +273,7 @@ def _read_only(ctx: RunContext, mode: str, err: OSError) -> int:
     """A dataset this process may not write: fine where it is complete, else one line."""
     if mode == "resume":
         got = _survey(ctx, repair=False)
-        if not got.todo and not verify.strays(ctx.layout.root, ctx.plan.n_parts):
+        if not got.todo and not verify.strays(ctx.layout.root, ctx.plan.content):
             _announce(ctx, got)
             _summary(ctx, got, [], 0.0)
             return 0
@@ -348,7 +366,7 @@ def _summary(ctx: RunContext, got: _Survey, results: list[PartResult], wall: flo
     rate = n_run / wall if wall > 0 else 0.0
     srate = steps / wall if wall > 0 else 0.0
     which = f" (shard {shard.index}/{shard.count})" if shard.count > 1 else ""
-    stray = verify.strays(ctx.layout.root, plan.n_parts)
+    stray = verify.strays(ctx.layout.root, plan.content)
     state = "complete" if complete == plan.n_parts and not stray else "incomplete"
     if stray:
         state += f" ({len(stray)} entries that are not parts of the study: see gearsweep status)"
