@@ -483,7 +483,7 @@ def test_analyses_on_a_choice_axis(tmp_path, capsys):
         assert code == 0 and "Traceback" not in err, err
         assert (tmp_path / made).is_file()
         if args[0] == "basins":  # every instance started at the equilibrium: said so
-            assert "gearsweep: warning: every instance of each cell" in err
+            assert "cells start every instance from one state" in err
     assert "contact" in (tmp_path / "s" / "sensitivity.csv").read_text()
     code, _, err = _main(capsys, "report", str(root), "--bifurcation", "contact")
     assert code == 2 and "takes choices, not numbers" in _one_line(err)
