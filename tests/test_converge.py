@@ -214,6 +214,20 @@ def test_lle_floor_counts_only_periodic_orbits():
     assert change["n"] == 100 and change["ratio"] == pytest.approx(0.5)
 
 
+def test_report_warns_where_the_threshold_sits_in_the_noise():
+    """The stability section states the chaos threshold's false-positive rate on the dataset's
+    own periodic orbits, and warns only where its Wilson interval lies above 1 %."""
+    from gearsweep.study.report.stability import chaos_floor
+
+    quiet = pd.DataFrame(
+        {"regime": ["periodic-DSI"] * 200, "lle_per_period": np.linspace(-0.02, 0.0, 200)}
+    )
+    assert chaos_floor(quiet)["warn"] is False and chaos_floor(quiet)["above"] == 0
+    noisy = quiet.assign(lle_per_period=np.linspace(-0.05, 0.05, 200))  # half above 0.01
+    assert chaos_floor(noisy)["warn"] is True
+    assert chaos_floor(quiet.assign(lle_per_period=np.nan)) is None  # lyapunov = off
+
+
 def test_cli_writes_strict_json_and_csvs(dataset, tmp_path, capsys):
     out = tmp_path / "conv"
     argv = ["converge", str(dataset), "--sample", "4", "--seed", "5", "-o", str(out)]

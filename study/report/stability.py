@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from gearsweep.study.analysis import maps
+from gearsweep.study.analysis import converge, maps
 from gearsweep.study.dataset.read import Data
 from gearsweep.study.figures import maps as figures_maps
 from gearsweep.study.report.common import value_text
@@ -131,6 +131,21 @@ def _median_figures(rep, data: Data, spec, axes, stats, over, seed, n_boot) -> l
     return out
 
 
+#: False-positive rate of the chaos threshold above which the report warns (docs/study.md).
+FLOOR_WARN_RATE = 0.01
+
+
+def chaos_floor(frame: pd.DataFrame) -> dict | None:
+    """The chaos threshold against this dataset's LLE noise floor (the exponents of its orbits
+    with a Poincare period, :func:`gearsweep.study.analysis.converge.lle_floor`), with
+    ``warn`` where the false-positive rate's interval lies above :data:`FLOOR_WARN_RATE`;
+    None where no periodic orbit has an exponent (``lyapunov = off``)."""
+    floor = converge.lle_floor(frame)
+    if floor["n"] == 0:
+        return None
+    return {**floor, "warn": floor["fpr_low"] > FLOOR_WARN_RATE}
+
+
 def map_section(
     rep: Report, data: Data, axes: list[str], stats: list[str], seed: int, n_boot: int
 ) -> str | None:
@@ -148,6 +163,7 @@ def map_section(
         "dynamic_factor": maps.DYNAMIC_FACTOR_DEFINITION,
         "classes": table(maps.class_counts(data.frame)),
         "lyapunov": str(data.model.get("lyapunov")),
+        "floor": chaos_floor(data.frame),
         "counts": table(regime_counts(data)),
         "maps": None,
         "severity": None,
