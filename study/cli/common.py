@@ -57,19 +57,25 @@ def out_dir(arg: str | None, default: str) -> Path:
     return path
 
 
-def parse_sets(pairs: Sequence[str]) -> dict[str, str]:
-    """``--set KEY=VALUE`` pairs -> settings (one line on a malformed pair)."""
+def parse_sets(pairs: Sequence[str], *, study_level: Sequence[str] = ()) -> dict[str, str]:
+    """``--set KEY=VALUE`` pairs -> settings (one line on a malformed pair or an unknown
+    model key). ``study_level``: further names the command takes (``run``: ``name``, ``seed``,
+    ``replicates``, ...), and with them ``TABLE.KEY`` entries, checked where they are applied
+    (:func:`gearsweep.study.run.plan.with_sets`)."""
     out: dict[str, str] = {}
     for pair in pairs:
         name, sep, value = pair.partition("=")
         if not sep or not name.strip():
             raise InputError(f"--set {pair!r} is not KEY=VALUE (e.g. --set D=1.3)")
         out[name.strip()] = value.strip()
-    _check_set_keys(out)
+    model = {
+        k: v for k, v in out.items() if not study_level or (k not in study_level and "." not in k)
+    }
+    _check_set_keys(model, extra=study_level)
     return out
 
 
-def _check_set_keys(settings: dict[str, str]) -> None:
+def _check_set_keys(settings: dict[str, str], *, extra: Sequence[str] = ()) -> None:
     """An unknown ``--set`` key: one line with the keys it begins or is a few edits from."""
     from gearsweep.study.config import keys
 
@@ -77,7 +83,7 @@ def _check_set_keys(settings: dict[str, str]) -> None:
         try:
             keys.lookup(name)
         except InputError:
-            hint = console.did_you_mean(name, [*keys.KEYS, *keys.column_names()])
+            hint = console.did_you_mean(name, [*keys.KEYS, *keys.column_names(), *extra])
             raise InputError(
                 f"--set {name}={value}: unknown key '{name}'{hint}; `gearsweep keys` lists them"
             ) from None

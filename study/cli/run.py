@@ -8,6 +8,7 @@ import argparse
 def run(args: argparse.Namespace) -> int:
     from gearsweep.study.cli.common import parse_sets
     from gearsweep.study.run import context, local
+    from gearsweep.study.run.plan import SET_TOP_LEVEL
 
     options = context.RunOptions(
         output=args.output,
@@ -17,7 +18,8 @@ def run(args: argparse.Namespace) -> int:
         dask=args.dask,
         threads=args.threads,
     )
-    return local.run(args.study, options, sets=parse_sets(args.set), dry_run=args.dry_run)
+    sets = parse_sets(args.set, study_level=SET_TOP_LEVEL)
+    return local.run(args.study, options, sets=sets, dry_run=args.dry_run)
 
 
 def add_parser(sub) -> None:
