@@ -1,3 +1,4 @@
+# PYTHON_ARGCOMPLETE_OK
 """The ``gearsweep`` command line: the parser and the dispatch."""
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from gearsweep.study.cli import faults
 #: parser with ``add_parser(sub)`` and runs with ``run(args)`` (lazy imports inside ``run``).
 #: They are imported by :func:`build_parser`, inside :func:`main`'s handling of Ctrl-C.
 COMMANDS = (
+    "init",
+    "examples",
     "simulate",
     "plot",
     "keys",
@@ -70,6 +73,18 @@ def _verbosity_flags(parser: argparse.ArgumentParser, default) -> None:
     )
 
 
+def _complete(parser: argparse.ArgumentParser) -> None:
+    """Shell completion (docs/study.md) where the optional ``argcomplete`` is installed and the
+    shell asks (``_ARGCOMPLETE`` set): it answers and exits; otherwise nothing is imported."""
+    if "_ARGCOMPLETE" not in os.environ:
+        return
+    try:
+        import argcomplete
+    except ImportError:
+        return
+    argcomplete.autocomplete(parser)
+
+
 def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
     actions = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
     return [p for a in actions for p in dict.fromkeys(a.choices.values())]
@@ -117,6 +132,7 @@ def _dispatch(argv: Sequence[str] | None) -> int:
         subparsers = _subparsers(parser)
         for choice in subparsers:
             _verbosity_flags(choice, argparse.SUPPRESS)
+        _complete(parser)
         wrong = unknown_command(argv, [p.prog.split()[-1] for p in subparsers])
         if wrong:
             parser.print_usage(sys.stderr)
