@@ -6,9 +6,9 @@ import argparse
 
 
 def run(args: argparse.Namespace) -> int:
-    from gearsweep.study.config import examples
+    from gearsweep.study.config import starter
 
-    target = examples.write_starter(args.name, directory=args.output or ".")
+    target = starter.write_starter(args.name, directory=args.output or ".")
     print(f"wrote {target}  (check it: gearsweep run {target} --dry-run)")
     return 0
 

@@ -1,9 +1,10 @@
 """The study files bundled with the package (``studies/*.toml`` and ``continuations/*.toml`` of
 ``gearsweep.study``, shipped as package data): listed with their one-line description, copied
-out for a user to edit, and a small commented starter study for ``gearsweep init``."""
+out for a user to edit (``gearsweep examples``)."""
 
 from __future__ import annotations
 
+import difflib
 import re
 import tomllib
 from dataclasses import dataclass
@@ -12,7 +13,6 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 
 from gearsweep.errors import InputError
-from gearsweep.study import console
 
 #: Package-data folder of ``gearsweep.study`` -> the kind of file it holds.
 FOLDERS = {"studies": "study", "continuations": "continuation"}
@@ -81,13 +81,16 @@ def find(name: str) -> Example:
         if example.name == stem:
             return example
     names = [e.name for e in examples]
+    near = [n for n in names if len(stem) >= 2 and n.startswith(stem)]  # config may not
+    near += difflib.get_close_matches(stem, [n for n in names if n not in near], n=3)  # use console
+    hint = f" (did you mean {' or '.join(repr(n) for n in near[:3])}?)" if near else ""
     raise InputError(
-        f"examples: no bundled study file {name!r}{console.did_you_mean(stem, names)}: "
+        f"examples: no bundled study file {name!r}{hint}: "
         f"allowed {', '.join(names)} (gearsweep examples lists them)"
     )
 
 
-def _target(directory: str | Path, filename: str) -> Path:
+def target_path(directory: str | Path, filename: str) -> Path:
     """``directory/filename`` where nothing is there yet (the folder created where missing);
     otherwise :class:`InputError`: a file is never overwritten."""
     folder = Path(directory)
@@ -107,62 +110,7 @@ def copy(name: str, *, directory: str | Path = ".") -> Path:
     """Copy the bundled study file ``name`` into ``directory`` (created where missing); refuses
     to overwrite a file. Returns the written path."""
     example = find(name)
-    target = _target(directory, example.filename)
+    target = target_path(directory, example.filename)
     with target.open("x", encoding="utf-8") as out:  # "x": a file made meanwhile is kept
         out.write(example.resource.read_text(encoding="utf-8"))
-    return target
-
-
-#: The starter study of ``gearsweep init`` (``{name}`` filled in): small and quick, commented.
-STARTER = """\
-# A starter study for gearsweep (docs/study.md): a small stability map over the fractal
-# dimension D x input speed x load, with Monte Carlo replicates over random W-M phases.
-# 2 x 2 x 2 cells x 4 replicates = 32 instances (well under a minute on 2 CPU cores).
-#
-#     gearsweep run {name}.toml --dry-run    # the plan and its cost, nothing written
-#     gearsweep run {name}.toml              # -> data/{name}/
-#     gearsweep report data/{name}           # -> reports/{name}/
-#
-# Every model key, its unit, default and allowed range: `gearsweep keys` (e.g. `gearsweep keys
-# mesh`). Larger examples to copy: `gearsweep examples`.
-name = "{name}"            # names the dataset folder data/<name>/
-description = "Starter study: D x speed x load, 4 Monte Carlo replicates per cell"
-seed = 1                   # every random draw is keyed by the seed and the instance id
-replicates = 4             # instances per grid cell
-
-[model]                    # fixed model keys (anything not given keeps its default)
-wm_phases = "random"       # W-M phases random per instance
-te_amplitude = 4e-6        # [m] static transmission error e_1
-roughness_rms = 2e-6       # [m] RMS roughness per flank
-
-[grid]                     # swept keys: the cartesian product, last axis fastest
-D = [1.3, 1.7]             # [-] fractal dimension of the W-M backlash
-speed_rph = [12000, 36000] # [r/h] input speed
-load = [0.0, 150.0]        # [N] external load
-
-[integration]
-warmup_periods = 100       # mesh periods before recording (settling)
-record_periods = 50        # mesh periods recorded
-"""
-
-
-def starter(name: str) -> str:
-    """The text of the starter study called ``name`` (a valid study name)."""
-    from gearsweep.study.config.studyfile import NAME_RE  # here: it imports scipy
-
-    if not NAME_RE.fullmatch(name):
-        raise InputError(
-            f"init: {name!r} is not a valid study name: allowed letters, digits, '.', '_' and "
-            "'-', starting with a letter or digit, at most 100 characters"
-        )
-    return STARTER.format(name=name)
-
-
-def write_starter(name: str, *, directory: str | Path = ".") -> Path:
-    """Write the starter study ``<name>.toml`` into ``directory`` (created where missing);
-    refuses to overwrite a file. Returns the written path."""
-    text = starter(name)
-    target = _target(directory, f"{name}.toml")
-    with target.open("x", encoding="utf-8") as out:
-        out.write(text)
     return target
