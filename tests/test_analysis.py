@@ -191,7 +191,9 @@ record_periods = 10
 """
 
 
-def test_saltelli_study_gives_zero_total_index_to_a_parameter_without_effect(tmp_path, capsys):
+def test_saltelli_study_gives_zero_total_index_to_a_parameter_without_effect(
+    tmp_path, capsys, monkeypatch
+):
     study = write_study(tmp_path, SALTELLI_STUDY)
     ds = tmp_path / "ds"
     assert main.main(["run", str(study), "--output", str(ds)]) == 0
@@ -201,6 +203,12 @@ def test_saltelli_study_gives_zero_total_index_to_a_parameter_without_effect(tmp
     assert main.main(args) == 0
     rows = pd.DataFrame(json.loads(capsys.readouterr().out))
     assert (out / "sensitivity.csv").exists() and (out / "sensitivity.png").exists()
+    # --json without -o: the JSON on stdout and no file written (no ./reports)
+    work = tmp_path / "cwd"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert main.main(["sensitivity", str(ds), "--of", "force_std", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) and not any(work.iterdir())
     for stat in ("force_std", "dte_rms"):
         part = rows[rows["output"] == stat].set_index(["parameter", "index"])
         # f(A) and f(AB_i) are the same bits when parameter i has no effect: ST = 0 exactly

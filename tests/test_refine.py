@@ -19,6 +19,7 @@ from gearsweep.study.config import sampling
 from gearsweep.study.config.studyfile import load
 from gearsweep.study.dataset import layout, record
 from gearsweep.study.dataset import schema as dataset_schema
+from gearsweep.study.run import refine as refine_run
 from gearsweep.study.run.plan import make_plan
 
 DATA = Path(__file__).parent / "data"
@@ -94,7 +95,8 @@ def test_refine_stops_at_the_target(datasets, tmp_path, capsys):
     assert main.main(["refine", str(again), "--target-width", str(TARGET)]) == 0
     out = capsys.readouterr()
     assert "every cell's Wilson 95 % interval of P(irregular) is at most 0.5 wide" in out.out
-    assert "0 instances run now" in out.out and "refine round" not in out.err
+    # nothing to compute: no empty run summary before the answer
+    assert "instances run now" not in out.out and "refine round" not in out.err
     assert json.loads((again / "_study.json").read_text())["rounds"] == rounds
     # `gearsweep run` on a refined dataset: nothing to do, nothing moved aside
     assert main.main(["run", str(study), "--output", str(again)]) == 0
@@ -109,8 +111,11 @@ def test_refine_budget_and_growth_refusals(datasets, tmp_path, capsys):
     shutil.copytree(base, small)
     capsys.readouterr()
     # cell 0 needs 16 (Sobol: a power of two), which does not fit into 20 instances
-    assert main.main(["refine", str(small), "--target-width", "0.5", "--max-instances", "20"]) == 0
-    assert "the budget of 20 instances (--max-instances) is spent" in capsys.readouterr().out
+    code = main.main(["refine", str(small), "--target-width", "0.5", "--max-instances", "20"])
+    assert code == refine_run.EXIT_TARGET_MISSED == 4  # the target missed: scripts can tell
+    out = capsys.readouterr().out
+    assert "target width missed (exit 4)" in out and "instances run now" not in out
+    assert "the budget of 20 instances (--max-instances) is spent" in out
     assert "rounds" not in json.loads((small / "_study.json").read_text())
     assert main.main(["refine", str(small), "--target-width", "1.5"]) == 2
     assert "--target-width 1.5: allowed 0 < width < 1" in capsys.readouterr().err

@@ -21,7 +21,6 @@ def run(args: argparse.Namespace) -> int:
     """``gearsweep sensitivity DATASET``."""
     from gearsweep.study.analysis import sensitivity
     from gearsweep.study.dataset.read import load
-    from gearsweep.study.figures.analysis import sensitivity_figure
 
     if args.resamples < 10 or args.resamples > 100_000:
         raise InputError(f"--resamples {args.resamples}: allowed 10 <= N <= 100000")
@@ -47,10 +46,14 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         permutations=args.permutations,
     )
+    print_frame(with_cell_values(table, data) if not args.json else table, args)
+    if args.json and args.out is None:  # machine-readable: stdout only, no files
+        return 0
+    from gearsweep.study.figures.analysis import sensitivity_figure
+
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-sensitivity")
     table.to_csv(out / "sensitivity.csv", index=False)
     sensitivity_figure(table, out / "sensitivity.png", title=data.name)
-    print_frame(with_cell_values(table, data) if not args.json else table, args)
     console.note(f"wrote {out / 'sensitivity.csv'} and {out / 'sensitivity.png'}")
     return 0
 
@@ -80,7 +83,10 @@ def add_parser(sub) -> None:
     )
     se.add_argument("--seed", type=int, default=0, help="bootstrap and permutation seed (0)")
     table_options(
-        se, what="the table", out="CSV and figure (reports/<dataset>-sensitivity)", old=True
+        se,
+        what="the table (and write no files unless -o is given)",
+        out="CSV and figure (default reports/<dataset>-sensitivity; with --json only if given)",
+        old=True,
     )
     se.set_defaults(func=run)
 

@@ -29,6 +29,10 @@ from gearsweep.study.run import engine
 from gearsweep.study.run import local as run_local
 from gearsweep.study.run.plan import Plan, Shard, make_plan
 
+#: Exit code of a refinement that stopped with cells still wider than the target (the budget
+#: spent, or cells without a counted instance): the dataset is complete, the target missed.
+EXIT_TARGET_MISSED = 4
+
 
 @dataclass
 class RefineOptions:
@@ -88,7 +92,8 @@ def _check(options: RefineOptions, plan: Plan) -> int:
 
 
 def refine(path: str, options: RefineOptions, out: TextIO | None = None, err=None) -> int:
-    """Refine a dataset in rounds (see the module docstring); returns the exit code."""
+    """Refine a dataset in rounds (see the module docstring); returns the exit code: 0 every
+    cell meets the target, :data:`EXIT_TARGET_MISSED` some cells do not (budget spent)."""
 
     out, err = out or sys.stdout, err or sys.stderr
     t0 = time.perf_counter()
@@ -172,12 +177,14 @@ def _rounds(ctx, options: RefineOptions, budget: int) -> int:
     while True:
         ctx.layout = dataset_layout.Layout(root, ctx.plan.n_parts)
         run_local.move_aside_strays(ctx)
-        code = run_local.run_locked(ctx)
-        if code:
-            return code
         content = ctx.plan.content
-        n, k, m = _tally(root, content)
         counts = dataset_layout.cell_counts(content)
+        n, k, m = _tally(root, content)
+        if not np.array_equal(n, counts):  # parts to compute: no empty run summary otherwise
+            code = run_local.run_locked(ctx)
+            if code:
+                return code
+            n, k, m = _tally(root, content)
         if not np.array_equal(n, counts):
             raise DatasetError(
                 f"dataset '{root}': {int(n.sum())} of {int(counts.sum())} instances verified "
@@ -188,7 +195,7 @@ def _rounds(ctx, options: RefineOptions, budget: int) -> int:
         new = next_counts(n, k, target, budget - int(n.sum()), pow2=pow2, counted=m)
         if not wide.any() or np.array_equal(new, n):
             _say_done(ctx, n, k, m, target, wide, budget)
-            return 0
+            return EXIT_TARGET_MISSED if wide.any() else 0
         rounds = [*content.get("rounds", []), {"counts": [int(v) for v in new]}]
         print(
             f"gearsweep: refine round {len(rounds)}: {int(wide.sum())} of {len(n)} cells wider "
@@ -206,8 +213,8 @@ def _say_done(ctx, n: np.ndarray, k: np.ndarray, m, target: float, wide, budget:
     why = (
         f"every cell's Wilson 95 % interval of P(irregular) is at most {target:g} wide"
         if not wide.any()
-        else f"{int(wide.sum())} cells are still wider than {target:g}: the budget of "
-        f"{budget} instances (--max-instances) is spent"
+        else f"target width missed (exit {EXIT_TARGET_MISSED}): {int(wide.sum())} cells are "
+        f"still wider than {target:g}, the budget of {budget} instances (--max-instances) is spent"
     )
     n_stuck = int(stuck(n, m).sum())
     if n_stuck:
