@@ -23,7 +23,8 @@ def add_parser(sub) -> None:
         description="In rounds, add replicates to every grid cell whose Wilson 95 % interval "
         "of P(irregular) (over the settled, non-diverged instances) is wider than "
         "--target-width, until every cell meets it or the dataset would hold more than "
-        "--max-instances; resumable like `gearsweep run` (docs/study.md).",
+        "--max-instances; resumable like `gearsweep run` (docs/study.md). Exit 0: every cell "
+        "meets the target; exit 4: the budget was spent with cells still too wide.",
     )
     p.add_argument("dataset", metavar="DATASET", help="dataset directory, e.g. data/default")
     p.add_argument(
