@@ -76,6 +76,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ),
         ("5,000-deep TOML, 100,000-deep _study.json", "test_deep_nesting_is_one_line"),
         (
+            "continuation files: values = 5, axis = 5, grid = 5, an axis on [grid], deep TOML",
+            "test_continuation_files_of_wrong_types",
+        ),
+        (
             "bench --sizes/--threads abc, --repeat -1; --seed -1 and --of , on the analyses",
             "test_bad_options_are_one_line",
         ),
@@ -413,6 +417,35 @@ def test_deep_nesting_is_one_line(tiny, tmp_path, capsys):
     (root / "_study.json").write_text("[" * 100_000 + "]" * 100_000)
     code, _, err = _main(capsys, "status", str(root))
     assert code == 2 and "_study.json is unreadable" in _one_line(err)
+
+
+_CONT = NAMED.format(name='"c"').split("[continuation]")[0]
+
+
+@pytest.mark.parametrize(
+    "body, needle",
+    [
+        ('[continuation]\naxis = "speed_rph"\nvalues = 5\n', "values = 5: allowed a list"),
+        ("[continuation]\naxis = 5\nvalues = [1.0, 2.0]\n", "axis = 5: allowed a model key"),
+        (
+            '[grid]\nload = [0.0, 1.0]\n[continuation]\naxis = "load"\nvalues = [1.0, 2.0]\n',
+            "axis = 'load': allowed a model key that is neither in [model] nor in [grid]",
+        ),
+        ("continuation = 5\n", "[continuation] = 5: allowed a [continuation] table"),
+        ("x = " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+    ],
+)
+def test_continuation_files_of_wrong_types(tmp_path, capsys, body, needle):
+    path = tmp_path / "c.toml"
+    path.write_text(_CONT.replace("replicates = 1\n", "replicates = 1\n" + body, 1))
+    code, out, err = _main(capsys, "continuation", str(path), "-o", str(tmp_path / "o"))
+    line = _one_line(err)
+    assert code == 2 and needle in line and out == "", err
+    assert not (tmp_path / "o").exists()
+    top = tmp_path / "g.toml"  # a top-level grid = 5: the study file's own rule
+    top.write_text('grid = 5\n[continuation]\naxis = "speed_rph"\nvalues = [1.0, 2.0]\n')
+    code, _, err = _main(capsys, "continuation", str(top))
+    assert code == 2 and "'grid' must be a table ([grid]), not 5" in _one_line(err)
 
 
 def test_bad_options_are_one_line(tiny, capsys):

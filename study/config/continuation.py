@@ -49,15 +49,25 @@ class Continuation:
 
 def load(path: str | Path) -> Continuation:
     """Read and validate a continuation file; refused in one line naming the file and the key."""
+    if Path(path).exists() and not Path(path).is_file():  # a FIFO would block the read
+        raise StudyError(f"continuation file '{path}' is not a regular file: give the TOML file")
     try:
         data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise StudyError(f"continuation file '{path}' does not exist") from None
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
         raise StudyError(f"continuation file '{path}' cannot be read: {err}") from None
+    except RecursionError:  # tomllib recurses per nesting level
+        raise StudyError(
+            f"continuation file '{path}' is nested too deeply to read (thousands of levels): "
+            "allowed a study file with one [continuation] table"
+        ) from None
     cont = data.pop("continuation", None)
     if not isinstance(cont, dict) or not {"axis", "values"} <= set(cont):
-        raise StudyError(f"{path}: [continuation] needs axis and values")
+        got = "absent" if cont is None else f"= {cont!r}"[:80]
+        raise StudyError(
+            f"{path}: [continuation] {got}: allowed a [continuation] table with axis and values"
+        )
     extra = sorted(set(cont) - set(CONTINUATION_KEYS))
     if extra:
         raise StudyError(
