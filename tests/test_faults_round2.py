@@ -95,6 +95,7 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ("a second SIGINT while a stopped run shuts down (exit -2)", "test_second_sigint"),
     ],
     "5 degraded": [
+        ("resolve(n=2**24) ran out of memory", "test_resolve_refuses_above_its_memory_limit"),
         (
             "kill -9 during report leaves .NAME.building-* / .old-*: removed on the next start",
             "test_report_replaces_only_reports",
@@ -446,6 +447,19 @@ def test_continuation_files_of_wrong_types(tmp_path, capsys, body, needle):
     top.write_text('grid = 5\n[continuation]\naxis = "speed_rph"\nvalues = [1.0, 2.0]\n')
     code, _, err = _main(capsys, "continuation", str(top))
     assert code == 2 and "'grid' must be a table ([grid]), not 5" in _one_line(err)
+
+
+def test_resolve_refuses_above_its_memory_limit():
+    import gearsweep
+    from gearsweep.study.config import keys
+
+    held = sum(col.nbytes for col in keys.resolve({}, 1024).values()) / 1024  # B per instance
+    assert held * keys.MAX_INSTANCES <= 2 * 2**30, (held, keys.MAX_INSTANCES)  # 2 GiB held
+    for n in (keys.MAX_INSTANCES + 1, 2**24):
+        with pytest.raises(InputError) as info:
+            gearsweep.resolve({"D": 1.3}, n)
+        assert f"n = {n} instances: allowed 1 <= n <= {keys.MAX_INSTANCES}" in str(info.value)
+        assert "\n" not in str(info.value)
 
 
 def test_bad_options_are_one_line(tiny, capsys):

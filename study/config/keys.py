@@ -774,9 +774,11 @@ def resolve(settings: Mapping[str, object], n: int = 1) -> dict[str, np.ndarray]
     return cols
 
 
-#: Most instances one :func:`resolve` or ``run_ensemble`` call takes (memory grows with it);
-#: a study of any size runs in parts.
-MAX_INSTANCES = 2**24
+#: Most instances one :func:`resolve` or ``run_ensemble`` call takes: memory grows with it
+#: (``resolve`` holds 80 columns, 640 B per instance, and peaks near 1.4 kB per instance, so
+#: about 3 GB here; 2**24 would need about 23 GB). 16 parts of ``plan.MAX_PART_ROWS``; a study of
+#: any size runs in parts.
+MAX_INSTANCES = 2**21
 
 
 def _check_n(n: object) -> None:
@@ -784,8 +786,8 @@ def _check_n(n: object) -> None:
         raise InputError(f"n = {n!r} is not an integer: allowed 1 <= n <= {MAX_INSTANCES}")
     if not 1 <= n <= MAX_INSTANCES:
         raise InputError(
-            f"n = {n} instances: allowed 1 <= n <= {MAX_INSTANCES} per call (run a bigger "
-            "ensemble as a study, which works in parts)"
+            f"n = {n} instances: allowed 1 <= n <= {MAX_INSTANCES} per call (about 1.4 kB of "
+            "memory each; run a bigger ensemble as a study, which works in parts)"
         )
 
 
