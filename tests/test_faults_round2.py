@@ -110,7 +110,11 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "compare / basins (sensitivity) -o where the file system refuses: exit 3, not 2",
             "test_output_the_file_system_refuses",
         ),
-        ("export --netcdf failing mid-write leaves its .x.nc.tmp", "test_export_leaves_no_tmp"),
+        (
+            "export --netcdf on a full disk: HDF5's tracebacks, a crash (rc -11), .x.nc.tmp left",
+            "test_export_leaves_no_tmp",
+        ),
+        ("a full disk left partial CSVs (compare, basins, report)", "test_csvs_are_atomic"),
         (
             "Dask worker with --nthreads 2: a process's tasks compute one at a time",
             "test_dask_tasks_of_a_process_run_one_at_a_time",
@@ -710,14 +714,60 @@ def test_export_leaves_no_tmp(tiny, tmp_path, capsys, monkeypatch):
 
     import xarray as xr
 
+    image = xr.Dataset.to_netcdf
+
+    def in_memory(self, path=None, **kwargs):  # HDF5 writes only into memory
+        assert path is None, path
+        return image(self, **kwargs)
+
+    def full(fd):  # the bytes went out, the disk is full when they reach it
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", in_memory)
+    monkeypatch.setattr(os, "fsync", full)
+    code, _, err = _main(capsys, "export", str(tiny[1]), "--netcdf", str(tmp_path / "x.nc"))
+    line = _one_line(err)
+    assert code == 3 and f"{tmp_path / 'x.nc'}: No space left on device" in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def _full_disk(monkeypatch) -> None:
+    """``DataFrame.to_csv`` writes part of its file, then the disk is full."""
+    import errno
+
+    import pandas as pd
+
     def full(self, path, **kwargs):
-        Path(path).write_bytes(b"partial")
+        Path(path).write_text("partial,")
         raise OSError(errno.ENOSPC, "No space left on device", str(path))
 
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", full)
-    code, _, err = _main(capsys, "export", str(tiny[1]), "--netcdf", str(tmp_path / "x.nc"))
-    assert code == 3 and "No space left on device" in _one_line(err)
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    monkeypatch.setattr(pd.DataFrame, "to_csv", full)
+
+
+def test_csvs_are_atomic(tiny, tmp_path, capsys, monkeypatch):
+    import pandas as pd
+
+    from gearsweep.study.dataset import layout
+
+    old = tmp_path / "keep.csv"
+    layout.write_csv(pd.DataFrame({"a": [1, 2]}), old)
+    assert old.read_text() == "a\n1\n2\n"
+    _full_disk(monkeypatch)
+    with pytest.raises(OSError):
+        layout.write_csv(pd.DataFrame({"a": [3]}), old)
+    assert old.read_text() == "a\n1\n2\n" and sorted(os.listdir(tmp_path)) == ["keep.csv"]
+    _, src = tiny
+    for args in (["compare", str(src), str(src)], ["basins", str(src)]):
+        out = tmp_path / args[0]
+        code, _, err = _main(capsys, *args, "-o", str(out))
+        assert code == 3 and "No space left on device" in _one_line(err), err
+        assert not [p.name for p in out.rglob("*") if p.name.endswith((".csv", ".tmp"))]
+    from gearsweep.study.report.render import Report
+
+    rep = Report(tmp_path / "r")  # every report table goes through Report.csv
+    with pytest.raises(OSError):
+        rep.csv(pd.DataFrame({"a": [3]}), "map")
+    assert os.listdir(tmp_path / "r") == []
 
 
 def test_second_sigint(tmp_path):

@@ -13,6 +13,7 @@ from gearsweep.study.cli.common import out_dir, print_frame, table_options
 def run(args: argparse.Namespace) -> int:
     """``gearsweep basins DATASET``."""
     from gearsweep.study.analysis import attractors
+    from gearsweep.study.dataset.layout import write_csv
     from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.basins import basin_figure, basin_maps
     from gearsweep.study.figures.style import level_text, save_or_return
@@ -53,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     if cell not in set(summary["cell"]):
         raise InputError(f"--cell {cell}: allowed one of the cells 0..{summary['cell'].max()}")
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-basins")
-    table.to_csv(out / "attractors.csv", index=False)
+    write_csv(table, out / "attractors.csv")
     if axes:
         for stem, fig in basin_maps(summary, axes, data.name, units=data.units).items():
             save_or_return(fig, out / f"{stem}.png")
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     uncertain = None
     if args.uncertainty:
         found = boundaries.measure(args.dataset, cell, eps=eps, dt_half=args.dt_half, tol=args.tol)
-        found.table.to_csv(out / f"uncertainty_cell{cell}.csv", index=False)
+        write_csv(found.table, out / f"uncertainty_cell{cell}.csv")
         summary = attractors.with_uncertainty(summary, found.table)
         uncertain = found.instance[found.uncertain]
         t = found.table
@@ -83,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         f"{data.name}: {where}",
         uncertain=uncertain,
     )
-    summary.to_csv(out / "basins.csv", index=False)
+    write_csv(summary, out / "basins.csv")
     print_frame(summary, args, units=data.units)
     console.note(f"wrote {out}/attractors.csv, basins.csv and figures")
     return 0

@@ -20,6 +20,7 @@ from gearsweep.study.cli.common import (
 def run(args: argparse.Namespace) -> int:
     """``gearsweep compare A B``."""
     from gearsweep.study.analysis import compare
+    from gearsweep.study.dataset.layout import write_csv
     from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.analysis import compare_figure
 
@@ -44,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     table = compare.compare(a.frame, b.frame, axes, of=of, seed=args.seed)
     name = f"{Path(args.a).resolve().name}-vs-{Path(args.b).resolve().name}"
     out = out_dir(args.out, name)
-    table.to_csv(out / "compare.csv", index=False)
+    write_csv(table, out / "compare.csv")
     figure = out / "compare_irregular.png"
     compare_figure(table, axes, figure, title=f"{b.name} - {a.name}", units=a.units)
     if not args.json:

@@ -14,6 +14,7 @@ def run(args: argparse.Namespace) -> int:
     from gearsweep.study.analysis import continuation as hysteresis
     from gearsweep.study.config import keys
     from gearsweep.study.config.continuation import load
+    from gearsweep.study.dataset.layout import write_csv
     from gearsweep.study.figures.continuation import continuation_figure
     from gearsweep.study.run import continuation
 
@@ -28,10 +29,10 @@ def run(args: argparse.Namespace) -> int:
         replicates=c.study.replicates,
     )
     out = out_dir(args.out, name)
-    table.drop(columns="poincare_dte").to_csv(out / "continuation.csv", index=False)
+    write_csv(table.drop(columns="poincare_dte"), out / "continuation.csv")
     summary = hysteresis.hysteresis(table, axis) if c.direction == "both" else None
     if summary is not None:
-        summary.to_csv(out / "hysteresis.csv", index=False)
+        write_csv(summary, out / "hysteresis.csv")
         swept = [axis, *c.study.grid]
         units = {s.name: s.unit for s in STATISTIC_TABLE} | {"p2p": "m"}  # p2p: dte_max - min
         units |= {g: keys.lookup(g)[0].unit for g in swept}

@@ -20,6 +20,7 @@ from gearsweep.study.cli.common import (
 def run(args: argparse.Namespace) -> int:
     """``gearsweep sensitivity DATASET``."""
     from gearsweep.study.analysis import sensitivity
+    from gearsweep.study.dataset.layout import write_csv
     from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.analysis import sensitivity_figure
 
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         permutations=args.permutations,
     )
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-sensitivity")
-    table.to_csv(out / "sensitivity.csv", index=False)
+    write_csv(table, out / "sensitivity.csv")
     sensitivity_figure(table, out / "sensitivity.png", title=data.name)
     print_frame(with_cell_values(table, data) if not args.json else table, args)
     console.note(f"wrote {out / 'sensitivity.csv'} and {out / 'sensitivity.png'}")

@@ -7,6 +7,7 @@ Both read the same parts as the report (:func:`gearsweep.study.dataset.read.load
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -119,14 +120,24 @@ def _stat_doc(name: str) -> str:
 
 
 def export_netcdf(path: str | Path, out: str | Path) -> Path:
-    """Write :func:`open_dataset` of ``path`` to the netCDF-4 file ``out`` (h5netcdf)."""
-    ds = open_dataset(path)
+    """Write :func:`open_dataset` of ``path`` to the netCDF-4 file ``out`` (h5netcdf).
+
+    The file is built in memory (about the dataset's size once more), then written under a
+    temporary name beside ``out`` and renamed: HDF5 never writes to the disk itself, so a full
+    disk is one ``OSError`` (HDF5's own failing writes printed dozens of tracebacks and
+    crashed the process) and no partial file is left."""
+    image = open_dataset(path).to_netcdf(engine="h5netcdf")
     out = Path(out)
     tmp = out.with_name(f".{out.name}.tmp")  # a killed export's is overwritten by the next
     try:
-        ds.to_netcdf(tmp, engine="h5netcdf")
+        with open(tmp, "wb") as fh:
+            fh.write(image)
+            fh.flush()
+            os.fsync(fh.fileno())
         tmp.replace(out)
-    except BaseException:  # a full disk, Ctrl-C: no partial file is left
+    except BaseException as err:  # a full disk, Ctrl-C: no partial file is left
         tmp.unlink(missing_ok=True)
+        if isinstance(err, OSError) and err.filename is None:  # a failed write names no file
+            raise OSError(err.errno, err.strerror or str(err), str(out)) from None
         raise
     return out

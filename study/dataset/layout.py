@@ -1,5 +1,5 @@
 """The dataset's layout on disk: folder and file names, instance numbering and the
-partition into parts, and atomic writes of part files."""
+partition into parts, and atomic writes of part files and of the commands' CSV tables."""
 
 from __future__ import annotations
 
@@ -9,10 +9,14 @@ import os
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: The dataset format written now: instances numbered replicate-major (replicates can grow).
 FORMAT = "gearsweep-dataset/2"
@@ -169,6 +173,21 @@ def write_atomic(table: pa.Table, path: Path, tmp_dir: Path, may_write=None) -> 
         finally:
             os.close(fd)
     return True
+
+
+def write_csv(frame: pd.DataFrame, path: str | Path) -> Path:
+    """Write ``frame`` (no index) as the CSV file ``path``, atomically: into a temporary file in
+    the same folder, renamed over ``path`` once complete. A full disk or Ctrl-C leaves the old
+    file or none, never a partial one; the temporary file is removed."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        frame.to_csv(tmp, index=False)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+    return path
 
 
 def strerror(err: OSError) -> str:

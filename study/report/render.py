@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 from markupsafe import Markup
 
+from gearsweep.study.dataset.layout import write_csv
 from gearsweep.study.figures import style
 
 
@@ -105,7 +106,7 @@ class Report:
     def csv(self, frame: pd.DataFrame, stem: str) -> str:
         """Write ``stem.csv``; its file name (for a link)."""
         path = self.out / f"{stem}.csv"
-        frame.to_csv(path, index=False)
+        write_csv(frame, path)
         self.files.append(path)
         return path.name
 

@@ -409,7 +409,7 @@ def write(result: Converged, out: Path) -> list[Path]:
     }
     paths = []
     for name, table in tables.items():
-        table.to_csv(out / name, index=False)
+        dataset_layout.write_csv(table, out / name)
         paths.append(out / name)
     (out / "converge.json").write_text(console.dumps(summary(result)) + "\n", encoding="utf-8")
     paths.append(out / "converge.json")
