@@ -58,6 +58,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ),
         ("compare of a D x speed dataset with a D-only one", "test_compare_says_what_it_pools"),
         (
+            "open_dataset of a dt grid axis: the requested dt kept, the dt used dropped",
+            "test_open_dataset_keeps_the_dt_used",
+        ),
+        (
             "basins on a study whose instances all start at equilibrium",
             "test_analyses_on_a_choice_axis",
         ),
@@ -538,6 +542,25 @@ def test_analyses_on_a_choice_axis(tmp_path, capsys):
     assert "contact" in (tmp_path / "s" / "sensitivity.csv").read_text()
     code, _, err = _main(capsys, "report", str(root), "--bifurcation", "contact")
     assert code == 2 and "takes choices, not numbers" in _one_line(err)
+
+
+def test_open_dataset_keeps_the_dt_used(tmp_path, capsys):
+    from gearsweep.study.dataset import labelled
+
+    study = tmp_path / "dtg.toml"
+    study.write_text(
+        'name = "dtg"\nreplicates = 2\n[model]\nn_max = 6\n[integration]\nwarmup_periods = 1\n'
+        "record_periods = 1\n[grid]\ndt = [1e-6, 5e-7]\n"
+    )
+    code, _, err = _main(capsys, "run", str(study), "-o", str(tmp_path / "d"))
+    assert code == 0, err
+    table = labelled.open_table(tmp_path / "d")
+    ds = labelled.open_dataset(tmp_path / "d")
+    assert list(ds["dt"].values) == [1e-6, 5e-7]  # the requested steps label the axis
+    for row in table.itertuples():
+        assert ds["dt_used"].values[row.cell, row.replicate] == row.dt != row.dt_requested
+    assert ds["dt_used"].attrs["units"] == "s" and "used" in ds["dt_used"].attrs["description"]
+    assert "used" not in ds["dt"].attrs["description"]  # the coordinate is the request
 
 
 def test_compare_says_what_it_pools(tmp_path, capsys):

@@ -63,7 +63,9 @@ def open_dataset(path: str | Path):
     order, with their values as coordinates) and ``replicate``; every statistic, derived value
     and drawn parameter is a variable with ``units`` and ``description`` attributes; the
     Poincaré points add a ``strobe`` dimension. Instances not (yet) computed are NaN (empty
-    strings for labels); ``attrs["n_instances"]`` counts the computed ones."""
+    strings for labels); ``attrs["n_instances"]`` counts the computed ones. A grid axis named
+    like a result column (only ``dt``) holds the requested values as its coordinate; the
+    result (the step used, s) is the variable ``<name>_used`` (``dt_used``)."""
     import xarray as xr
 
     data = load(path)
@@ -77,12 +79,16 @@ def open_dataset(path: str | Path):
     cells = np.unravel_index(frame["cell"].to_numpy(), shape[:-1]) if axes else ()
     where = (*cells, frame["replicate"].to_numpy())
     desc = _descriptions(data.root, frame.columns)
-    skip = {"instance", "cell", "replicate", *axes}
+    # the parameter column of such an axis is <name>_requested, <name> is the result
+    used = {a: f"{a}_used" for a in axes if f"{a}_requested" in frame and a in frame}
+    skip = {"instance", "cell", "replicate", *(a for a in axes if a not in used)}
+    column = {v: k for k, v in used.items()} | {a: f"{a}_requested" for a in used}
     variables = {}
-    for name in frame.columns:
-        if name in skip:
+    for col in frame.columns:
+        if col in skip:
             continue
-        values = frame[name]
+        name = used.get(col, col)
+        values = frame[col]
         if name == "poincare_dte":
             stacked = np.stack(values.to_numpy())
             arr = np.full((*shape, stacked.shape[1]), np.nan)
@@ -103,8 +109,9 @@ def open_dataset(path: str | Path):
     variables["instance"] = (dims, instance)
     ds = xr.Dataset(variables, coords=coords)
     for name in ds.variables:
-        ds[name].attrs["units"] = data.units.get(name, "") or "-"
-        ds[name].attrs["description"] = desc.get(name) or _stat_doc(name)
+        col = column.get(name, name)
+        ds[name].attrs["units"] = data.units.get(col, "") or "-"
+        ds[name].attrs["description"] = desc.get(col) or _stat_doc(col)
     ds.attrs.update(
         study=study["name"],
         description=study.get("description", ""),
