@@ -58,6 +58,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ),
         ("compare of a D x speed dataset with a D-only one", "test_compare_says_what_it_pools"),
         (
+            "open_dataset of a dt grid axis: the requested dt kept, the dt used dropped",
+            "test_open_dataset_keeps_the_dt_used",
+        ),
+        (
             "basins on a study whose instances all start at equilibrium",
             "test_analyses_on_a_choice_axis",
         ),
@@ -76,6 +80,10 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ),
         ("5,000-deep TOML, 100,000-deep _study.json", "test_deep_nesting_is_one_line"),
         (
+            "continuation files: values = 5, axis = 5, grid = 5, an axis on [grid], deep TOML",
+            "test_continuation_files_of_wrong_types",
+        ),
+        (
             "bench --sizes/--threads abc, --repeat -1; --seed -1 and --of , on the analyses",
             "test_bad_options_are_one_line",
         ),
@@ -91,6 +99,7 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
         ("a second SIGINT while a stopped run shuts down (exit -2)", "test_second_sigint"),
     ],
     "5 degraded": [
+        ("resolve(n=2**24) ran out of memory", "test_resolve_refuses_above_its_memory_limit"),
         (
             "kill -9 during report leaves .NAME.building-* / .old-*: removed on the next start",
             "test_report_replaces_only_reports",
@@ -105,7 +114,11 @@ FAULTS: dict[str, list[tuple[str, str]]] = {
             "compare / basins (sensitivity) -o where the file system refuses: exit 3, not 2",
             "test_output_the_file_system_refuses",
         ),
-        ("export --netcdf failing mid-write leaves its .x.nc.tmp", "test_export_leaves_no_tmp"),
+        (
+            "export --netcdf on a full disk: HDF5's tracebacks, a crash (rc -11), .x.nc.tmp left",
+            "test_export_leaves_no_tmp",
+        ),
+        ("a full disk left partial CSVs (compare, basins, report)", "test_csvs_are_atomic"),
         (
             "Dask worker with --nthreads 2: a process's tasks compute one at a time",
             "test_dask_tasks_of_a_process_run_one_at_a_time",
@@ -415,6 +428,48 @@ def test_deep_nesting_is_one_line(tiny, tmp_path, capsys):
     assert code == 2 and "_study.json is unreadable" in _one_line(err)
 
 
+_CONT = NAMED.format(name='"c"').split("[continuation]")[0]
+
+
+@pytest.mark.parametrize(
+    "body, needle",
+    [
+        ('[continuation]\naxis = "speed_rph"\nvalues = 5\n', "values = 5: allowed a list"),
+        ("[continuation]\naxis = 5\nvalues = [1.0, 2.0]\n", "axis = 5: allowed a model key"),
+        (
+            '[grid]\nload = [0.0, 1.0]\n[continuation]\naxis = "load"\nvalues = [1.0, 2.0]\n',
+            "axis = 'load': allowed a model key that is neither in [model] nor in [grid]",
+        ),
+        ("continuation = 5\n", "[continuation] = 5: allowed a [continuation] table"),
+        ("x = " + "[" * 5000 + "]" * 5000 + "\n", "nested too deeply"),
+    ],
+)
+def test_continuation_files_of_wrong_types(tmp_path, capsys, body, needle):
+    path = tmp_path / "c.toml"
+    path.write_text(_CONT.replace("replicates = 1\n", "replicates = 1\n" + body, 1))
+    code, out, err = _main(capsys, "continuation", str(path), "-o", str(tmp_path / "o"))
+    line = _one_line(err)
+    assert code == 2 and needle in line and out == "", err
+    assert not (tmp_path / "o").exists()
+    top = tmp_path / "g.toml"  # a top-level grid = 5: the study file's own rule
+    top.write_text('grid = 5\n[continuation]\naxis = "speed_rph"\nvalues = [1.0, 2.0]\n')
+    code, _, err = _main(capsys, "continuation", str(top))
+    assert code == 2 and "'grid' must be a table ([grid]), not 5" in _one_line(err)
+
+
+def test_resolve_refuses_above_its_memory_limit():
+    import gearsweep
+    from gearsweep.study.config import keys
+
+    held = sum(col.nbytes for col in keys.resolve({}, 1024).values()) / 1024  # B per instance
+    assert held * keys.MAX_INSTANCES <= 2 * 2**30, (held, keys.MAX_INSTANCES)  # 2 GiB held
+    for n in (keys.MAX_INSTANCES + 1, 2**24):
+        with pytest.raises(InputError) as info:
+            gearsweep.resolve({"D": 1.3}, n)
+        assert f"n = {n} instances: allowed 1 <= n <= {keys.MAX_INSTANCES}" in str(info.value)
+        assert "\n" not in str(info.value)
+
+
 def test_bad_options_are_one_line(tiny, capsys):
     _, src = tiny
     cases = [
@@ -487,6 +542,25 @@ def test_analyses_on_a_choice_axis(tmp_path, capsys):
     assert "contact" in (tmp_path / "s" / "sensitivity.csv").read_text()
     code, _, err = _main(capsys, "report", str(root), "--bifurcation", "contact")
     assert code == 2 and "takes choices, not numbers" in _one_line(err)
+
+
+def test_open_dataset_keeps_the_dt_used(tmp_path, capsys):
+    from gearsweep.study.dataset import labelled
+
+    study = tmp_path / "dtg.toml"
+    study.write_text(
+        'name = "dtg"\nreplicates = 2\n[model]\nn_max = 6\n[integration]\nwarmup_periods = 1\n'
+        "record_periods = 1\n[grid]\ndt = [1e-6, 5e-7]\n"
+    )
+    code, _, err = _main(capsys, "run", str(study), "-o", str(tmp_path / "d"))
+    assert code == 0, err
+    table = labelled.open_table(tmp_path / "d")
+    ds = labelled.open_dataset(tmp_path / "d")
+    assert list(ds["dt"].values) == [1e-6, 5e-7]  # the requested steps label the axis
+    for row in table.itertuples():
+        assert ds["dt_used"].values[row.cell, row.replicate] == row.dt != row.dt_requested
+    assert ds["dt_used"].attrs["units"] == "s" and "used" in ds["dt_used"].attrs["description"]
+    assert "used" not in ds["dt"].attrs["description"]  # the coordinate is the request
 
 
 def test_compare_says_what_it_pools(tmp_path, capsys):
@@ -663,14 +737,60 @@ def test_export_leaves_no_tmp(tiny, tmp_path, capsys, monkeypatch):
 
     import xarray as xr
 
+    image = xr.Dataset.to_netcdf
+
+    def in_memory(self, path=None, **kwargs):  # HDF5 writes only into memory
+        assert path is None, path
+        return image(self, **kwargs)
+
+    def full(fd):  # the bytes went out, the disk is full when they reach it
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(xr.Dataset, "to_netcdf", in_memory)
+    monkeypatch.setattr(os, "fsync", full)
+    code, _, err = _main(capsys, "export", str(tiny[1]), "--netcdf", str(tmp_path / "x.nc"))
+    line = _one_line(err)
+    assert code == 3 and f"{tmp_path / 'x.nc'}: No space left on device" in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def _full_disk(monkeypatch) -> None:
+    """``DataFrame.to_csv`` writes part of its file, then the disk is full."""
+    import errno
+
+    import pandas as pd
+
     def full(self, path, **kwargs):
-        Path(path).write_bytes(b"partial")
+        Path(path).write_text("partial,")
         raise OSError(errno.ENOSPC, "No space left on device", str(path))
 
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", full)
-    code, _, err = _main(capsys, "export", str(tiny[1]), "--netcdf", str(tmp_path / "x.nc"))
-    assert code == 3 and "No space left on device" in _one_line(err)
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    monkeypatch.setattr(pd.DataFrame, "to_csv", full)
+
+
+def test_csvs_are_atomic(tiny, tmp_path, capsys, monkeypatch):
+    import pandas as pd
+
+    from gearsweep.study.dataset import layout
+
+    old = tmp_path / "keep.csv"
+    layout.write_csv(pd.DataFrame({"a": [1, 2]}), old)
+    assert old.read_text() == "a\n1\n2\n"
+    _full_disk(monkeypatch)
+    with pytest.raises(OSError):
+        layout.write_csv(pd.DataFrame({"a": [3]}), old)
+    assert old.read_text() == "a\n1\n2\n" and sorted(os.listdir(tmp_path)) == ["keep.csv"]
+    _, src = tiny
+    for args in (["compare", str(src), str(src)], ["basins", str(src)]):
+        out = tmp_path / args[0]
+        code, _, err = _main(capsys, *args, "-o", str(out))
+        assert code == 3 and "No space left on device" in _one_line(err), err
+        assert not [p.name for p in out.rglob("*") if p.name.endswith((".csv", ".tmp"))]
+    from gearsweep.study.report.render import Report
+
+    rep = Report(tmp_path / "r")  # every report table goes through Report.csv
+    with pytest.raises(OSError):
+        rep.csv(pd.DataFrame({"a": [3]}), "map")
+    assert os.listdir(tmp_path / "r") == []
 
 
 def test_second_sigint(tmp_path):

@@ -7,6 +7,7 @@ Both read the same parts as the report (:func:`gearsweep.study.dataset.read.load
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -62,7 +63,9 @@ def open_dataset(path: str | Path):
     order, with their values as coordinates) and ``replicate``; every statistic, derived value
     and drawn parameter is a variable with ``units`` and ``description`` attributes; the
     Poincaré points add a ``strobe`` dimension. Instances not (yet) computed are NaN (empty
-    strings for labels); ``attrs["n_instances"]`` counts the computed ones."""
+    strings for labels); ``attrs["n_instances"]`` counts the computed ones. A grid axis named
+    like a result column (only ``dt``) holds the requested values as its coordinate; the
+    result (the step used, s) is the variable ``<name>_used`` (``dt_used``)."""
     import xarray as xr
 
     data = load(path)
@@ -76,12 +79,16 @@ def open_dataset(path: str | Path):
     cells = np.unravel_index(frame["cell"].to_numpy(), shape[:-1]) if axes else ()
     where = (*cells, frame["replicate"].to_numpy())
     desc = _descriptions(data.root, frame.columns)
-    skip = {"instance", "cell", "replicate", *axes}
+    # the parameter column of such an axis is <name>_requested, <name> is the result
+    used = {a: f"{a}_used" for a in axes if f"{a}_requested" in frame and a in frame}
+    skip = {"instance", "cell", "replicate", *(a for a in axes if a not in used)}
+    column = {v: k for k, v in used.items()} | {a: f"{a}_requested" for a in used}
     variables = {}
-    for name in frame.columns:
-        if name in skip:
+    for col in frame.columns:
+        if col in skip:
             continue
-        values = frame[name]
+        name = used.get(col, col)
+        values = frame[col]
         if name == "poincare_dte":
             stacked = np.stack(values.to_numpy())
             arr = np.full((*shape, stacked.shape[1]), np.nan)
@@ -102,8 +109,9 @@ def open_dataset(path: str | Path):
     variables["instance"] = (dims, instance)
     ds = xr.Dataset(variables, coords=coords)
     for name in ds.variables:
-        ds[name].attrs["units"] = data.units.get(name, "") or "-"
-        ds[name].attrs["description"] = desc.get(name) or _stat_doc(name)
+        col = column.get(name, name)
+        ds[name].attrs["units"] = data.units.get(col, "") or "-"
+        ds[name].attrs["description"] = desc.get(col) or _stat_doc(col)
     ds.attrs.update(
         study=study["name"],
         description=study.get("description", ""),
@@ -119,14 +127,24 @@ def _stat_doc(name: str) -> str:
 
 
 def export_netcdf(path: str | Path, out: str | Path) -> Path:
-    """Write :func:`open_dataset` of ``path`` to the netCDF-4 file ``out`` (h5netcdf)."""
-    ds = open_dataset(path)
+    """Write :func:`open_dataset` of ``path`` to the netCDF-4 file ``out`` (h5netcdf).
+
+    The file is built in memory (about the dataset's size once more), then written under a
+    temporary name beside ``out`` and renamed: HDF5 never writes to the disk itself, so a full
+    disk is one ``OSError`` (HDF5's own failing writes printed dozens of tracebacks and
+    crashed the process) and no partial file is left."""
+    image = open_dataset(path).to_netcdf(engine="h5netcdf")
     out = Path(out)
     tmp = out.with_name(f".{out.name}.tmp")  # a killed export's is overwritten by the next
     try:
-        ds.to_netcdf(tmp, engine="h5netcdf")
+        with open(tmp, "wb") as fh:
+            fh.write(image)
+            fh.flush()
+            os.fsync(fh.fileno())
         tmp.replace(out)
-    except BaseException:  # a full disk, Ctrl-C: no partial file is left
+    except BaseException as err:  # a full disk, Ctrl-C: no partial file is left
         tmp.unlink(missing_ok=True)
+        if isinstance(err, OSError) and err.filename is None:  # a failed write names no file
+            raise OSError(err.errno, err.strerror or str(err), str(out)) from None
         raise
     return out
