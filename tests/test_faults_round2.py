@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -561,6 +562,25 @@ def test_open_dataset_keeps_the_dt_used(tmp_path, capsys):
         assert ds["dt_used"].values[row.cell, row.replicate] == row.dt != row.dt_requested
     assert ds["dt_used"].attrs["units"] == "s" and "used" in ds["dt_used"].attrs["description"]
     assert "used" not in ds["dt"].attrs["description"]  # the coordinate is the request
+
+
+def test_an_auto_level_on_a_numeric_grid_axis_reads_back(tmp_path, capsys):
+    """``dt = ["auto", 5e-7]``: the 'auto' level is NaN in ``dt_requested``; the readers'
+    check of the rows' grid values against the record must accept it (it refused every such
+    dataset as broken)."""
+    study = tmp_path / "dta.toml"
+    study.write_text(
+        'name = "dta"\nreplicates = 1\n[model]\nn_max = 6\n[integration]\nwarmup_periods = 1\n'
+        'record_periods = 1\n[grid]\ndt = ["auto", 5e-7]\n'
+    )
+    code, _, err = _main(capsys, "run", str(study), "-o", str(tmp_path / "d"))
+    assert code == 0, err
+    from gearsweep.study.dataset.labelled import open_table
+
+    table = open_table(tmp_path / "d")
+    assert math.isnan(table["dt_requested"][0]) and table["dt_requested"][1] == 5e-7
+    code, _, err = _main(capsys, "status", str(tmp_path / "d"), "--verify")
+    assert code == 0, err
 
 
 def test_compare_says_what_it_pools(tmp_path, capsys):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import time
@@ -140,11 +141,13 @@ def grid_mismatch(table: pa.Table, content: dict) -> str:
             return f"grid axis '{name}' of the record has no column"
         got = table.column(col)
         if pa.types.is_integer(got.type) or pa.types.is_floating(got.type):
-            try:
-                want = np.asarray(values, dtype=float)[axis]
+            try:  # an 'auto' level of a numeric key is NaN in its column
+                auto = [math.nan if str(v).lower() == "auto" else v for v in values]
+                want = np.asarray(auto, dtype=float)[axis]
             except (TypeError, ValueError):
                 return f"grid axis '{name}': the record's values {values!r} are not numbers"
-            bad = got.to_numpy().astype(float) != want
+            have = got.to_numpy(zero_copy_only=False).astype(float)
+            bad = (have != want) & ~(np.isnan(have) & np.isnan(want))
         else:
             want = np.asarray([str(v) for v in values], dtype=object)[axis]
             bad = np.asarray([str(v) for v in got.to_pylist()], dtype=object) != want
