@@ -23,10 +23,19 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from test_study_common import ROOT, cli_env, error_lines, gearsweep, part_files, write_study
+from test_study_common import (
+    ROOT,
+    cli_env,
+    error_lines,
+    part_files,
+    tiny_dataset,
+    write_study,
+)
+from test_study_common import copy_dataset as _copy
+from test_study_common import one_error_line as _one_line
+from test_study_common import run_main as _main
 
 import gearsweep as api
-from gearsweep.study.cli import main
 from gearsweep.study.config import keys
 from gearsweep.study.dataset import layout, locks, read, record, verify
 from gearsweep.study.run import context, engine
@@ -108,35 +117,10 @@ def test_every_listed_fault_has_its_test():
 # --- helpers ---------------------------------------------------------------------------------
 
 
-def _one_line(stderr: str) -> str:
-    """The single error line; fails on a traceback or several lines."""
-    lines = [ln for ln in error_lines(stderr) if not ln.startswith("gearsweep: study '")]
-    assert "Traceback" not in stderr, stderr
-    errors = [ln for ln in lines if ln.startswith("gearsweep: error:")]
-    assert len(errors) == 1, stderr
-    return errors[0]
-
-
-def _main(capsys, *args: str) -> tuple[int, str, str]:
-    code = main.main(list(args))
-    got = capsys.readouterr()
-    return code, got.out, got.err
-
-
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """The tiny study (16 instances, 6 parts) run once; tests copy its dataset."""
-    tmp = tmp_path_factory.mktemp("faults")
-    study = write_study(tmp)
-    out = tmp / "tiny"
-    proc = gearsweep("run", str(study), "--output", str(out))
-    assert proc.returncode == 0, proc.stderr
-    return study, out
-
-
-def _copy(src: Path, dst: Path) -> Path:
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".locks", ".tmp"))
-    return dst
+    return tiny_dataset(tmp_path_factory, "faults")
 
 
 @contextlib.contextmanager

@@ -19,10 +19,12 @@ import threading
 from pathlib import Path
 
 import pytest
-from test_study_common import cli_env, error_lines, gearsweep, write_study
+from test_study_common import cli_env, gearsweep, tiny_dataset, write_study
+from test_study_common import copy_dataset as _copy
+from test_study_common import one_error_line as _one_line
+from test_study_common import run_main as _main
 
 from gearsweep.errors import InputError
-from gearsweep.study.cli import main
 from gearsweep.study.config import continuation, studyfile
 
 #: fault class -> [(fault, test that injects it)]
@@ -141,34 +143,10 @@ def test_every_listed_fault_has_its_test():
     assert all(callable(globals().get(n)) for n in names), sorted(names - set(globals()))
 
 
-def _one_line(stderr: str) -> str:
-    """The single error line; fails on a traceback or several lines."""
-    assert "Traceback" not in stderr, stderr
-    errors = [ln for ln in error_lines(stderr) if ln.startswith("gearsweep: error:")]
-    assert len(errors) == 1, stderr
-    return errors[0]
-
-
-def _main(capsys, *args: str) -> tuple[int, str, str]:
-    code = main.main(list(args))
-    got = capsys.readouterr()
-    return code, got.out, got.err
-
-
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """The tiny study (16 instances, 6 parts) run once; tests copy its dataset."""
-    tmp = tmp_path_factory.mktemp("faults2")
-    study = write_study(tmp)
-    out = tmp / "tiny"
-    proc = gearsweep("run", str(study), "--output", str(out))
-    assert proc.returncode == 0, proc.stderr
-    return study, out
-
-
-def _copy(src: Path, dst: Path) -> Path:
-    shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".locks", ".tmp"))
-    return dst
+    return tiny_dataset(tmp_path_factory, "faults2")
 
 
 _TEXT = {"capture_output": True, "text": True, "check": True}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -158,3 +159,38 @@ def part_files(root: Path) -> list[Path]:
 def part_meta(path: Path) -> dict[str, str]:
     meta = pq.read_schema(path).metadata
     return {k.decode(): v.decode() for k, v in meta.items()}
+
+
+def one_error_line(stderr: str) -> str:
+    """The single error line of ``stderr``; fails on a traceback or several lines."""
+    lines = [ln for ln in error_lines(stderr) if not ln.startswith("gearsweep: study '")]
+    assert "Traceback" not in stderr, stderr
+    errors = [ln for ln in lines if ln.startswith("gearsweep: error:")]
+    assert len(errors) == 1, stderr
+    return errors[0]
+
+
+def run_main(capsys, *args: str) -> tuple[int, str, str]:
+    """``gearsweep ARGS`` in this process: (exit code, stdout, stderr)."""
+    from gearsweep.study.cli import main
+
+    code = main.main(list(args))
+    got = capsys.readouterr()
+    return code, got.out, got.err
+
+
+def tiny_dataset(tmp_path_factory, name: str) -> tuple[Path, Path]:
+    """The tiny study (16 instances, 6 parts) run once in a fresh folder ``name``: (study
+    file, dataset); tests copy the dataset (:func:`copy_dataset`)."""
+    tmp = tmp_path_factory.mktemp(name)
+    study = write_study(tmp)
+    out = tmp / "tiny"
+    proc = gearsweep("run", str(study), "--output", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return study, out
+
+
+def copy_dataset(src: Path, dst: Path) -> Path:
+    """A copy of a dataset without its locks and temporary files."""
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".locks", ".tmp"))
+    return dst

@@ -245,13 +245,18 @@ def _clear(ctx: RunContext) -> None:
     removed, left = record.clear(ctx.layout.root)
     if not left:
         return
-    names = [str(p.relative_to(ctx.layout.root)) for p in left]
-    more = f" and {len(names) - 3} more" if len(names) > 3 else ""
     print(
         f"gearsweep: --overwrite deleted {removed} files of the old dataset and left "
-        f"{len(names)} entries that are not its own: {', '.join(names[:3])}{more}",
+        f"{len(left)} entries that are not its own: {_some(left, ctx.layout.root)}",
         file=ctx.err,
     )
+
+
+def _some(paths: list[Path], root: Path) -> str:
+    """The first three of ``paths`` relative to ``root``, and how many more."""
+    names = [str(p.relative_to(root)) for p in paths]
+    more = f" and {len(names) - 3} more" if len(names) > 3 else ""
+    return ", ".join(names[:3]) + more
 
 
 def move_aside_strays(ctx: RunContext) -> None:
@@ -260,11 +265,9 @@ def move_aside_strays(ctx: RunContext) -> None:
     if not found:
         return
     dest = verify.move_strays(ctx.layout.root, found)
-    names = [str(p.relative_to(ctx.layout.root)) for p in found]
-    more = f" and {len(names) - 3} more" if len(names) > 3 else ""
     print(
-        f"gearsweep: moved {len(names)} entries that are not parts of this study aside to "
-        f"{dest} (readers of the directory would count them): {', '.join(names[:3])}{more}",
+        f"gearsweep: moved {len(found)} entries that are not parts of this study aside to "
+        f"{dest} (readers of the directory would count them): {_some(found, ctx.layout.root)}",
         file=ctx.err,
     )
 
