@@ -140,6 +140,8 @@ def chaos_floor(frame: pd.DataFrame) -> dict | None:
     with a Poincare period, :func:`gearsweep.study.analysis.converge.lle_floor`), with
     ``warn`` where the false-positive rate's interval lies above :data:`FLOOR_WARN_RATE`;
     None where no periodic orbit has an exponent (``lyapunov = off``)."""
+    if "lle_per_period" not in frame or "regime" not in frame:  # a frame without them
+        return None
     floor = converge.lle_floor(frame)
     if floor["n"] == 0:
         return None

@@ -51,9 +51,11 @@ def connect_dask(address: str):
             f"({type(exc).__name__}: {exc}); start one or check the address "
             "(GEARSWEEP_DASK_TIMEOUT sets the wait)"
         ) from None
-    # a lost scheduler is one line of ours (run_dask), not distributed's logged tracebacks
-    for name in list(logging.root.manager.loggerDict):
-        if name == "distributed" or name.startswith("distributed."):
+    # a lost scheduler is one line of ours (run_dask), not distributed's logged tracebacks; nor
+    # is a stop: futures cancelled on SIGTERM leave distributed's wait task with an AllExit
+    # that asyncio logs ("Task exception was never retrieved") as the process shuts down
+    for name in ["asyncio", *logging.root.manager.loggerDict]:
+        if name in ("asyncio", "distributed") or name.startswith("distributed."):
             logging.getLogger(name).setLevel(logging.CRITICAL)
     return client
 
