@@ -40,6 +40,20 @@ REGIME_COLOURS = {
 FOOT_FIT = 7.8
 
 
+def _cell_size(
+    spec: maps.MapSpec, *, w: float = 0.95, h: float = 0.62, min_h: float = 1.4
+) -> tuple[int, int, bool, float, float]:
+    """(x cells, y cells, whether cells are annotated, panel width, height [in]) of a map panel:
+    ``w`` / ``h`` inches per annotated cell (0.12 / 0.2 when too many to annotate), at least
+    2.6 wide and ``min_h`` high (1.3 high for a one-row panel)."""
+    nx = spec.x.size
+    ny = spec.y.size if spec.y is not None else 1
+    annotated = nx * ny <= MAX_ANNOTATED_CELLS
+    cell_w = max(2.6, (w if annotated else 0.12) * nx)
+    cell_h = max(min_h, (h if annotated else 0.2) * ny) if spec.y is not None else 1.3
+    return nx, ny, annotated, cell_w, cell_h
+
+
 def heat_panel(ax, arr, spec: maps.MapSpec, *, cmap, vmin, vmax, texts=None, wide=None, fs=7):
     from matplotlib.patches import Rectangle
 
@@ -123,11 +137,7 @@ def probability_figure(
     diverged; the footnote gives the totals."""
     pyplot = plt()
     cmap = pyplot.get_cmap("viridis")
-    nx = spec.x.size
-    ny = spec.y.size if spec.y is not None else 1
-    annotated = nx * ny <= MAX_ANNOTATED_CELLS
-    cell_w = max(2.6, (0.95 if annotated else 0.12) * nx)
-    cell_h = max(1.3, (0.62 if annotated else 0.2) * ny) if spec.y is not None else 1.3
+    nx, ny, annotated, cell_w, cell_h = _cell_size(spec, min_h=1.3)
     fig, axes = grid_axes(len(labels), spec.n_facets, cell_w=cell_w, cell_h=cell_h, extra_h=1.4)
     im = None
     for r, lab in enumerate(labels):
@@ -221,13 +231,9 @@ def dominant_figure(
 
     colours = [REGIME_COLOURS.get(lab, "0.5") for lab in labels]
     cmap = ListedColormap(colours)
-    nx = spec.x.size
-    ny = spec.y.size if spec.y is not None else 1
-    annotated = nx * ny <= MAX_ANNOTATED_CELLS
+    nx, ny, annotated, cell_w, cell_h = _cell_size(spec, w=0.8, h=0.5)
     ncol = min(spec.n_facets, 2 if nx > 4 else 3)
     nrow = math.ceil(spec.n_facets / ncol)
-    cell_w = max(2.6, (0.8 if annotated else 0.12) * nx)
-    cell_h = max(1.4, (0.5 if annotated else 0.2) * ny) if spec.y is not None else 1.3
     fig, axes = grid_axes(nrow, ncol, cell_w=cell_w, cell_h=cell_h, extra_w=2.6, extra_h=1.4)
     seen: set[int] = set()
     for k, facet in enumerate(spec.facet_labels):
@@ -294,11 +300,7 @@ def median_figure(
     pyplot = plt()
     cmap = pyplot.get_cmap("magma")
     scale, shown = maps.display_scale(stat_unit)
-    nx = spec.x.size
-    ny = spec.y.size if spec.y is not None else 1
-    annotated = nx * ny <= MAX_ANNOTATED_CELLS
-    cell_w = max(2.6, (0.95 if annotated else 0.12) * nx)
-    cell_h = max(1.4, (0.62 if annotated else 0.2) * ny) if spec.y is not None else 1.3
+    nx, ny, annotated, cell_w, cell_h = _cell_size(spec)
     fig, axes = grid_axes(1, spec.n_facets, cell_w=cell_w, cell_h=cell_h, extra_h=1.5)
     values = table["median"].to_numpy(dtype=float) * scale
     finite = values[np.isfinite(values)]
@@ -401,11 +403,7 @@ def severity_figure(
 
     pyplot = plt()
     cmap = pyplot.get_cmap("magma")
-    nx = spec.x.size
-    ny = spec.y.size if spec.y is not None else 1
-    annotated = nx * ny <= MAX_ANNOTATED_CELLS
-    cell_w = max(2.6, (0.95 if annotated else 0.12) * nx)
-    cell_h = max(1.4, (0.62 if annotated else 0.2) * ny) if spec.y is not None else 1.3
+    nx, ny, annotated, cell_w, cell_h = _cell_size(spec)
     fig, axes = grid_axes(
         len(quantities), spec.n_facets, cell_w=cell_w, cell_h=cell_h, extra_w=2.0, extra_h=1.8
     )
