@@ -213,11 +213,14 @@ def test_one_spelling_per_option():
 
 #: What the commands that only read or print must not import (issue 25: scipy alone cost
 #: about 1.6 s of every start when refine's constants were imported by the parser).
-HEAVY = ("scipy", "warp", "matplotlib", "pandas", "dask")
+HEAVY = ("scipy", "warp", "matplotlib", "pandas", "dask", "argcomplete")
 
 
-@pytest.mark.parametrize("argv", [["--help"], ["--version"], ["keys"], ["status", "no/such"]])
-def test_light_commands_import_nothing_heavy(argv):
+@pytest.mark.parametrize(
+    "argv",
+    [["--help"], ["--version"], ["keys"], ["status", "no/such"], ["examples"], ["init", "--help"]],
+)
+def test_light_commands_import_nothing_heavy(argv, tmp_path):
     code = (
         "import sys\n"
         "from gearsweep.study.cli.main import main\n"
@@ -227,7 +230,9 @@ def test_light_commands_import_nothing_heavy(argv):
         "    pass\n"
         f"print(' '.join(m for m in {HEAVY!r} if m in sys.modules), file=sys.stderr)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=tmp_path
+    )
     assert out.stderr.splitlines()[-1] == "", out.stderr
 
 

@@ -92,24 +92,6 @@ def test_init_writes_a_starter_that_passes_the_dry_run(monkeypatch, tmp_path, ca
     assert "'bad name' is not a valid study name" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("argv", [["examples"], ["init", "--help"], ["--help"]])
-def test_examples_and_init_import_nothing_heavy(argv, tmp_path):
-    heavy = ("scipy", "warp", "matplotlib", "pandas", "dask", "argcomplete")
-    code = (
-        "import sys\n"
-        "from gearsweep.study.cli.main import main\n"
-        "try:\n"
-        f"    main({argv!r})\n"
-        "except SystemExit:\n"
-        "    pass\n"
-        f"print(' '.join(m for m in {heavy!r} if m in sys.modules), file=sys.stderr)\n"
-    )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=tmp_path
-    )
-    assert out.stderr.splitlines()[-1] == "", out.stderr
-
-
 def test_shell_completion_with_argcomplete(tmp_path):
     pytest.importorskip("argcomplete")
     assert "# PYTHON_ARGCOMPLETE_OK" in Path(main.__file__).read_text()[:1024]
