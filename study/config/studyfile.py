@@ -17,6 +17,7 @@ from pathlib import Path
 
 from gearsweep.errors import InputError, StudyError
 from gearsweep.study.config import keys
+from gearsweep.study.config.continuation import check_table
 from gearsweep.study.config.sampling import (
     DISTRIBUTIONS,
     METHODS,
@@ -48,6 +49,7 @@ TOP_LEVEL = (
     "sampling",
     "integration",
     "histories",
+    "continuation",
 )
 SAMPLING_OPTIONS = ("method", "scramble", "strength", "optimization")
 HISTORY_OPTIONS = ("instances", "cells", "replicates", "samples_per_period", "from_start")
@@ -101,6 +103,8 @@ class Study:
     integration: dict[str, object]
     part_size: int | None  # None: automatic
     histories: HistorySpec
+    #: the validated ``[continuation]`` table (:mod:`.continuation`), None for a plain study
+    continuation: dict | None = None
 
     @property
     def n_cells(self) -> int:
@@ -143,6 +147,8 @@ class Study:
                 # written only where set, so the hash of a study without it is unchanged
                 **({"from_start": True} if self.histories.from_start else {}),
             },
+            # written only where set, so the hash of a plain study is unchanged
+            **({"continuation": dict(self.continuation)} if self.continuation else {}),
         }
 
 
@@ -258,6 +264,9 @@ def from_data(data: dict, source: str = "<study>") -> Study:
     sampling = _sampling(ck, ck.table(data, "sampling"), random, replicates)
     histories = _histories(ck, ck.table(data, "histories"), n_cells, replicates)
     n_hist = len(histories.select(n_cells, replicates))
+    cont = None
+    if "continuation" in data:
+        cont = check_table(source, data, model, integration, grid, drawn=tuple(random), kept=n_hist)
     rec = int(integration.get("record_periods", keys.KEYS["record_periods"].default))
     what = "record_periods"
     if histories.from_start:
@@ -310,6 +319,7 @@ def from_data(data: dict, source: str = "<study>") -> Study:
         integration,
         part_size,
         histories,
+        cont,
     )
 
 

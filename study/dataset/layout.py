@@ -106,6 +106,9 @@ def partition(content: dict) -> list[np.ndarray]:
     cell after it) adds the ids of :func:`round_ids`, cut into parts of ``part_size`` in
     ascending order."""
     size = int(content["part_size"])
+    chain = content.get("chain")
+    if chain:  # a continuation: part k holds step k of every chain (grid cell x replicate)
+        return [chain_step_ids(k, content) for k in range(int(chain["steps"]))]
     rounds = content.get("rounds") or []
     if rounds:
         n_base = int(content["n_cells"]) * int(content["replicates"])
@@ -122,6 +125,15 @@ def partition(content: dict) -> list[np.ndarray]:
         for a in range(0, max(len(ids), 1), size):
             out.append(stored_order(ids[a : a + size], content))
     return out
+
+
+def chain_step_ids(k: int, content: dict) -> np.ndarray:
+    """Ids of step ``k`` of a continuation dataset (``chain``: its ``steps`` and
+    ``grid_cells`` G; cell = step * G + grid cell), in stored order."""
+    g = int(content["chain"]["grid_cells"])
+    reps = np.arange(int(content["replicates"]), dtype=np.int64)[:, None]
+    ids = reps * int(content["n_cells"]) + k * g + np.arange(g, dtype=np.int64)
+    return stored_order(np.sort(ids.ravel()), content)
 
 
 @dataclass

@@ -56,6 +56,9 @@ DERIVED = {
     "base_radius_gear": ("m", "base radius of the gear"),
     "omega_pinion": ("rad/s", "nominal pinion speed"),
     "omega_gear": ("rad/s", "nominal gear speed"),
+    # a continuation step's final state, the next step's start (study/run/continuation.py)
+    **{f"end_q{i}": ("m or rad", f"coordinate q[{i}] at the end of the step") for i in range(6)},
+    **{f"end_v{i}": ("m/s or rad/s", f"rate v[{i}] at the end of the step") for i in range(6)},
 }
 
 

@@ -132,6 +132,8 @@ def grid_mismatch(table: pa.Table, content: dict) -> str:
         return ""
     shape = tuple(len(v) for v in grid.values())
     cell = table.column("cell").to_numpy()
+    if content.get("chain"):  # a continuation: cell = step * grid cells + grid cell
+        cell = cell % int(content["chain"]["grid_cells"])
     if cell.min() < 0 or cell.max() >= np.prod(shape):
         return f"cell {int(cell.max())} is outside the recorded grid of {int(np.prod(shape))}"
     index = np.unravel_index(cell, shape)

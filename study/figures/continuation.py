@@ -19,6 +19,13 @@ def continuation_figure(
     title: str,
     *,
     unit: str = "",
+) -> None:
+    """:func:`branches_figure` saved as the PNG ``path``."""
+    style.save_png(branches_figure(table, summary, axis, title, unit=unit), path)
+
+
+def branches_figure(
+    table: pd.DataFrame, summary: pd.DataFrame, axis: str, title: str, *, unit: str = ""
 ):
     """Poincaré delta points of both branches against the axis (values in ``unit``, SI), one
     panel per grid cell, the ranges where the branches differ shaded (a panel without one says
@@ -61,4 +68,4 @@ def continuation_figure(
         fontsize=10,
     )
     fig.tight_layout()
-    style.save_png(fig, path)
+    return fig

@@ -6,10 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from gearsweep.study.analysis import continuation as hysteresis
 from gearsweep.study.dataset.read import Data
 from gearsweep.study.figures import dynamics
+from gearsweep.study.figures.continuation import branches_figure
 from gearsweep.study.report.common import combos, keep_combos, select, value_text
-from gearsweep.study.report.render import Report
+from gearsweep.study.report.render import Report, Section, table
+from gearsweep.study.run.continuation import chain_table
 
 
 def default_axis(data: Data) -> str | None:
@@ -85,6 +88,9 @@ def bifurcation_section(
     if "poincare_dte" not in data.frame:
         rep.add(sec, "bifurcation.html", missing=True)
         return
+    if data.study.get("continuation"):
+        branches(rep, sec, data)
+        return
     axis = axis if axis is not None else default_axis(data)
     if axis is None:
         rep.add(sec, "bifurcation.html", missing=False, axis=None)
@@ -113,4 +119,46 @@ def bifurcation_section(
         figs=figs,
         csv=csv,
         points=data.model.get("poincare_points", "K"),
+    )
+
+
+def branches(rep: Report, sec: Section, data: Data) -> None:
+    """A continuation dataset: both branches' Poincaré points against the continued axis
+    (one panel per grid cell), the steps where up and down differ, and the verdict."""
+    long, axis = chain_table(data.frame, data.content)
+    direction = data.study["continuation"]["direction"]
+    unit = data.units.get(axis, "")
+    if direction != "both":
+        fig = branches_figure(long, long.iloc[:0].assign(differs=False), axis, data.name, unit=unit)
+        rep.add(sec, "bifurcation.html", missing=False, axis=axis, chain=direction,
+                figs=[rep.figure(fig, f"bifurcation_{axis}")], csv=None, differ=None)
+        return
+    summary = hysteresis.hysteresis(long, axis)
+    csv = rep.csv(summary, f"hysteresis_{axis}")
+    fig = branches_figure(long, summary, axis, data.name, unit=unit)
+    grid = hysteresis.grid_columns(long, axis)
+    found = summary[summary["differ_share"].fillna(0) > 0]
+    verdicts = []
+    for key, part in summary.groupby(grid, sort=True) if grid else [((), summary)]:
+        key = key if isinstance(key, tuple) else (key,)
+        where = ", ".join(value_text(g, v, data.units) for g, v in zip(grid, key, strict=True))
+        spans = hysteresis.ranges(part, axis)
+        text = "; ".join(
+            value_text(axis, lo, data.units)
+            + ("" if hi == lo else " to " + value_text(axis, hi, data.units).split(" = ")[-1])
+            for lo, hi in spans
+        )
+        verdicts.append((where or "all chains", text or None))
+    rep.add(
+        sec,
+        "bifurcation.html",
+        missing=False,
+        axis=axis,
+        chain=direction,
+        figs=[rep.figure(fig, f"bifurcation_{axis}")],
+        csv=csv,
+        differ=table(found) if len(found) else None,
+        verdicts=verdicts,
+        chains=data.content["replicates"],
+        unsettled=int(summary["unsettled_pairs"].sum()),
     )

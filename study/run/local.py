@@ -14,7 +14,7 @@ from gearsweep.study.dataset import layout as dataset_layout
 from gearsweep.study.dataset import locks as dataset_locks
 from gearsweep.study.dataset import record, verify
 from gearsweep.study.dataset.status import status
-from gearsweep.study.run import engine
+from gearsweep.study.run import continuation, engine
 from gearsweep.study.run.cluster import connect_dask, run_dask
 from gearsweep.study.run.context import (
     MIN_CUDA_BATCH,
@@ -112,6 +112,11 @@ def run_study(
     if options.threads is not None and options.threads < 1:
         raise InputError(f"--threads {options.threads}: allowed --threads >= 1")
     root = Path(options.output or Path("data") / study.name)
+    if study.continuation and (options.dask or shard.count > 1):
+        raise InputError(
+            f"study '{study.name}' has a [continuation] table: its steps run one after another "
+            "on this machine; run it without --dask and --shard"
+        )
     if options.dask:
         root = root.absolute()  # the workers write there: a path on a shared file system
     plan, mode = prepare(
@@ -147,8 +152,11 @@ def prepare(
     'resume' (with the dataset's refinement rounds), 'replace' (``overwrite``) or 'grow' (a
     higher replicate count, :func:`gearsweep.study.run.plan.grown`); nothing is written.
     ``progress``: the validation callback of :func:`make_plan`."""
-    plan = make_plan(study, progress=progress)
-    bigger = None if overwrite else _grown(study, plan, root)
+    if study.continuation:  # one part per step (study/run/continuation.py)
+        plan = continuation.make_chain_plan(study, progress=progress)
+    else:
+        plan = make_plan(study, progress=progress)
+    bigger = None if overwrite or study.continuation else _grown(study, plan, root)
     if bigger is not None:
         plan = bigger
     mode = record.check_output(root, plan.content, overwrite)
@@ -337,7 +345,9 @@ def run_locked(ctx: RunContext) -> int:
     stopper = Stop()
     try:
         with stopper:
-            if ctx.options.dask:
+            if ctx.plan.content.get("chain"):
+                results = continuation.run_steps(ctx, got.todo, progress, stopper)
+            elif ctx.options.dask:
                 results = run_dask(ctx, got.todo, progress, stopper)
             else:
                 results = _run_local(ctx, got.todo, progress, stopper)

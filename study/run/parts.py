@@ -43,6 +43,12 @@ class PartTask:
     device: str
     lock_token: str = ""  # the run's lock holding (Dask: checked before computing and writing)
     settings: dict[str, tuple[object, str, str]] = field(default_factory=dict)  # fixed columns
+    # a continuation step (study/run/continuation.py): the chain ids keying the W-M phases,
+    # the start state (q, v) [N, 6] (None: the model's own), and the final state kept as
+    # columns end_q0..5, end_v0..5
+    engine_ids: np.ndarray | None = None
+    initial_state: tuple[np.ndarray, np.ndarray] | None = None
+    keep_state: bool = False
 
 
 @dataclass
@@ -214,7 +220,8 @@ def compute(
     started = time.time()
     result = engine.run_ensemble(
         task.cols,
-        inst,
+        inst if task.engine_ids is None else task.engine_ids,
+        initial_state=task.initial_state,
         device=task.device,
         threads=threads,
         history_ids=task.history_ids,
@@ -225,6 +232,10 @@ def compute(
     )
     if not result.completed:
         return []
+    if task.keep_state:
+        for name in ("q", "v"):
+            values = np.asarray(result.state[name], dtype=np.float64)
+            result.derived.update({f"end_{name}{i}": values[:, i] for i in range(6)})
     layout = dataset_layout.Layout(Path(task.root), task.n_parts)
     device = task.device
     with contextlib.suppress(Exception):
