@@ -256,7 +256,8 @@ def run_chain(
     grid cell, axis value, replicate) with every statistic and the Poincaré points
     ``poincare_dte`` of the recorded window. The ``grid`` settings (each a list; their
     cartesian product, last fastest) and the replicates are chained side by side: one
-    ensemble per step holds all of them."""
+    ensemble per step holds all of them. The same chains as ``gearsweep run`` of the study
+    with this ``[continuation]`` table computes (same ids, same start states)."""
 
     if direction not in ("up", "down", "both"):
         raise InputError(f"direction = {direction!r}: allowed 'up', 'down' or 'both'")
@@ -271,7 +272,8 @@ def run_chain(
         raise InputError(f"continuation values of {axis!r}: allowed increasing values")
     cells = chain_cells(grid or {}, replicates)
     n = len(cells)
-    ids = np.arange(n, dtype=np.int64)
+    # chain ids as a continuation dataset keys them (replicate * grid cells + grid cell)
+    ids = cells["replicate"].to_numpy() * (n // replicates) + np.arange(n) // replicates
     frames = []
     for branch in ("up", "down") if direction == "both" else (direction,):
         state = None
