@@ -182,7 +182,10 @@ TABLE = '[continuation]\naxis = "speed_rph"\nvalues = [12000, 18000]\n'
             "values = [18000, 12000]: allowed at least 2 strictly increasing values",
         ),
         (BODY + TABLE.replace("[12000, 18000]", "[12000]"), "allowed at least 2 strictly"),
-        (BODY + TABLE.replace("[12000, 18000]", "[-5.0, 1.0]"), "'speed_rph' = -5.0 is out of range: allowed 0 < speed_rph"),
+        (
+            BODY + TABLE.replace("[12000, 18000]", "[-5.0, 1.0]"),
+            "'speed_rph' = -5.0 is out of range: allowed 0 < speed_rph",
+        ),
         (BODY + TABLE + 'direction = "sideways"\n', "direction = 'sideways': allowed up"),
         (BODY + TABLE + "steps = 3\n", "[continuation] steps: allowed axis, values"),
         (BODY + TABLE.replace('"speed_rph"', '"contact"'), "allowed a real-valued key"),

@@ -66,8 +66,7 @@ def check_table(
     direction = cont.get("direction", "both")
     if not isinstance(axis, str) or axis in grid or axis in model:
         raise StudyError(
-            f"{where} axis = {axis!r}: allowed a model key that is neither in [model] nor in "
-            "[grid]"
+            f"{where} axis = {axis!r}: allowed a model key that is neither in [model] nor in [grid]"
         )
     try:
         key, columns = keys.lookup(axis)
@@ -99,9 +98,7 @@ def check_table(
         except InputError as err:
             raise StudyError(f"{where} values: {err}") from None
     if direction not in DIRECTIONS:
-        raise StudyError(
-            f"{where} direction = {direction!r}: allowed {', '.join(DIRECTIONS)}"
-        )
+        raise StudyError(f"{where} direction = {direction!r}: allowed {', '.join(DIRECTIONS)}")
     return {"axis": axis, "values": ordered, "direction": direction}
 
 

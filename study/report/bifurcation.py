@@ -130,8 +130,16 @@ def branches(rep: Report, sec: Section, data: Data) -> None:
     unit = data.units.get(axis, "")
     if direction != "both":
         fig = branches_figure(long, long.iloc[:0].assign(differs=False), axis, data.name, unit=unit)
-        rep.add(sec, "bifurcation.html", missing=False, axis=axis, chain=direction,
-                figs=[rep.figure(fig, f"bifurcation_{axis}")], csv=None, differ=None)
+        rep.add(
+            sec,
+            "bifurcation.html",
+            missing=False,
+            axis=axis,
+            chain=direction,
+            figs=[rep.figure(fig, f"bifurcation_{axis}")],
+            csv=None,
+            differ=None,
+        )
         return
     summary = hysteresis.hysteresis(long, axis)
     csv = rep.csv(summary, f"hysteresis_{axis}")
