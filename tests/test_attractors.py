@@ -164,6 +164,8 @@ def test_continuation_follows_both_branches_through_the_jump(settling):
 
 
 def test_continuation_command_writes_its_tables_and_refuses_a_bad_file(tmp_path, capsys):
+    """``gearsweep continuation`` (an alias of ``gearsweep run`` for a [continuation] study)
+    writes the dataset, then the tables and the figure."""
     import json
 
     good = tmp_path / "c.toml"
@@ -172,14 +174,16 @@ def test_continuation_command_writes_its_tables_and_refuses_a_bad_file(tmp_path,
         "[integration]\nwarmup_periods = 3\nrecord_periods = 3\n[grid]\nload = [0.0, 150.0]\n"
         '[continuation]\naxis = "speed_rph"\nvalues = [12000, 18000, 24000]\n'
     )
-    out = tmp_path / "out"
-    assert cli_main.main(["continuation", str(good), "--json", "-o", str(out)]) == 0
+    out, data = tmp_path / "out", tmp_path / "data"
+    args = ["continuation", str(good), "--json", "-o", str(out), "--data", str(data)]
+    assert cli_main.main(args) == 0
     rows = json.loads(capsys.readouterr().out)
     assert len(rows) == 6 and {r["load"] for r in rows} == {0.0, 150.0}
     for name in ("continuation.csv", "hysteresis.csv", "bifurcation_continuation.png"):
         assert (out / name).exists(), name
+    assert len(list((data / "instances").glob("part-*.parquet"))) == 6  # one part per step
     bad = tmp_path / "bad.toml"
-    bad.write_text('[continuation]\naxis = "speed_rph"\nvalues = [18000, 12000]\n')
+    bad.write_text('name = "b"\n[continuation]\naxis = "speed_rph"\nvalues = [18000, 12000]\n')
     assert cli_main.main(["continuation", str(bad), "-o", str(out)]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln]
     assert len(err) == 1 and "increasing" in err[0]
@@ -345,21 +349,18 @@ def test_uncertainty_exponent_of_a_smooth_and_a_fractal_boundary():
 )
 def test_continuation_refuses_conflicting_keys(tmp_path, tables, expected):
     from gearsweep.errors import StudyError
-    from gearsweep.study.config.continuation import load
+    from gearsweep.study.config.studyfile import loads
 
-    path = tmp_path / "c.toml"
-    path.write_text(tables + '[continuation]\naxis = "D"\nvalues = [1.1, 1.5]\n')
+    head = 'name = "c"\n'
     with pytest.raises(StudyError, match=re.escape(expected)):
-        load(path)
+        loads(head + tables + '[continuation]\naxis = "D"\nvalues = [1.1, 1.5]\n')
     # the pinion-only axis with the same fixed gear setting is refused the same way
-    path.write_text('[model]\nD = 1.3\n[continuation]\naxis = "D_pinion"\nvalues = [1.1, 1.5]\n')
+    text = '[model]\nD = 1.3\n[continuation]\naxis = "D_pinion"\nvalues = [1.1, 1.5]\n'
     with pytest.raises(StudyError, match=re.escape("axis = 'D_pinion': [model] D sets D_pinion")):
-        load(path)
+        loads(head + text)
     # a setting of the other gear only is no conflict
-    path.write_text(
-        '[model]\nD_gear = 1.3\n[continuation]\naxis = "D_pinion"\nvalues = [1.1, 1.5]\n'
-    )
-    assert load(path).axis == "D_pinion"
+    text = '[model]\nD_gear = 1.3\n[continuation]\naxis = "D_pinion"\nvalues = [1.1, 1.5]\n'
+    assert loads(head + text).continuation["axis"] == "D_pinion"
 
 
 def test_twins_start_in_units_of_the_backlash_used(tmp_path, capsys):

@@ -55,7 +55,7 @@ def chain(tmp_path_factory):
 
 
 def test_each_step_is_a_verified_part_of_the_chain(chain, capsys):
-    from gearsweep.study.config.keys import resolve  # noqa: F401 (the package imported)
+    from gearsweep.study.analysis import continuation as hysteresis
     from gearsweep.study.run import continuation
 
     path, out = chain
@@ -75,7 +75,7 @@ def test_each_step_is_a_verified_part_of_the_chain(chain, capsys):
         study.constant_settings(), "speed_rph", [12000, 18000, 24000],
         grid=study.grid, replicates=2, threads=2,
     )  # fmt: skip
-    table, axis = continuation.chain_table(frame, {"study": study.to_dict()})
+    table, axis = hysteresis.chain_table(frame, {"study": study.to_dict()})
     key = ["branch", axis, "load", "replicate"]
     a = table.sort_values(key).reset_index(drop=True)
     b = mem.sort_values(key).reset_index(drop=True)

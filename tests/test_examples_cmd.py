@@ -17,9 +17,7 @@ from gearsweep.study.config import examples
 from gearsweep.study.config.studyfile import load
 
 ROOT = Path(__file__).resolve().parents[1]
-ON_DISK = sorted(ROOT.glob("study/studies/*.toml")) + sorted(
-    ROOT.glob("study/continuations/*.toml")
-)
+ON_DISK = sorted(ROOT.glob("study/studies/*.toml"))
 
 
 def test_examples_lists_every_bundled_file_with_a_description(monkeypatch, tmp_path, capsys):
@@ -27,7 +25,7 @@ def test_examples_lists_every_bundled_file_with_a_description(monkeypatch, tmp_p
     assert main.main(["examples", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [r["name"] for r in rows] == [p.stem for p in ON_DISK]
-    assert {r["kind"] for r in rows} == {"study", "continuation"}
+    assert {r["kind"] for r in rows} == {"study"}  # a continuation is a study too
     assert all(r["description"] and "\n" not in r["description"] for r in rows)
     default = next(r for r in rows if r["name"] == "default")
     assert (
@@ -41,7 +39,7 @@ def test_examples_lists_every_bundled_file_with_a_description(monkeypatch, tmp_p
     # the wheel ships them: package data of gearsweep.study
     data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     shipped = set(data["package-data"]["gearsweep.study"])
-    assert {"studies/*.toml", "continuations/*.toml"} <= shipped
+    assert "studies/*.toml" in shipped
 
 
 def test_description_falls_back_to_the_first_sentence_of_the_comment():
@@ -62,11 +60,11 @@ def test_examples_copies_one_and_never_overwrites(monkeypatch, tmp_path, capsys)
     err = capsys.readouterr().err
     assert "already exists" in err and "not overwritten" in err and len(err.splitlines()) == 1
     assert (tmp_path / "paper_case1.toml").read_text() == "# mine\n"
-    assert main.main(["examples", "speed", "-o", "a/b"]) == 0  # the folder is made
-    assert (tmp_path / "a/b/speed.toml").read_bytes() == (
-        ROOT / "study/continuations/speed.toml"
+    assert main.main(["examples", "continuation_speed", "-o", "a/b"]) == 0  # the folder is made
+    assert (tmp_path / "a/b/continuation_speed.toml").read_bytes() == (
+        ROOT / "study/studies/continuation_speed.toml"
     ).read_bytes()
-    assert "gearsweep continuation a/b/speed.toml" in capsys.readouterr().out
+    assert "gearsweep run a/b/continuation_speed.toml" in capsys.readouterr().out
     assert main.main(["examples", "defualt"]) == 2
     assert "did you mean 'default'?" in capsys.readouterr().err
     (tmp_path / "f").write_text("")

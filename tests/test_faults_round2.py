@@ -25,7 +25,7 @@ from test_study_common import one_error_line as _one_line
 from test_study_common import run_main as _main
 
 from gearsweep.errors import InputError
-from gearsweep.study.config import continuation, studyfile
+from gearsweep.study.config import studyfile
 
 #: fault class -> [(fault, test that injects it)]
 FAULTS: dict[str, list[tuple[str, str]]] = {
@@ -232,7 +232,7 @@ def test_names_are_checked_whole(tmp_path, name):
     path = tmp_path / "c.toml"
     path.write_text(NAMED.format(name=name))
     with pytest.raises(InputError) as info:
-        continuation.load(path)
+        studyfile.load(path)
     assert "is not a valid study name" in str(info.value)
     body = NAMED.format(name=name).split("[continuation]")[0]
     with pytest.raises(InputError) as info:
@@ -431,7 +431,9 @@ def test_continuation_files_of_wrong_types(tmp_path, capsys, body, needle):
     assert code == 2 and needle in line and out == "", err
     assert not (tmp_path / "o").exists()
     top = tmp_path / "g.toml"  # a top-level grid = 5: the study file's own rule
-    top.write_text('grid = 5\n[continuation]\naxis = "speed_rph"\nvalues = [1.0, 2.0]\n')
+    top.write_text(
+        'name = "g"\ngrid = 5\n[continuation]\naxis = "speed_rph"\nvalues = [1.0, 2.0]\n'
+    )
     code, _, err = _main(capsys, "continuation", str(top))
     assert code == 2 and "'grid' must be a table ([grid]), not 5" in _one_line(err)
 

@@ -13,9 +13,11 @@ from test_study_common import ROOT, TINY, error_lines, write_study
 from gearsweep.errors import InputError
 from gearsweep.kernels import inputs
 from gearsweep.study.cli import main
+from gearsweep.study.config import continuation as config_continuation
 from gearsweep.study.config import keys
 from gearsweep.study.config.design import build_design
 from gearsweep.study.config.studyfile import load, loads
+from gearsweep.study.run import continuation
 from gearsweep.study.run.context import Progress
 from gearsweep.study.run.plan import Shard, make_plan, parse_shard
 
@@ -177,8 +179,13 @@ def test_missing_study_file(capsys, tmp_path):
 def test_shipped_studies_validate(path):
     study = load(path)
     assert study.name == path.stem
-    plan = make_plan(study)
-    assert plan.n == study.n_instances and plan.n_parts >= 1
+    if study.continuation:  # one part per step of the chain
+        plan = continuation.make_chain_plan(study)
+        assert plan.n_parts == len(config_continuation.path(study.continuation))
+    else:
+        plan = make_plan(study)
+    assert plan.n == study.n_instances * (plan.n_parts if study.continuation else 1)
+    assert plan.n_parts >= 1
     # Monte Carlo studies draw the W-M phases; the bifurcation sweep and the basin-stability
     # study keep one fixed surface (there only the initial state differs)
     expected = "zero" if path.stem in ("bifurcation_speed", "basins") else "random"

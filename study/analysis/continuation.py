@@ -71,3 +71,15 @@ def ranges(summary: pd.DataFrame, axis: str) -> list[tuple[float, float]]:
         elif differs:
             out.append((value, value))
     return out
+
+
+def chain_table(frame: pd.DataFrame, content: dict) -> tuple[pd.DataFrame, str]:
+    """A continuation dataset's instance frame as the long table of
+    :func:`gearsweep.study.run.continuation.run_chain` (columns branch, axis, replicate, the
+    grid columns, then the statistics from ``dte_mean`` on), and the axis."""
+    study = content["study"]
+    axis = study["continuation"]["axis"]
+    first = ["branch", axis, "replicate", *[g for g in study.get("grid", {}) if g in frame]]
+    cols = list(frame.columns)
+    table = frame[first + [c for c in cols[cols.index("dte_mean") :] if c not in first]]
+    return table.reset_index(drop=True), axis

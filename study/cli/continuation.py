@@ -20,7 +20,7 @@ def run(args: argparse.Namespace) -> int:
     from gearsweep.study.dataset import read
     from gearsweep.study.dataset.layout import write_csv
     from gearsweep.study.figures.continuation import continuation_figure
-    from gearsweep.study.run import context, continuation, local
+    from gearsweep.study.run import context, local
     from gearsweep.study.run.plan import load_study
 
     study = load_study(args.file)
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     if code != 0:
         return code
     data = read.load(data_dir)
-    table, axis = continuation.chain_table(data.frame, data.content)
+    table, axis = hysteresis.chain_table(data.frame, data.content)
     out = out_dir(args.out, study.name)
     write_csv(table.drop(columns="poincare_dte"), out / "continuation.csv")
     both = study.continuation["direction"] == "both"

@@ -47,8 +47,8 @@ def add_parser(sub) -> None:
     e = sub.add_parser(
         "examples",
         help="list the bundled study files, or copy one to edit",
-        description="Without NAME: the study files shipped with gearsweep (studies and "
-        "continuations) with their one-line description. With NAME: copy that file into the "
+        description="Without NAME: the study files shipped with gearsweep (continuations "
+        "included) with their one-line description. With NAME: copy that file into the "
         "current folder (or DIR); an existing file is never overwritten.",
     )
     e.add_argument("name", nargs="?", metavar="NAME", help="bundled file to copy, e.g. default")

@@ -1,6 +1,6 @@
-"""The study files bundled with the package (``studies/*.toml`` and ``continuations/*.toml`` of
-``gearsweep.study``, shipped as package data): listed with their one-line description, copied
-out for a user to edit (``gearsweep examples``)."""
+"""The study files bundled with the package (``studies/*.toml`` of ``gearsweep.study``,
+shipped as package data; a continuation is a study with a ``[continuation]`` table): listed
+with their one-line description, copied out for a user to edit (``gearsweep examples``)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from pathlib import Path
 from gearsweep.errors import InputError
 
 #: Package-data folder of ``gearsweep.study`` -> the kind of file it holds.
-FOLDERS = {"studies": "study", "continuations": "continuation"}
+FOLDERS = {"studies": "study"}
 
 #: The end of a comment's first sentence (a period after a word, not inside ``1.1 ... 1.9``).
 _SENTENCE_END = re.compile(r"(?<=[A-Za-z0-9)'])\.(\s|$)")
@@ -37,7 +37,7 @@ class Example:
     @property
     def command(self) -> str:
         """The gearsweep command that runs it."""
-        return "run" if self.kind == "study" else "continuation"
+        return "run"
 
 
 def describe(text: str) -> str:

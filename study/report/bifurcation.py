@@ -12,7 +12,6 @@ from gearsweep.study.figures import dynamics
 from gearsweep.study.figures.continuation import branches_figure
 from gearsweep.study.report.common import combos, keep_combos, select, value_text
 from gearsweep.study.report.render import Report, Section, table
-from gearsweep.study.run.continuation import chain_table
 
 
 def default_axis(data: Data) -> str | None:
@@ -125,7 +124,7 @@ def bifurcation_section(
 def branches(rep: Report, sec: Section, data: Data) -> None:
     """A continuation dataset: both branches' Poincaré points against the continued axis
     (one panel per grid cell), the steps where up and down differ, and the verdict."""
-    long, axis = chain_table(data.frame, data.content)
+    long, axis = hysteresis.chain_table(data.frame, data.content)
     direction = data.study["continuation"]["direction"]
     unit = data.units.get(axis, "")
     if direction != "both":

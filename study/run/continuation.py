@@ -230,18 +230,6 @@ def run_steps(ctx: RunContext, todo: list[int], progress, stopper) -> list[PartR
     return results
 
 
-def chain_table(frame: pd.DataFrame, content: dict) -> tuple[pd.DataFrame, str]:
-    """A continuation dataset's instance frame as the long table of :func:`run_chain`
-    (columns branch, axis, replicate, the grid columns, then the statistics from
-    ``dte_mean`` on), and the axis."""
-    study = content["study"]
-    axis = study["continuation"]["axis"]
-    first = ["branch", axis, "replicate", *[g for g in study.get("grid", {}) if g in frame]]
-    cols = list(frame.columns)
-    table = frame[first + [c for c in cols[cols.index("dte_mean") :] if c not in first]]
-    return table.reset_index(drop=True), axis
-
-
 def run_chain(
     settings: dict,
     axis: str,

@@ -272,6 +272,11 @@ def make_plan(
     ``rounds``: the refinement rounds of an existing dataset (``_study.json``), whose
     instances the plan then covers too. ``progress(done, total)`` is called after each block
     of ``VALIDATE_BLOCK`` instances."""
+    if study.continuation:  # its plan is one part per step (study/run/continuation.py)
+        raise StudyError(
+            f"{study.source}: study '{study.name}' has a [continuation] table: allowed "
+            "`gearsweep run` (and status, verify, report) on it, not refinement or growth"
+        )
     rounds = [dict(r) for r in rounds or []]
     counts = rounds[-1]["counts"] if rounds else None
     design = build_design(study, counts)
