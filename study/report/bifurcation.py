@@ -164,8 +164,23 @@ def branches(rep: Report, sec: Section, data: Data) -> None:
         chain=direction,
         figs=[rep.figure(fig, f"bifurcation_{axis}")],
         csv=csv,
-        differ=table(found) if len(found) else None,
+        differ=table(_shown(found, axis, grid, data.units)) if len(found) else None,
         verdicts=verdicts,
         chains=data.content["replicates"],
         unsettled=int(summary["unsettled_pairs"].sum()),
     )
+
+
+def _shown(found: pd.DataFrame, axis: str, grid: list[str], units: dict[str, str]) -> pd.DataFrame:
+    """The hysteresis rows as the page shows them: axis and grid values with their units,
+    peak-to-peak δ in µm."""
+    out = pd.DataFrame(
+        {c: [value_text(c, v, units).split(" = ")[-1] for v in found[c]] for c in [*grid, axis]}
+    )
+    for branch in ("up", "down"):
+        out[f"p2p δ {branch} [µm]"] = found[f"p2p_{branch}"].to_numpy() * 1e6
+        out[f"regime {branch}"] = found[f"regime_{branch}"].to_numpy()
+    out["unsettled_pairs"] = found["unsettled_pairs"].to_numpy()
+    out["differ_share"] = found["differ_share"].to_numpy()
+    out["differs"] = np.where(found["differs"], "yes", "no")
+    return out
