@@ -213,3 +213,21 @@ def test_a_chain_refuses_dask_and_shards_and_keeps_its_hash(tmp_path, capsys):
         "values": [12000.0, 18000.0],
         "direction": "both",
     }
+
+
+def test_a_one_way_chain_without_grid_runs_and_reports_its_branch(tmp_path, capsys):
+    path = tmp_path / "up.toml"
+    path.write_text(
+        BODY
+        + "[model]\nn_max = 6\n[integration]\nwarmup_periods = 2\nrecord_periods = 2\n"
+        + TABLE.replace("speed_rph", "load").replace("[12000, 18000]", "[0.0, 100.0]")
+        + 'direction = "up"\n'
+    )
+    out, rep = tmp_path / "d", tmp_path / "r"
+    assert main.main(["run", str(path), "-o", str(out), "--threads", "2"]) == 0
+    frame = pd.read_parquet(out).sort_values("instance")
+    assert frame["branch"].tolist() == ["up", "up"] and frame["load"].tolist() == [0.0, 100.0]
+    assert main.main(["report", str(out), "-o", str(rep), "-q"]) == 0
+    html = (rep / "index.html").read_text(encoding="utf-8")
+    assert "load is stepped up, each step" in html and "the up branch against load" in html
+    assert "Verdict:" not in html and not list(rep.glob("hysteresis_*.csv"))

@@ -27,9 +27,9 @@ def continuation_figure(
 def branches_figure(
     table: pd.DataFrame, summary: pd.DataFrame, axis: str, title: str, *, unit: str = ""
 ):
-    """Poincaré delta points of both branches against the axis (values in ``unit``, SI), one
-    panel per grid cell, the ranges where the branches differ shaded (a panel without one says
-    so)."""
+    """Poincaré delta points of both branches (or the one a chain has) against the axis
+    (values in ``unit``, SI), one panel per grid cell, the ranges where the branches differ
+    shaded (a panel of both branches without one says so)."""
     plt = style.plt()
 
     fixed = continuation.grid_columns(table, axis)
@@ -37,6 +37,8 @@ def branches_figure(
     fig, axes = plt.subplots(
         len(groups), 1, figsize=(7.5, 2.6 * len(groups) + 0.6), squeeze=False, sharex=True
     )
+    branches = [b for b in ("up", "down") if (table["branch"] == b).any()]
+    both = len(branches) == 2
     for ax, (key, part) in zip(axes[:, 0], groups, strict=True):
         key = key if isinstance(key, tuple) else (key,)
         sel = np.logical_and.reduce(
@@ -48,6 +50,8 @@ def branches_figure(
         for lo, hi in found:
             ax.axvspan(lo - half, hi + half, color="0.88", zorder=0)
         for branch, colour, dx in (("up", "tab:blue", -0.004), ("down", "tab:red", 0.004)):
+            if branch not in branches:
+                continue
             rows = part[part["branch"] == branch]
             span = float(np.ptp(table[axis])) or 1.0
             for value, pts in zip(rows[axis], rows["poincare_dte"], strict=True):
@@ -55,16 +59,19 @@ def branches_figure(
                 pts = pts[np.isfinite(pts)][-16:] * 1e6  # the last 16 points taken
                 ax.plot(np.full(len(pts), value + dx * span), pts, ".", ms=2.5, color=colour)
             ax.plot([], [], ".", color=colour, label=f"{branch} sweep")
+        span = float(np.ptp(table[axis])) or 1.0
+        ax.set_xlim(table[axis].min() - 0.06 * span, table[axis].max() + 0.06 * span)
         ax.set_ylabel("Poincaré δ [µm]")
         label = ", ".join(f"{c} = {v:g}" for c, v in zip(fixed, key, strict=True))
-        label += "" if found else ("; " if label else "") + "no hysteresis range"
+        if both and not found:
+            label += ("; " if label else "") + "no hysteresis range"
         ax.set_title(label, fontsize=9, loc="left")
     axes[0, 0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     shown = "" if unit in ("", "-") else f" [{unit}]"  # SI: the values are not rescaled
     axes[-1, 0].set_xlabel(style.PRETTY.get(axis, axis) + shown)
+    what = "up and down continuation\n(shaded: more than half of the chains end on different "
     fig.suptitle(
-        f"{title}: up and down continuation\n(shaded: more than half of the chains end on "
-        "different attractors)",
+        f"{title}: " + (what + "attractors)" if both else f"{branches[0]} continuation"),
         fontsize=10,
     )
     fig.tight_layout()

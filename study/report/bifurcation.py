@@ -126,49 +126,38 @@ def branches(rep: Report, sec: Section, data: Data) -> None:
     (one panel per grid cell), the steps where up and down differ, and the verdict."""
     long, axis = hysteresis.chain_table(data.frame, data.content)
     direction = data.study["continuation"]["direction"]
-    unit = data.units.get(axis, "")
-    if direction != "both":
-        fig = branches_figure(long, long.iloc[:0].assign(differs=False), axis, data.name, unit=unit)
-        rep.add(
-            sec,
-            "bifurcation.html",
-            missing=False,
-            axis=axis,
-            chain=direction,
-            figs=[rep.figure(fig, f"bifurcation_{axis}")],
-            csv=None,
-            differ=None,
-        )
-        return
-    summary = hysteresis.hysteresis(long, axis)
-    csv = rep.csv(summary, f"hysteresis_{axis}")
-    fig = branches_figure(long, summary, axis, data.name, unit=unit)
     grid = hysteresis.grid_columns(long, axis)
-    found = summary[summary["differ_share"].fillna(0) > 0]
-    verdicts = []
+    shown = dict(missing=False, axis=axis, chain=direction, chains=data.content["replicates"])
+    if direction == "both":
+        summary = hysteresis.hysteresis(long, axis)
+        shown["csv"] = rep.csv(summary, f"hysteresis_{axis}")
+        found = summary[summary["differ_share"].fillna(0) > 0]
+        shown["differ"] = table(_shown(found, axis, grid, data.units)) if len(found) else None
+        shown["verdicts"] = _verdicts(summary, axis, grid, data.units)
+        shown["unsettled"] = int(summary["unsettled_pairs"].sum())
+    else:  # one branch: nothing to compare
+        summary = long[[*grid, axis]].drop_duplicates().assign(differs=False)
+        shown["csv"] = None
+    unit = data.units.get(axis, "")
+    fig = branches_figure(long, summary, axis, data.name, unit=unit)
+    rep.add(sec, "bifurcation.html", figs=[rep.figure(fig, f"bifurcation_{axis}")], **shown)
+
+
+def _verdicts(
+    summary: pd.DataFrame, axis: str, grid: list[str], units: dict[str, str]
+) -> list[tuple[str, str | None]]:
+    """Per grid cell: (its values, the hysteresis ranges as text, None where there is none)."""
+    out = []
     for key, part in summary.groupby(grid, sort=True) if grid else [((), summary)]:
         key = key if isinstance(key, tuple) else (key,)
-        where = ", ".join(value_text(g, v, data.units) for g, v in zip(grid, key, strict=True))
-        spans = hysteresis.ranges(part, axis)
+        where = ", ".join(value_text(g, v, units) for g, v in zip(grid, key, strict=True))
         text = "; ".join(
-            value_text(axis, lo, data.units)
-            + ("" if hi == lo else " to " + value_text(axis, hi, data.units).split(" = ")[-1])
-            for lo, hi in spans
+            value_text(axis, lo, units)
+            + ("" if hi == lo else " to " + value_text(axis, hi, units).split(" = ")[-1])
+            for lo, hi in hysteresis.ranges(part, axis)
         )
-        verdicts.append((where or "all chains", text or None))
-    rep.add(
-        sec,
-        "bifurcation.html",
-        missing=False,
-        axis=axis,
-        chain=direction,
-        figs=[rep.figure(fig, f"bifurcation_{axis}")],
-        csv=csv,
-        differ=table(_shown(found, axis, grid, data.units)) if len(found) else None,
-        verdicts=verdicts,
-        chains=data.content["replicates"],
-        unsettled=int(summary["unsettled_pairs"].sum()),
-    )
+        out.append((where or "all chains", text or None))
+    return out
 
 
 def _shown(found: pd.DataFrame, axis: str, grid: list[str], units: dict[str, str]) -> pd.DataFrame:
