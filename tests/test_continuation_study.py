@@ -69,6 +69,12 @@ def test_each_step_is_a_verified_part_of_the_chain(chain, capsys):
     steps = frame.groupby(frame["cell"] // 2)[["branch", "speed_rph"]].first()
     assert steps["branch"].tolist() == ["up"] * 3 + ["down"] * 3
     assert steps["speed_rph"].tolist() == [12000, 18000, 24000, 24000, 18000, 12000]
+    # the labelled view: a step dimension before the grid axes
+    from gearsweep.study.dataset.labelled import open_dataset
+
+    labelled = open_dataset(out)
+    assert dict(labelled.sizes) == {"step": 6, "load": 2, "replicate": 2, "strobe": 32}
+    assert labelled["branch"].values[:, 1, 1].tolist() == steps["branch"].tolist()
     # the same chains as the in-memory run_chain: every statistic bit-identical
     study = studyfile.load(path)
     mem = continuation.run_chain(

@@ -72,6 +72,8 @@ def open_dataset(path: str | Path):
     frame = data.frame
     study = data.study
     axes = {name: list(values) for name, values in study.get("grid", {}).items()}
+    if data.content.get("chain"):  # a continuation: cell = step * grid cells + grid cell
+        axes = {"step": list(range(int(data.content["chain"]["steps"]))), **axes}
     # a refined dataset: the cells hold different counts, the dimension the largest
     reps = max(int(study["replicates"]), int(frame["replicate"].max()) + 1 if len(frame) else 0)
     shape = (*(len(v) for v in axes.values()), reps)
