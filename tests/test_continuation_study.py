@@ -194,6 +194,10 @@ TABLE = '[continuation]\naxis = "speed_rph"\nvalues = [12000, 18000]\n'
         ),
         (BODY + TABLE + 'direction = "sideways"\n', "direction = 'sideways': allowed up"),
         (BODY + TABLE + "steps = 3\n", "[continuation] steps: allowed axis, values"),
+        (
+            BODY + TABLE + 'settling = "adaptive"\n',
+            "[continuation] settling: a step's settling and windows are [integration]'s",
+        ),
         (BODY + TABLE.replace('"speed_rph"', '"contact"'), "allowed a real-valued key"),
         (BODY + TABLE.replace('"speed_rph"', '"sped_rph"'), "[continuation] axis:"),
     ],

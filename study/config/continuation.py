@@ -53,6 +53,11 @@ def check_table(
             + ": allowed a [continuation] table with axis and values"
         )
     extra = sorted(set(cont) - set(CONTINUATION_KEYS))
+    if extra and extra[0] in (*keys.SETTLING_KEYS, "warmup_periods", "record_periods"):
+        raise StudyError(
+            f"{where} {extra[0]}: a step's settling and windows are [integration]'s (they apply "
+            f"to every step): allowed {', '.join(CONTINUATION_KEYS)} here"
+        )
     if extra:
         raise StudyError(f"{where} {extra[0]}: allowed {', '.join(CONTINUATION_KEYS)}")
     for table, used in (("random", drawn), ("histories", kept)):
