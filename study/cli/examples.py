@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
 def table_lines(found, width: int) -> list[str]:
     """Name, kind and description of each bundled file, wrapped to ``width`` characters."""
     name_w = max(len(e.name) for e in found) + 2
-    head = name_w + len("continuation") + 2
+    head = name_w + max(len(e.kind) for e in found) + 2
     lines = []
     for e in found:
         lines += textwrap.wrap(
