@@ -16,6 +16,16 @@ The public API (imported lazily, so ``import gearsweep`` is cheap and loads no W
 * :func:`maps` -- per map cell k, n, p and the Wilson interval of P(irregular) or a regime, or
   the median of a statistic, as a pandas DataFrame
   (:func:`gearsweep.study.analysis.notebook.maps`);
+* :func:`sensitivity` -- sensitivity indices of P(irregular) or statistics to every varied
+  parameter with bootstrap intervals and p-values, a DataFrame
+  (:func:`gearsweep.study.run.notebook.sensitivity`);
+* :func:`compare` -- dataset B minus A per shared grid cell, a :class:`Comparison` of
+  DataFrames (:func:`gearsweep.study.run.notebook.compare`);
+* :func:`basins` -- coexisting attractors and basin stability per cell, a :class:`Basins` of
+  DataFrames (:func:`gearsweep.study.run.notebook.basins`);
+* :func:`refine` -- add replicates where the map's interval is too wide (or, ``dry_run``,
+  what the next round would add), a :class:`Refinement` with per-cell counts
+  (:func:`gearsweep.study.run.notebook.refine`);
 * :class:`InputError`, :class:`StudyError`, :class:`DatasetError` -- the error types.
 
 Subpackages: :mod:`gearsweep.kernels` (Warp kernels and pure numerics, no I/O),
@@ -41,6 +51,13 @@ _LAZY = {
     "open_table": "gearsweep.study.dataset.labelled",
     "Study": "gearsweep.study.run.notebook",
     "maps": "gearsweep.study.analysis.notebook",
+    "sensitivity": "gearsweep.study.run.notebook",
+    "compare": "gearsweep.study.run.notebook",
+    "basins": "gearsweep.study.run.notebook",
+    "refine": "gearsweep.study.run.notebook",
+    "Comparison": "gearsweep.study.run.notebook",
+    "Basins": "gearsweep.study.run.notebook",
+    "Refinement": "gearsweep.study.run.notebook",
 }
 
 __all__ = ["DatasetError", "InputError", "StudyError", "__version__", *_LAZY]

@@ -332,7 +332,7 @@ def test_tables_in_engineering_units_without_nan():
 def test_sensitivity_rows_show_their_cells_grid_values():
     from types import SimpleNamespace
 
-    from gearsweep.study.cli.sensitivity import with_cell_values
+    from gearsweep.study.run.notebook import with_cell_values
 
     frame = pd.DataFrame({"cell": [0, 0, 1], "D": [1.1, 1.1, 1.9], "load": [0.0, 0.0, 150.0]})
     data = SimpleNamespace(grid_axes=["D", "load"], frame=frame)

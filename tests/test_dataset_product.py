@@ -260,3 +260,143 @@ def test_a_dataset_with_parts_from_before_the_new_columns_reads(pair):
     rows = frame["instance"].isin(table.column("instance").to_pylist())
     assert frame.loc[rows, "irregular"].isna().all() and frame.loc[~rows, "irregular"].notna().all()
     assert frame.loc[~rows, "load"].eq(100.0).all() and frame.loc[rows, "load"].isna().all()
+
+
+def _by_hand(path):
+    """The labelled array as ``open_dataset`` built it before it used ``to_xarray``: every
+    variable filled by hand at (grid level indices, replicate) -- the oracle of the rebuild."""
+    import xarray as xr
+
+    from gearsweep.study.dataset.labelled import _descriptions, _stat_doc
+    from gearsweep.study.dataset.read import load
+
+    data = load(path)
+    frame, study = data.frame, data.study
+    axes = {name: list(values) for name, values in study.get("grid", {}).items()}
+    reps = max(int(study["replicates"]), int(frame["replicate"].max()) + 1 if len(frame) else 0)
+    shape = (*(len(v) for v in axes.values()), reps)
+    dims = (*axes, "replicate")
+    cells = np.unravel_index(frame["cell"].to_numpy(), shape[:-1]) if axes else ()
+    where = (*cells, frame["replicate"].to_numpy())
+    desc = _descriptions(data.root, frame.columns)
+    used = {a: f"{a}_used" for a in axes if f"{a}_requested" in frame and a in frame}
+    skip = {"instance", "cell", "replicate", *(a for a in axes if a not in used)}
+    column = {v: k for k, v in used.items()} | {a: f"{a}_requested" for a in used}
+    variables = {}
+    for col in frame.columns:
+        if col in skip:
+            continue
+        name, values = used.get(col, col), frame[col]
+        if name == "poincare_dte":
+            stacked = np.stack(values.to_numpy())
+            arr = np.full((*shape, stacked.shape[1]), np.nan)
+            arr[where] = stacked
+            variables[name] = ((*dims, "strobe"), arr)
+        elif values.dtype == object or isinstance(values.dtype, pd.StringDtype):
+            arr = np.full(shape, "", dtype=object)
+            arr[where] = values.astype(str).to_numpy()
+            variables[name] = (dims, arr)
+        else:
+            arr = np.full(shape, np.nan)
+            arr[where] = values.to_numpy(dtype=float)
+            variables[name] = (dims, arr)
+    coords = dict(axes, replicate=np.arange(reps))
+    instance = np.full(shape, -1, dtype=np.int64)
+    instance[where] = frame["instance"].to_numpy()
+    variables["instance"] = (dims, instance)
+    ds = xr.Dataset(variables, coords=coords)
+    for name in ds.variables:
+        col = column.get(name, name)
+        ds[name].attrs["units"] = data.units.get(col, "") or "-"
+        ds[name].attrs["description"] = desc.get(col) or _stat_doc(col)
+    ds.attrs.update(
+        study=study["name"],
+        description=study.get("description", ""),
+        n_instances=len(frame),
+        n_planned=int(np.prod(shape)),
+    )
+    return ds
+
+
+@pytest.fixture(scope="module")
+def refined(pair):
+    """A copy of dataset A refined through the API: cells with unequal replicate counts."""
+    tmp, _, a, _ = pair
+    root = tmp / "api-refined"
+    shutil.copytree(a, root)
+    plan = gearsweep.refine(root, target_width=0.6, max_instances=12, dry_run=True)
+    assert plan.cells["add"].sum() > 0 and plan.code == 0 and not plan.met
+    got = gearsweep.refine(root, target_width=0.6, max_instances=12)
+    assert got.code in (0, 4) and got.met == (got.code == 0) and (got.cells["add"] == 0).all()
+    assert list(got.cells.columns) == ["cell", "D", "n", "k", "counted", "width", "add"]
+    assert got.cells["D"].tolist() == [1.3, 1.7] and got.cells["n"].nunique() == 2
+    assert got.cells["n"].sum() == len(gearsweep.open_table(root))
+    return root
+
+
+def test_open_dataset_from_to_xarray_equals_the_hand_filled_array(pair, refined):
+    import xarray as xr
+
+    _, _, a, _ = pair
+    for root in (a, refined):
+        xr.testing.assert_identical(gearsweep.open_dataset(root), _by_hand(root))
+    with pytest.raises(gearsweep.InputError, match="layout = 'ragged': allowed 'padded'"):
+        gearsweep.open_dataset(a, layout="ragged")
+
+
+def test_the_stacked_layout_holds_every_instance_once_without_padding(pair, refined):
+    _, _, a, _ = pair
+    for root in (a, refined):
+        frame = gearsweep.open_table(root)
+        ds = gearsweep.open_dataset(root, layout="stacked")
+        assert ds.sizes["instance"] == len(frame) == ds.attrs["n_instances"]
+        assert ds.attrs["n_planned"] == len(frame)  # complete: every planned instance
+        assert (ds["instance"].values == frame["instance"].to_numpy()).all()
+        for name in ("D", "cell", "replicate"):
+            assert name in ds.coords and (ds[name].values == frame[name].to_numpy()).all()
+        assert (ds["dte_rms"].values == frame["dte_rms"].to_numpy()).all()  # no NaN padding
+        assert ds["poincare_dte"].dims == ("instance", "strobe")
+        strobes = np.stack(frame["poincare_dte"])  # NaN past an instance's strobe count
+        assert np.array_equal(ds["poincare_dte"].values, strobes, equal_nan=True)
+        assert list(ds["regime"].values) == list(frame["regime"].astype(str))
+        assert ds["dte_rms"].attrs["units"] == "m" and ds["D"].attrs["units"] == "-"
+        counts = ds["cell"].to_series().value_counts().sort_index()
+        assert counts.tolist() == frame.groupby("cell").size().tolist()
+    padded = gearsweep.open_dataset(refined)
+    assert np.isnan(padded["dte_rms"].values).any()  # the smaller cell is padded there
+
+
+def test_the_analysis_api_on_a_small_dataset(pair, refined):
+    _, _, a, b = pair
+    got = gearsweep.compare(a, b, of="dte_rms")
+    assert isinstance(got, gearsweep.Comparison) and got.axes == ["D"]
+    assert len(got.table) == 2 and {"dp", "dp_low", "dp_high", "dte_rms_shift"} <= set(got.table)
+    assert got.differences.set_index("setting").loc["load", "b"] == 200.0
+    assert got.differences.set_index("setting").loc["load", "unit"] == "N"
+    same = gearsweep.compare(a, a)
+    assert same.differences.empty and (same.table["dp"] == 0).all()
+    with pytest.raises(gearsweep.InputError, match=r"of = 'dte_rmss'.*did you mean 'dte_rms'"):
+        gearsweep.compare(a, b, of="dte_rmss")
+    with pytest.raises(gearsweep.InputError, match="seed = -1: allowed"):
+        gearsweep.compare(a, b, seed=-1)
+    found = gearsweep.basins(refined)
+    frame = gearsweep.open_table(refined)
+    assert isinstance(found, gearsweep.Basins) and len(found.attractor) == len(frame)
+    assert found.cells["n"].tolist() == frame.groupby("cell").size().tolist()
+    assert (found.attractors.groupby("cell")["k"].sum() == found.cells["n"].to_numpy()).all()
+    with pytest.raises(gearsweep.InputError, match="tol 0.0: allowed 0 < tol < 1"):
+        gearsweep.basins(a, tol=0.0)
+    with pytest.raises(gearsweep.InputError, match="resamples = 5: allowed 10 <= N"):
+        gearsweep.sensitivity(a, resamples=5)
+    with pytest.raises(gearsweep.InputError, match="at least 50 instances"):
+        gearsweep.sensitivity(a)  # 8 instances: too few for given-data indices
+
+
+def test_study_plan_and_the_dry_run_give_an_estimated_time(pair, capsys):
+    tmp, study, _, _ = pair
+    cost = gearsweep.Study.from_file(study).plan(tmp / "nowhere")
+    assert cost["estimated_seconds"] > 0 and cost["calibration"]["instances"] > 0
+    assert cost["calibration"]["rate"] > 0 and json.dumps(cost)  # strict JSON
+    assert not (tmp / "nowhere").exists()
+    assert main.main(["run", str(study), "-o", str(tmp / "nowhere"), "--dry-run"]) == 0
+    assert "estimated time: " in capsys.readouterr().out

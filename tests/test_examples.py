@@ -1,5 +1,5 @@
-"""The notebook API (``gearsweep.Study``, ``gearsweep.maps``) and ``examples/notebook.py``,
-run top to bottom."""
+"""The notebook API (``gearsweep.Study``, ``maps``, ``sensitivity``, ``compare``, ``basins``,
+``refine``) and ``examples/notebook.py``, run top to bottom."""
 
 from __future__ import annotations
 
@@ -32,9 +32,10 @@ def example(tmp_path_factory):
 def test_the_example_runs_top_to_bottom(example):
     out, text = example
     assert "plan: 16 instances" in text and "status: 16 instances done" in text
-    assert "to add: 16 instances" in text and "32 rows; dte_rms in m" in text
-    status = gearsweep.Study({"name": "notebook", "replicates": 8}).status(out)
-    assert status["complete"] and status["instances_done"] == 32
+    assert "to add: 48 instances" in text and "64 rows; dte_rms in m" in text
+    assert "estimated kernel time:" in text
+    status = gearsweep.Study({"name": "notebook", "replicates": 16}).status(out)
+    assert status["complete"] and status["instances_done"] == 64
 
 
 def test_maps_counts_match_the_instance_table(example):

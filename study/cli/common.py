@@ -28,12 +28,6 @@ def split_list(text: str | None, default: list[str], option: str = "--of") -> li
     return items
 
 
-def check_seed(seed: int) -> None:
-    """Refuse a bootstrap ``--seed`` that NumPy's generator does not take."""
-    if not 0 <= seed < 2**128:
-        raise InputError(f"--seed {seed}: allowed 0 <= seed < 2**128")
-
-
 def print_frame(
     frame: pd.DataFrame, args: argparse.Namespace, *, units: Mapping[str, str] | None = None
 ) -> None:
@@ -126,27 +120,3 @@ def table_options(parser: argparse.ArgumentParser, *, what: str, out: str, old: 
     parser.add_argument("-o", "--output", dest="out", metavar="DIR", help=out)
     if old:
         parser.add_argument("--out", dest="out", help=argparse.SUPPRESS)  # old spelling
-
-
-def check_of(
-    names: Sequence[str], frames: Sequence[pd.DataFrame], *, extra: Sequence[str] = ()
-) -> None:
-    """Refuse an ``--of`` name that is not ``extra`` nor a numeric column of every frame, with
-    the names it begins or is a few edits from (``force_sd`` -> ``force_std``)."""
-    import pandas as pd
-
-    numeric = [
-        c
-        for c in frames[0].columns
-        if c not in ("instance", "cell", "replicate")
-        and all(c in f and pd.api.types.is_numeric_dtype(f[c]) for f in frames)
-        and not pd.api.types.is_bool_dtype(frames[0][c])
-    ]
-    for name in names:
-        if name not in extra and name not in numeric:
-            hint = console.did_you_mean(name, [*extra, *numeric])
-            shown = ", ".join([*extra, *numeric[:10]])
-            raise InputError(
-                f"--of {name!r} is not a numeric column of the dataset{'s' * (len(frames) > 1)}"
-                f"{hint}: allowed {shown}, ... (`gearsweep keys` and docs/analysis.md)"
-            )

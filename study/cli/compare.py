@@ -5,51 +5,39 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.cli.common import (
-    check_of,
-    check_seed,
-    out_dir,
-    print_frame,
-    split_list,
-    table_options,
-)
+from gearsweep.study.cli.common import out_dir, print_frame, split_list, table_options
+
+#: The most differences listed.
+SHOWN_DIFFERENCES = 12
 
 
 def run(args: argparse.Namespace) -> int:
-    """``gearsweep compare A B``."""
-    from gearsweep.study.analysis import compare
+    """``gearsweep compare A B``: :func:`gearsweep.study.run.notebook.compare` printed, its
+    CSV and figure written."""
     from gearsweep.study.dataset.layout import write_csv
-    from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.analysis import compare_figure
+    from gearsweep.study.run.notebook import check_seed, compare
 
-    check_seed(args.seed)
-    a, b = load(args.a), load(args.b)
-    axes = [ax for ax in a.grid_axes if ax in b.grid_axes]
-    if not axes:
-        raise InputError(
-            f"'{args.a}' (grid {', '.join(a.grid_axes) or 'none'}) and '{args.b}' (grid "
-            f"{', '.join(b.grid_axes) or 'none'}) have no grid axis in common: nothing to match"
-        )
-    for label, data in (("A", a), ("B", b)):
-        pooled = compare.pooled_axes(data.frame, data.grid_axes, axes)
+    check_seed(args.seed, name="--seed")
+    got = compare(args.a, args.b, of=split_list(args.of, []), seed=args.seed)
+    a, b = got.data
+    for label, data in zip(("A", "B"), got.data, strict=True):
+        pooled = got.pooled[label]
         if pooled:
             console.warn(
                 f"{label} ('{data.root}') also varies {', '.join(pooled)}, which the other "
                 f"dataset does not: each of {label}'s cells pools over {', '.join(pooled)} "
-                f"(its n counts every value), compared on {', '.join(axes)} only"
+                f"(its n counts every value), compared on {', '.join(got.axes)} only"
             )
-    of = split_list(args.of, [])
-    check_of(of, [a.frame, b.frame])
-    table = compare.compare(a.frame, b.frame, axes, of=of, seed=args.seed)
+    table = got.table
     name = f"{Path(args.a).resolve().name}-vs-{Path(args.b).resolve().name}"
     out = out_dir(args.out, name)
     write_csv(table, out / "compare.csv")
     figure = out / "compare_irregular.png"
-    compare_figure(table, axes, figure, title=f"{b.name} - {a.name}", units=a.units)
+    compare_figure(table, got.axes, figure, title=f"{b.name} - {a.name}", units=a.units)
     if not args.json:
-        _print_differences(a, b)
+        _print_differences(got)
     print_frame(table, args, units=a.units)
     n_sig = int(table["dp_excludes_0"].sum())
     console.note(
@@ -59,29 +47,16 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-#: Study-file entries that do not change the results (left out of "what differs").
-NOT_COMPARED = ("name", "description", "model", "histories")
-
-#: The most differences listed.
-SHOWN_DIFFERENCES = 12
-
-
-def _print_differences(a, b) -> None:
-    """What differs between the two studies (the resolved settings, grid, draws, sizes)."""
-    from gearsweep.study.config.keys import KEYS
-
-    kept = [{k: v for k, v in d.study.items() if k not in NOT_COMPARED} for d in (a, b)]
-    found: dict[str, tuple] = {}
-    for name, va, vb in console.differences(*kept):
-        found.setdefault(name.removeprefix("resolved_model."), (va, vb))
-    if not found:
+def _print_differences(got) -> None:
+    """What differs between the two studies (``Comparison.differences``)."""
+    a, b = got.data
+    found = got.differences
+    if found.empty:
         print(f"A = {a.root} and B = {b.root}: same settings, grid and draws")
         return
     print(f"A = {a.root} ({a.name}), B = {b.root} ({b.name}); they differ in:")
-    for name, (va, vb) in list(found.items())[:SHOWN_DIFFERENCES]:
-        key = KEYS.get(name.rpartition(".")[2])
-        unit = key.unit if key is not None else ""
-        print(f"  {name}: A {_shown(va, unit)}, B {_shown(vb, unit)}")
+    for row in found.head(SHOWN_DIFFERENCES).itertuples():
+        print(f"  {row.setting}: A {_shown(row.a, row.unit)}, B {_shown(row.b, row.unit)}")
     if len(found) > SHOWN_DIFFERENCES:
         print(f"  ... and {len(found) - SHOWN_DIFFERENCES} more")
 

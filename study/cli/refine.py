@@ -6,13 +6,24 @@ import argparse
 
 
 def run(args: argparse.Namespace) -> int:
-    """``gearsweep refine DATASET``."""
-    from gearsweep.study.run.refine import RefineOptions, refine
+    """``gearsweep refine DATASET``: :func:`gearsweep.study.run.notebook.refine`, its rounds
+    printed."""
+    import sys
 
-    options = RefineOptions(
-        args.target_width, args.max_instances, args.device, args.threads, args.dry_run
+    from gearsweep.study.run.notebook import refine
+
+    got = refine(
+        args.dataset,
+        target_width=args.target_width,
+        max_instances=args.max_instances,
+        dry_run=args.dry_run,
+        device=args.device,
+        threads=args.threads,
+        check=False,
+        out=sys.stdout,
+        err=sys.stderr,
     )
-    return refine(args.dataset, options)
+    return got.code
 
 
 def add_parser(sub) -> None:

@@ -5,56 +5,41 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gearsweep.errors import InputError
 from gearsweep.study import console
-from gearsweep.study.cli.common import (
-    check_of,
-    check_seed,
-    out_dir,
-    print_frame,
-    split_list,
-    table_options,
-)
+from gearsweep.study.cli.common import out_dir, print_frame, split_list, table_options
 
 
 def run(args: argparse.Namespace) -> int:
-    """``gearsweep sensitivity DATASET``."""
-    from gearsweep.study.analysis import sensitivity
+    """``gearsweep sensitivity DATASET``: :func:`gearsweep.study.run.notebook.sensitivity`
+    printed, its CSV and figure written."""
+    from gearsweep.study.analysis.sensitivity import OLD_RULE_NOTE, PERMUTATIONS
     from gearsweep.study.dataset.layout import write_csv
-    from gearsweep.study.dataset.read import load
+    from gearsweep.study.run.notebook import check_count, check_seed, sensitivity
 
-    if args.resamples < 10 or args.resamples > 100_000:
-        raise InputError(f"--resamples {args.resamples}: allowed 10 <= N <= 100000")
-    if args.permutations is None:  # resolved here: the analysis module imports scipy
-        args.permutations = sensitivity.PERMUTATIONS
-    if args.permutations < 19 or args.permutations > 100_000:
-        raise InputError(f"--permutations {args.permutations}: allowed 19 <= N <= 100000")
-    check_seed(args.seed)
-    data = load(args.dataset)
-    method = data.study.get("sampling", {}).get("method", "random")
+    permutations = PERMUTATIONS if args.permutations is None else args.permutations
+    check_count(args.resamples, name="--resamples", low=10, high=100_000)
+    check_count(permutations, name="--permutations", low=19, high=100_000)
+    check_seed(args.seed, name="--seed")
     of = split_list(args.of, ["irregular"])
-    check_of(of, [data.frame], extra=("irregular", "unstable"))
-    if "unstable" in of:
-        console.note(sensitivity.OLD_RULE_NOTE)
-    table = sensitivity.analyze(
-        data.frame,
-        grid=data.grid_axes,
-        drawn=data.drawn_axes,
-        method=method,
-        replicates=int(data.study["replicates"]),
+    table = sensitivity(
+        args.dataset,
         of=of,
         resamples=args.resamples,
+        permutations=permutations,
         seed=args.seed,
-        permutations=args.permutations,
+        cell_values=not args.json,
     )
-    print_frame(with_cell_values(table, data) if not args.json else table, args)
+    if "unstable" in of:
+        console.note(OLD_RULE_NOTE)
+    print_frame(table, args)
     if args.json and args.out is None:  # machine-readable: stdout only, no files
         return 0
     from gearsweep.study.figures.analysis import sensitivity_figure
 
+    plain = table.drop(columns=table.attrs.get("cell_values", []))
     out = out_dir(args.out, f"{Path(args.dataset).resolve().name}-sensitivity")
-    write_csv(table, out / "sensitivity.csv")
-    sensitivity_figure(table, out / "sensitivity.png", title=data.name)
+    write_csv(plain, out / "sensitivity.csv")
+    sensitivity_figure(plain, out / "sensitivity.png", title=table.attrs["study"])
     console.note(f"wrote {out / 'sensitivity.csv'} and {out / 'sensitivity.png'}")
     return 0
 
@@ -90,20 +75,3 @@ def add_parser(sub) -> None:
         old=True,
     )
     se.set_defaults(func=run)
-
-
-def with_cell_values(table, data):
-    """The table with the grid values of each per-cell row beside its ``cell`` id (text
-    output; the CSV and JSON keep the id; pooled rows, cell 'all', get none)."""
-    import pandas as pd
-
-    axes = [a for a in data.grid_axes if a in data.frame]
-    ids = pd.to_numeric(table["cell"], errors="coerce") if "cell" in table else None
-    if ids is None or not axes or ids.isna().all():
-        return table
-    grid = data.frame.drop_duplicates("cell").set_index("cell")[axes]
-    shown = table.copy()
-    at = list(table.columns).index("cell") + 1
-    for k, axis in enumerate(axes):
-        shown.insert(at + k, axis, ids.map(grid[axis]))
-    return shown

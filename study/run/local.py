@@ -31,6 +31,7 @@ from gearsweep.study.run.plan import (
     Plan,
     Shard,
     env_seconds,
+    estimate,
     grown,
     load_study,
     make_plan,
@@ -125,7 +126,7 @@ def run_study(
             f"without --shard (it records the new replicates), then the shards"
         )
     if dry_run:
-        return _dry_run(plan, root, shard, mode, out)
+        return _dry_run(plan, root, shard, mode, options, out)
     client = connect_dask(options.dask) if options.dask else None
     layout = dataset_layout.Layout(root, plan.n_parts)
     ctx = RunContext(plan, layout, shard, options, client, out, err, t0)
@@ -172,9 +173,21 @@ def _grown(study: Study, plan: Plan, root: Path) -> Plan | None:
     return grown(study, plan, old, root)
 
 
-def _dry_run(plan: Plan, root: Path, shard: Shard, mode: str, out: TextIO) -> int:
-    """Print what the run would compute (nothing is written)."""
+def _dry_run(
+    plan: Plan, root: Path, shard: Shard, mode: str, options: RunOptions, out: TextIO
+) -> int:
+    """Print what the run would compute and its estimated kernel time (nothing is written)."""
     s = summary(plan, root if mode in ("resume", "grow") else None, shard.parts(plan.n_parts))
+    device = "cpu" if options.dask else options.device
+    cost = estimate(plan, s["todo_instance_steps"], device=device, threads=options.threads)
+    cal = cost["calibration"]
+    took = (
+        f"  estimated time: {_seconds(cost['estimated_seconds'])} of kernel on this "
+        f"machine (calibration: {cal['instances']} instances, {cal['rate']:.3g} "
+        "instance-steps/s; writing the parts adds ~20 %)\n"
+        if cal
+        else ""
+    )
     what = {
         "new": "a new dataset",
         "resume": "resume",
@@ -189,10 +202,17 @@ def _dry_run(plan: Plan, root: Path, shard: Shard, mode: str, out: TextIO) -> in
         f"{s['part_size']}\n"
         f"  to compute{'' if shard.count == 1 else f' ({shard.name})'}: {s['todo_instances']} "
         f"instances, {s['todo_instance_steps']} instance-steps, {s['todo_parts']} parts\n"
-        "  dry run: nothing written",
+        f"{took}  dry run: nothing written",
         file=out,
     )
     return 0
+
+
+def _seconds(t: float) -> str:
+    """A duration [s] as ``12.3 s``, ``4.5 min`` or ``2.1 h``."""
+    if t < 120:
+        return f"{t:.3g} s"
+    return f"{t / 60:.3g} min" if t < 7200 else f"{t / 3600:.3g} h"
 
 
 def _lock(ctx: RunContext, mode: str) -> dataset_locks.RunLock:

@@ -436,3 +436,42 @@ def summary(plan: Plan, root: Path | None = None, parts: list[int] | None = None
         "todo_instance_steps": sum(plan.part_steps(k) for k in todo),
         "todo_parts": len(todo),
     }
+
+
+#: A calibration launch integrates at least this many instances of the plan ...
+CALIBRATION_INSTANCES = 32
+#: ... or more, until it holds about this many instance-steps (~0.5 s on 2 cores).
+CALIBRATION_STEPS = 2**19
+
+
+def estimate(
+    plan: Plan, instance_steps: int, *, device: str = "cpu", threads: int | None = None
+) -> dict:
+    """The kernel time of ``instance_steps`` of ``plan`` (strict JSON), measured: a
+    calibration launch integrates instances spread evenly over the plan (at least
+    :data:`CALIBRATION_INSTANCES`, about :data:`CALIBRATION_STEPS` instance-steps, after one
+    instance that loads the compiled kernel) and scales its wall time by planned
+    instance-steps. ``estimated_seconds`` [s] (the kernel only: writing and verifying the
+    Parquet parts add about 20 % at 10^6 instances, reports/benchmarks.md) and
+    ``calibration``: its instances, instance-steps, wall time [s] and rate [instance-steps/s].
+    Nothing is written."""
+    order = np.concatenate(plan.parts) if plan.parts else np.zeros(0, np.int64)
+    mean = float(plan.steps.mean()) if len(order) else 0.0
+    m = min(len(order), max(CALIBRATION_INSTANCES, math.ceil(CALIBRATION_STEPS / max(mean, 1.0))))
+    if m == 0 or instance_steps <= 0:
+        return {"estimated_seconds": 0.0, "calibration": None}
+    at = np.unique(np.linspace(0, len(order) - 1, m).round().astype(np.int64))
+    ids = order[at]
+    engine.run_ensemble(plan.design.columns(ids[:1]), ids[:1], device=device, threads=threads)
+    got = engine.run_ensemble(plan.design.columns(ids), ids, device=device, threads=threads)
+    planned = int(plan.steps[at].sum())
+    wall = max(float(got.wall_time), 1e-9)
+    return {
+        "estimated_seconds": wall * instance_steps / planned,
+        "calibration": {
+            "instances": len(ids),
+            "instance_steps": got.instance_steps,
+            "seconds": wall,
+            "rate": got.instance_steps / wall,
+        },
+    }

@@ -42,7 +42,6 @@ class RefineOptions:
     max_instances: int | None = None  # the dataset's total after refinement
     device: str = "cpu"
     threads: int | None = None
-    dry_run: bool = False  # print the next round's per-cell counts, write nothing
 
 
 def _plan(root: Path, content: dict) -> Plan:
@@ -91,6 +90,23 @@ def _check(options: RefineOptions, plan: Plan) -> int:
     return min(budget, MAX_INSTANCES)
 
 
+def _open(root: Path, options: RefineOptions) -> tuple[Plan, int]:
+    """The dataset's plan and the refinement's budget (instances it may hold)."""
+    content = record.read_study_file(root) if root.is_dir() else None
+    if content is None:
+        raise DatasetError(f"'{root}' is not a gearsweep dataset (no {dataset_layout.STUDY_FILE})")
+    plan = _plan(root, content)
+    return plan, _check(options, plan)
+
+
+def preview(path: str | Path, options: RefineOptions) -> dict:
+    """What the next refinement round of the dataset in ``path`` would add under ``options``
+    (:func:`next_round`, nothing written), with the ``target`` width and the ``budget``."""
+    root = Path(path)
+    plan, budget = _open(root, options)
+    return next_round(root, plan, options.target_width, budget)
+
+
 def refine(path: str, options: RefineOptions, out: TextIO | None = None, err=None) -> int:
     """Refine a dataset in rounds (see the module docstring); returns the exit code: 0 every
     cell meets the target, :data:`EXIT_TARGET_MISSED` some cells do not (budget spent)."""
@@ -98,14 +114,8 @@ def refine(path: str, options: RefineOptions, out: TextIO | None = None, err=Non
     out, err = out or sys.stdout, err or sys.stderr
     t0 = time.perf_counter()
     root = Path(path)
-    content = record.read_study_file(root) if root.is_dir() else None
-    if content is None:
-        raise DatasetError(f"'{root}' is not a gearsweep dataset (no {dataset_layout.STUDY_FILE})")
     run_local.check_environment()
-    plan = _plan(root, content)
-    budget = _check(options, plan)
-    if options.dry_run:
-        return _dry_run(root, plan, options.target_width, budget, out)
+    plan, budget = _open(root, options)
     engine.check_device(options.device)
     run_options = run_context.RunOptions(str(root), options.device, threads=options.threads)
     layout = dataset_layout.Layout(root, plan.n_parts)
@@ -125,7 +135,9 @@ def next_round(root: Path, plan: Plan, target: float, budget: int) -> dict:
     written): per cell ``n`` (instances now), ``k`` (irregular), ``counted`` (settled and not
     diverged), ``width`` of the Wilson 95 % interval of P(irregular) (NaN: no counted
     instance) and ``add`` (instances the round gives it); ``pending`` counts the instances of
-    recorded rounds still to compute (then the round is not known yet: ``add`` is 0)."""
+    recorded rounds still to compute (then the round is not known yet: ``add`` is 0); with
+    the ``target`` width and the ``budget`` it was computed for and the study's ``grid``
+    (axis -> values; cell ids count its product, the last axis fastest)."""
     content = plan.content
     counts = dataset_layout.cell_counts(content)
     n, k, m = _tally(root, content)
@@ -140,12 +152,20 @@ def next_round(root: Path, plan: Plan, target: float, budget: int) -> dict:
         | {"width": float(width[c]) if np.isfinite(width[c]) else None}
         for c in range(len(n))
     ]
-    return {"pending": pending, "add": int((new - n).sum()), "cells": cells}
+    return {
+        "pending": pending,
+        "add": int((new - n).sum()),
+        "cells": cells,
+        "target": target,
+        "budget": budget,
+        "grid": plan.study.grid,
+    }
 
 
-def _dry_run(root: Path, plan: Plan, target: float, budget: int, out: TextIO) -> int:
-    """Print the next round's per-cell counts (``gearsweep refine --dry-run``)."""
-    got = next_round(root, plan, target, budget)
+def say_round(root: Path, got: dict, out: TextIO) -> int:
+    """Print the next round's per-cell counts ``got`` (:func:`next_round`; ``gearsweep refine
+    --dry-run``); returns 0."""
+    target, budget = got["target"], got["budget"]
     if got["pending"]:
         print(
             f"refine {root}: {got['pending']} instances of the recorded rounds are still to "
