@@ -123,6 +123,9 @@ def test_fixed_settings_are_constant_dictionary_encoded_columns_with_units(pair)
     meta = pq.ParquetFile(part).metadata.row_group(0)
     chunks = {meta.column(i).path_in_schema: meta.column(i) for i in range(meta.num_columns)}
     assert "RLE_DICTIONARY" in chunks["load"].encodings
+    # no min/max statistics on a constant column (they would repeat its value in every part)
+    assert not chunks["load"].is_stats_set and not chunks["contact"].is_stats_set
+    assert chunks["instance"].statistics.has_min_max and chunks["dte_rms"].is_stats_set
     assert table.schema.field("load").metadata[b"units"] == b"N"
     assert table.schema.field("irregular").type == "bool"
     units = gearsweep.open_table(a).attrs["units"]

@@ -148,14 +148,22 @@ class Layout:
         return self.root / TMP / run
 
 
-def write_atomic(table: pa.Table, path: Path, tmp_dir: Path, may_write=None) -> bool:
+def write_atomic(
+    table: pa.Table,
+    path: Path,
+    tmp_dir: Path,
+    may_write=None,
+    *,
+    statistics: bool | list[str] = True,
+) -> bool:
     """Write a Parquet file under a temporary name in ``tmp_dir``, then rename it to ``path``;
-    where ``may_write()`` says False just before the rename, nothing is renamed (False)."""
+    where ``may_write()`` says False just before the rename, nothing is renamed (False).
+    ``statistics``: the columns that keep Parquet min/max statistics (True: all)."""
     tmp_dir.mkdir(parents=True, exist_ok=True)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = tmp_dir / f"{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
     try:
-        pq.write_table(table, tmp, compression=COMPRESSION)
+        pq.write_table(table, tmp, compression=COMPRESSION, write_statistics=statistics)
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         if may_write is not None and not may_write():

@@ -139,6 +139,22 @@ def digest(table: pa.Table) -> str:
     return h.hexdigest()
 
 
+#: The description prefix of a fixed-setting column (one value in every row of a part).
+FIXED_SETTING = "fixed setting: "
+
+
+def with_statistics(table: pa.Table) -> list[str]:
+    """The columns whose Parquet min/max statistics a part keeps: all but the constant
+    fixed-setting columns (their statistics would only repeat the one value, about 5 KB per
+    part on the default study; docs/schema.md)."""
+    fixed = FIXED_SETTING.encode()
+    return [
+        f.name
+        for f in table.schema
+        if not (f.metadata or {}).get(b"description", b"").startswith(fixed)
+    ]
+
+
 def instance_table(
     ids: tuple[np.ndarray, np.ndarray, np.ndarray],
     params: dict[str, np.ndarray],
@@ -170,7 +186,7 @@ def instance_table(
     for name, (value, unit, doc) in (settings or {}).items():
         arr = _constant(value, n)
         arrays.append(arr)
-        fields.append(_field(param_column(name, taken), arr.type, unit, f"fixed setting: {doc}"))
+        fields.append(_field(param_column(name, taken), arr.type, unit, f"{FIXED_SETTING}{doc}"))
     for name, values in stats.items():
         arr, typ = _arrow(np.asarray(values))
         unit, doc = stat_unit(name)

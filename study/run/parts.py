@@ -130,7 +130,8 @@ class _Written:
 
 
 def _write(w: _Written, table, path: Path) -> bool:
-    return dataset_layout.write_atomic(table, path, w.tmp, w.may_write)
+    keep = schema.with_statistics(table)  # none on the constant fixed-setting columns
+    return dataset_layout.write_atomic(table, path, w.tmp, w.may_write, statistics=keep)
 
 
 def map_classes(stats: dict[str, np.ndarray]) -> dict[str, tuple[np.ndarray, str, str]]:
