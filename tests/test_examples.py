@@ -68,3 +68,34 @@ def test_bad_arguments_are_one_clear_error(example):
         gearsweep.maps(out, of="nope")
     with pytest.raises(gearsweep.StudyError, match="replicates"):
         gearsweep.Study({"name": "x", "replicates": 0})
+
+
+def test_the_commands_print_what_the_api_returns(example, capsys):
+    """One implementation: ``gearsweep sensitivity`` / ``compare --json`` are the API's tables."""
+    import json
+
+    import pandas as pd
+
+    from gearsweep.study.cli import main
+
+    out, _ = example
+    other = out.parent / "reseeded"
+    opts = ["--resamples", "10", "--permutations", "19", "--seed", "3"]
+    assert main.main(["sensitivity", str(out), "--of", "irregular,dte_rms", *opts, "--json"]) == 0
+    printed = pd.DataFrame(json.loads(capsys.readouterr().out))
+    table = gearsweep.sensitivity(
+        out, of=["irregular", "dte_rms"], resamples=10, permutations=19, seed=3, cell_values=False
+    )
+    assert len(printed) == len(table) > 0
+    assert printed["value"].tolist() == [None if pd.isna(v) else v for v in table["value"]]
+    assert printed["parameter"].tolist() == table["parameter"].tolist()
+    args = ["compare", str(out), str(other), "--of", "dte_rms", "--json", "-o", str(out.parent)]
+    assert main.main(args) == 0
+    printed = pd.DataFrame(json.loads(capsys.readouterr().out))
+    table = gearsweep.compare(out, other, of="dte_rms").table
+    assert printed["dp"].tolist() == table["dp"].tolist()
+    assert printed["dte_rms_shift"].tolist() == table["dte_rms_shift"].tolist()
+    assert main.main(["refine", str(out), "--target-width", "0.3", "--dry-run"]) == 0
+    said = capsys.readouterr().out
+    plan = gearsweep.refine(out, target_width=0.3, dry_run=True)
+    assert f"adds {plan.cells['add'].sum()} instances" in said

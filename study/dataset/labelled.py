@@ -95,7 +95,7 @@ def open_dataset(path: str | Path, *, layout: str = "padded"):
         else None
     )
     if layout == "stacked":
-        ds = _stacked(frame, table, axes, used)
+        ds = _stacked(frame, table, axes)
         n_planned = int(dataset_layout.cell_counts(data.content).sum())
     else:
         ds = _padded(frame, table, axes, int(study["replicates"]))
@@ -161,9 +161,8 @@ def _strobe_array(frame: pd.DataFrame, strobes: np.ndarray, axes: dict[str, list
     if layout == "stacked":
         wide.index = pd.Index(frame["instance"].to_numpy(np.int64), name="instance")
     else:
-        wide.index = pd.MultiIndex.from_arrays(
-            list(_index(frame, axes).values()), names=_full(axes, 0)
-        )
+        index = _index(frame, axes)
+        wide.index = pd.MultiIndex.from_arrays(list(index.values()), names=list(index))
     long = wide.rename_axis(columns="strobe").stack(future_stack=True)
     arr = long.to_xarray()
     if layout != "stacked":
@@ -171,7 +170,7 @@ def _strobe_array(frame: pd.DataFrame, strobes: np.ndarray, axes: dict[str, list
     return arr.drop_vars("strobe")
 
 
-def _stacked(frame: pd.DataFrame, table: pd.DataFrame, axes: dict[str, list], used: dict):
+def _stacked(frame: pd.DataFrame, table: pd.DataFrame, axes: dict[str, list]):
     """One ``instance`` dimension, the grid values, cell and replicate as coordinates."""
     values = {
         a: np.asarray(v, dtype=object if isinstance(v[0], str) else None)[frame_codes]
