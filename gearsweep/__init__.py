@@ -7,11 +7,13 @@ The public API (imported lazily, so ``import gearsweep`` is cheap and loads no W
 * :func:`run_ensemble` -- integrate them with the Warp kernel
   (:func:`gearsweep.study.run.engine.run_ensemble`);
 * :func:`open_dataset` -- a study as a labelled ``xarray.Dataset`` (grid axes and replicate
-  as dimensions, units as attributes; :func:`gearsweep.study.dataset.labelled.open_dataset`);
+  as dimensions, or ``layout="stacked"``: one ``instance`` dimension; units as attributes;
+  :func:`gearsweep.study.dataset.labelled.open_dataset`);
 * :func:`open_table` -- its instance table as a pandas DataFrame with units and ordered
   categorical labels (:func:`gearsweep.study.dataset.labelled.open_table`);
 * :class:`Study` -- a study file (``Study.from_file(path)``) or a dict of its tables, with
-  ``.plan()`` (its cost, nothing written), ``.run(output=...)`` and ``.status()``
+  ``.plan()`` (its cost and estimated time, nothing written), ``.run(output=...)`` and
+  ``.status()``
   (:class:`gearsweep.study.run.notebook.Study`);
 * :func:`maps` -- per map cell k, n, p and the Wilson interval of P(irregular) or a regime, or
   the median of a statistic, as a pandas DataFrame

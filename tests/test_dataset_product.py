@@ -1,6 +1,7 @@
 """The dataset as a product (issue 23): self-describing rows read by duckdb, pandas and polars
-without gearsweep; ``refine`` of a plain-random study; ``run --set`` and ``--dry-run``; a
-raised ``replicates`` appended bit for bit."""
+without gearsweep; ``refine`` of a plain-random study; ``run --set`` and ``--dry-run`` (with
+its estimated time); a raised ``replicates`` appended bit for bit; ``open_dataset`` padded (the
+same array as filled by hand) and stacked; the analysis API on a small dataset."""
 
 from __future__ import annotations
 
