@@ -378,3 +378,78 @@ def test_twins_start_in_units_of_the_backlash_used(tmp_path, capsys):
     args = ["basins", str(ds), "--out", str(out), "--uncertainty", "--eps", "1e-3", "-q"]
     assert cli_main.main(args) == 0, capsys.readouterr().err
     assert pd.read_csv(out / "uncertainty_cell0.csv")["n"].tolist() == [3]
+
+
+def synthetic_cells() -> pd.DataFrame:
+    """Two cells of 16 initial states on a 4 x 4 grid over [-1, 1]^2 (b_0 = 1 m, w_m = 1 rad/s,
+    load 100 N, mean mesh force 100 N): in cell 0 the column x = 0.75 reaches a period-1 orbit
+    with peak force 300 N (dynamic factor 3), the rest one of 150 N (factor 1.5); in cell 1 the
+    column x = 0.75 is chaotic with double-sided impacts."""
+    g = np.array([-0.75, -0.25, 0.25, 0.75])
+    x, y = (a.ravel() for a in np.meshgrid(g, g))
+    rows = []
+    for cell in (0, 1):
+        for i, (xi, yi) in enumerate(zip(x, y, strict=True)):
+            edge = xi > 0.5
+            chaotic = cell == 1 and edge
+            rows.append(
+                {
+                    "cell": cell,
+                    "instance": 16 * cell + i,
+                    "speed_rph": 1000.0 * (cell + 1),
+                    "dte_initial": xi,
+                    "dte_rate_initial": yi,
+                    "backlash_used": 1.0,
+                    "mesh_frequency": 1.0 / (2 * np.pi),
+                    "load": 100.0,
+                    "regime": "chaotic" if chaotic else "periodic",
+                    "impact_class": "DSI" if chaotic else "NI",
+                    "poincare_period": 0 if chaotic else 1,
+                    "diverged": False,
+                    "poincare_dte": np.array([1.0 if edge else 2.0]),
+                    "dte_min": 0.0,
+                    "dte_max": 1.0,
+                    "dte_rms": 0.5 if edge else 0.3,
+                    "force_mean": 100.0,
+                    "force_max": 300.0 if edge and cell == 0 else 150.0,
+                    "force_min": 0.0,
+                    "force_std": 10.0,
+                    "mesh_stiffness_used": 1e8,
+                    "frac_back": 0.0,
+                    "impacts_drive": 0.0,
+                    "impacts_back": 0.0,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def test_harsh_probability_and_basin_entropy_per_cell():
+    frame = synthetic_cells()
+    label = attractors.assign(frame)
+    table = attractors.basins(frame, label, ["speed_rph"])
+    assert len(table) == 4
+    edge = table[table["k"] == 4]
+    np.testing.assert_allclose(edge["dynamic_factor"], [3.0, 1.5])  # peak force / 100 N
+    assert edge["harsh"].tolist() == [True, True]  # factor 3 > 2; chaotic
+    assert not table.loc[table["k"] == 12, "harsh"].any()  # factor 1.5, periodic
+    summary = attractors.with_entropy(attractors.cell_summary(table, ["speed_rph"]), frame, label)
+    p, lo, hi = (np.asarray(v) for v in attractors.maps.wilson(4, 16))
+    np.testing.assert_allclose(summary["p_harsh"], [p, p])
+    np.testing.assert_allclose(summary["p_harsh_low"], [lo, lo])
+    assert summary["n_harsh"].tolist() == [4, 4] and summary["n_counted"].tolist() == [16, 16]
+    # 2 x 2 boxes of 4 states: the two right boxes hold x = 0.25 and 0.75, shares 1/2 each
+    assert summary["n_boxes"].tolist() == [4, 4] and summary["n_boundary"].tolist() == [2, 2]
+    np.testing.assert_allclose(summary["s_bb"], np.log(2.0))
+    np.testing.assert_allclose(summary["s_b"], np.log(2.0) / 2)
+    assert not summary["fractal_log2"].any()
+    row = summary.iloc[0].copy()
+    assert not attractors.picture_not_converged(row)
+    row["alpha_high"] = 0.4  # a fractal boundary measured by the twins
+    assert attractors.picture_not_converged(row)
+
+
+def test_harsh_needs_the_force_statistics():
+    frame = synthetic_cells().drop(columns=["mesh_stiffness_used"])
+    table = attractors.basins(frame, attractors.assign(frame), ["speed_rph"])
+    assert table["dynamic_factor"].isna().all()
+    assert table["harsh"].sum() == 1  # only the chaotic attractor

@@ -33,7 +33,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from gearsweep.study.analysis import maps
+from gearsweep.study.analysis import basin_entropy, maps
+from gearsweep.study.analysis.basin_entropy import LOG2
 
 #: Default tolerances of the matching rule.
 TOL = 0.02
@@ -42,6 +43,16 @@ RMS_TOL = 0.25
 SAFE_CLASSES = ("NC", "NI", "SSI")
 #: Attractor number of an instance that did not settle (it reached no attractor).
 UNSETTLED = -1
+#: An attractor whose median dynamic factor exceeds this is harsh (``HARSH_DEFINITION``).
+HARSH_FACTOR = 2.0
+HARSH_DEFINITION = (
+    "harsh attractor = an attractor whose orbit is irregular (regime 'chaotic', or 'aperiodic' "
+    "with double-sided impacts: the maps' irregular class) or whose median dynamic factor K "
+    "(peak |F_m| over F_static, or over k_m e_1 without load: the maps' severity) exceeds "
+    f"{HARSH_FACTOR:g}; P(harsh) = the share of the cell's settled, non-diverged instances "
+    "that end on a harsh attractor, with its Wilson 95 % interval (unsettled and diverged "
+    "instances are counted apart, as in the maps)"
+)
 
 
 def _signature(row, period: int) -> np.ndarray:
@@ -120,15 +131,47 @@ def assign(frame: pd.DataFrame, *, tol: float = TOL, rms_tol: float = RMS_TOL) -
     return out
 
 
-def basins(frame: pd.DataFrame, attractor: np.ndarray, axes: list[str]) -> pd.DataFrame:
+def dynamic_factor(
+    frame: pd.DataFrame, *, load: float | None = None, te_amplitude: float | None = None
+) -> np.ndarray:
+    """The dynamic factor K [-] per instance (:func:`maps.severity_columns`; ``load`` [N] and
+    ``te_amplitude`` [m]: the fixed settings where the frame has no such column); NaN where a
+    quantity it needs is missing (a frame without force statistics) or for unsettled and
+    diverged instances."""
+    needed = (
+        *("force_max", "force_min", "force_mean", "force_std", "mesh_stiffness_used"),
+        *("frac_back", "impacts_drive", "impacts_back", "dte_max", "dte_min"),
+    )
+    if any(c not in frame for c in needed) or ("load" not in frame and load is None):
+        return np.full(len(frame), np.nan)
+    amp = te_amplitude if te_amplitude is not None or "te_amplitude" in frame else np.nan
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sev = maps.severity_columns(frame, load=load, te_amplitude=amp)
+    return sev["dynamic_factor"].to_numpy(dtype=float)
+
+
+def basins(
+    frame: pd.DataFrame,
+    attractor: np.ndarray,
+    axes: list[str],
+    *,
+    load: float | None = None,
+    te_amplitude: float | None = None,
+) -> pd.DataFrame:
     """One row per (cell, attractor): the grid values, basin count k of n, the basin
     stability k/n with its Wilson 95 % interval, the attractor's period, impact class, regime,
     median dte_rms [m] and median peak-to-peak delta [m], and ``safe`` (no double-sided
-    impacts, not diverged, not chaotic) and the number of attractors in the cell. A cell's
+    impacts, not diverged, not chaotic) and the number of attractors in the cell, its median
+    dynamic factor [-] (:func:`dynamic_factor`; ``load`` [N], ``te_amplitude`` [m]: fixed
+    settings the frame has no column for) and ``harsh`` (``HARSH_DEFINITION``). A cell's
     unsettled instances (attractor :data:`UNSETTLED`) are one row of their own, regime
-    ``unsettled``, never safe and not counted among the attractors; k/n of every row is over
-    all n instances of the cell."""
-    work = frame.assign(attractor=attractor)
+    ``unsettled``, never safe or harsh and not counted among the attractors; k/n of every row
+    is over all n instances of the cell."""
+    work = frame.assign(
+        attractor=attractor,
+        dyn_factor=dynamic_factor(frame, load=load, te_amplitude=te_amplitude),
+        is_irregular=maps.irregular(frame),
+    )
     rows = []
     for cell, part in work.groupby("cell", sort=True):
         n = len(part)
@@ -144,6 +187,11 @@ def basins(frame: pd.DataFrame, attractor: np.ndarray, axes: list[str]) -> pd.Da
                 not none
                 and first["impact_class"] in SAFE_CLASSES
                 and first["regime"] not in ("chaotic", "diverged")
+            )
+            factors = members["dyn_factor"].to_numpy(dtype=float)
+            factor = float(np.median(factors)) if np.isfinite(factors).all() else np.nan
+            harsh = not none and bool(
+                first["is_irregular"] or (np.isfinite(factor) and factor > HARSH_FACTOR)
             )
             rows.append(
                 {
@@ -162,6 +210,8 @@ def basins(frame: pd.DataFrame, attractor: np.ndarray, axes: list[str]) -> pd.Da
                     "dte_rms": float(members["dte_rms"].median()),
                     "dte_p2p": float((members["dte_max"] - members["dte_min"]).median()),
                     "safe": bool(safe),
+                    "dynamic_factor": factor,
+                    "harsh": harsh,
                 }
             )
     return pd.DataFrame(rows)
@@ -186,15 +236,21 @@ def result_frame(result, cell: np.ndarray | int = 0) -> pd.DataFrame:
 
 
 def cell_summary(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
-    """Per cell: the number of attractors, the summed basin stability of its safe attractors
-    and the share of its instances that did not settle, each with a Wilson interval."""
+    """Per cell: the number of attractors, the summed basin stability of its safe attractors,
+    the share of its instances that did not settle, and ``p_harsh``, the probability that a
+    random start ends on a harsh attractor (``HARSH_DEFINITION``; over the settled,
+    non-diverged instances ``n_counted``), each with a Wilson interval."""
     rows = []
     for cell, part in table.groupby("cell", sort=True):
         n = int(part["n"].iloc[0])
         k_safe = int(part.loc[part["safe"], "k"].sum())
         k_none = int(part.loc[part["attractor"] == UNSETTLED, "k"].sum())
+        k_div = int(part.loc[part["regime"] == "diverged", "k"].sum())
+        harsh = part["harsh"] if "harsh" in part else pd.Series(False, index=part.index)
+        k_harsh = int(part.loc[harsh.astype(bool) & (part["regime"] != "diverged"), "k"].sum())
         p, lo, hi = maps.wilson(k_safe, n)
         u, u_lo, u_hi = maps.wilson(k_none, n)
+        h, h_lo, h_hi = maps.wilson(k_harsh, n - k_none - k_div)
         rows.append(
             {
                 "cell": cell,
@@ -208,9 +264,83 @@ def cell_summary(table: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
                 "unsettled": float(u),
                 "unsettled_low": float(u_lo),
                 "unsettled_high": float(u_hi),
+                "n_counted": n - k_none - k_div,
+                "n_harsh": k_harsh,
+                "p_harsh": float(h),
+                "p_harsh_low": float(h_lo),
+                "p_harsh_high": float(h_hi),
             }
         )
     return pd.DataFrame(rows)
+
+
+def initial_coordinates(part: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """Per row the initial delta_0 / b_0 and delta_dot_0 / (b_0 w_m) [-] (b_0 as used,
+    ``backlash_used`` or ``backlash``, 5 um where the frame has neither; 1 um where b_0 = 0;
+    w_m the mesh angular frequency [rad/s])."""
+    col = next((c for c in ("backlash_used", "backlash") if c in part), None)
+    b0 = part[col].to_numpy(dtype=float) if col else np.full(len(part), 5e-6)
+    unit = np.where(b0 > 0, b0, 1e-6)
+    w_m = 2.0 * np.pi * part["mesh_frequency"].to_numpy(dtype=float)
+    x = part["dte_initial"].to_numpy(dtype=float) / unit
+    return x, part["dte_rate_initial"].to_numpy(dtype=float) / (unit * w_m)
+
+
+def entropy_boxes(
+    x: np.ndarray, y: np.ndarray, *, per_box: int = 4
+) -> tuple[int, tuple[float, float, float, float]]:
+    """The box partition of one cell's initial states (x, y) for the basin entropy: boxes per
+    side (about ``per_box`` states per box, :func:`basin_entropy.boxes_for`) and the bounds,
+    the states' bounding rectangle (``(x_low, x_high, y_low, y_high)``, widened to a unit
+    width where all states share a coordinate)."""
+    bounds = []
+    for v in (x, y):
+        lo, hi = float(np.min(v)), float(np.max(v))
+        bounds += [lo, hi] if hi > lo else [lo - 0.5, lo + 0.5]
+    return basin_entropy.boxes_for(len(x), per_box), tuple(bounds)
+
+
+def with_entropy(
+    summary: pd.DataFrame,
+    frame: pd.DataFrame,
+    attractor: np.ndarray,
+    *,
+    per_box: int = 4,
+    n_boot: int = basin_entropy.N_BOOT,
+) -> pd.DataFrame:
+    """``summary`` (:func:`cell_summary`) with each cell's basin entropy over its initial
+    states (:func:`entropy_boxes`, :func:`basin_entropy.scatter_entropy`; unsettled instances
+    left out): ``s_b``, ``s_bb`` [nats] with their bootstrap intervals, ``n_boxes``,
+    ``n_boundary``, ``points_per_box`` and ``fractal_log2`` (S_bb > ln 2)."""
+    attractor = np.asarray(attractor)
+    cells = frame["cell"].to_numpy()
+    rows = {}
+    for cell in summary["cell"]:
+        sel = cells == cell
+        x, y = initial_coordinates(frame[sel])
+        boxes, bounds = entropy_boxes(x, y, per_box=per_box)
+        found = basin_entropy.scatter_entropy(
+            x, y, attractor[sel], boxes=boxes, bounds=bounds, n_boot=n_boot, seed=int(cell)
+        )
+        rows[cell] = found.as_dict()
+    return summary.join(pd.DataFrame.from_dict(rows, orient="index"), on="cell")
+
+
+#: What a cell's basin figure says where :func:`picture_not_converged`.
+PICTURE_NOTE = (
+    "alpha < 1 or S_bb > ln 2: the per-point basin picture is not a converged result, "
+    "while the basin fractions are"
+)
+
+
+def picture_not_converged(row: pd.Series) -> bool:
+    """Whether a cell's boundary measures show that its per-point basin picture is not a
+    converged result (its fractions can still be): the uncertainty exponent's 95 % interval
+    lies below 1 (``alpha_high`` < 1, a fractal boundary) or S_bb > ln 2 (the ln 2
+    criterion); False where neither is measured or neither fires (which proves nothing)."""
+    alpha_hi = row.get("alpha_high", np.nan)
+    s_bb = row.get("s_bb", np.nan)
+    return bool((pd.notna(alpha_hi) and alpha_hi < 1.0) or (pd.notna(s_bb) and s_bb > LOG2))
 
 
 def twin_changed(

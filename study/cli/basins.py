@@ -44,8 +44,14 @@ def run(args: argparse.Namespace) -> int:
         )
     label = attractors.assign(frame, tol=args.tol)
     axes = list(data.grid_axes)
-    table = attractors.basins(frame, label, axes)
-    summary = attractors.cell_summary(table, axes)
+    table = attractors.basins(
+        frame,
+        label,
+        axes,
+        load=data.setting("load"),
+        te_amplitude=data.setting("te_amplitude"),
+    )
+    summary = attractors.with_entropy(attractors.cell_summary(table, axes), frame, label)
     cell = (
         args.cell
         if args.cell is not None
@@ -76,6 +82,20 @@ def run(args: argparse.Namespace) -> int:
             + f"; alpha = {console.eng(t['alpha'].iloc[0])} "
             f"[{console.eng(t['alpha_low'].iloc[0])}, {console.eng(t['alpha_high'].iloc[0])}]"
         )
+    row = summary.set_index("cell").loc[cell]
+    console.note(
+        f"cell {cell}: S_b = {row['s_b']:.3f} [{row['s_b_low']:.3f}, {row['s_b_high']:.3f}], "
+        f"S_bb = {row['s_bb']:.3f} [{row['s_bb_low']:.3f}, {row['s_bb_high']:.3f}] nats "
+        f"({int(row['n_boundary'])} of {int(row['n_boxes'])} boxes on a boundary, "
+        f"{row['points_per_box']:.1f} states per box; ln 2 = 0.693)"
+    )
+    loose = [
+        int(c)
+        for c, r in summary.set_index("cell").iterrows()
+        if attractors.picture_not_converged(r)
+    ]
+    if loose:
+        console.note(f"cells {', '.join(map(str, loose))}: {attractors.PICTURE_NOTE}")
     basin_figure(
         frame,
         label,
@@ -83,6 +103,7 @@ def run(args: argparse.Namespace) -> int:
         out / f"basin_cell{cell}.png",
         f"{data.name}: {where}",
         uncertain=uncertain,
+        note=attractors.PICTURE_NOTE if attractors.picture_not_converged(row) else "",
     )
     write_csv(summary, out / "basins.csv")
     print_frame(summary, args, units=data.units)
