@@ -129,3 +129,36 @@ def test_uncertainty_exponent_and_basin_entropy_of_the_mgoy_map(lx, ly, eps, alp
         assert slope == pytest.approx(1.0, abs=0.05)
     else:
         assert 0.3 < slope < 0.5
+
+
+def double_well(x: np.ndarray, v: np.ndarray, *, dt: float = 0.1, t: float = 40.0) -> np.ndarray:
+    """The well each start of x'' + 0.15 x' - x + x^3 = 0 (unforced double-well Duffing,
+    classic RK4 with step ``dt`` [s] up to ``t`` [s]) ends in: 1 for x = +1, 0 for x = -1,
+    -1 where its energy is still above the barrier."""
+
+    def rate(x, v):
+        return v, -0.15 * v + x - x**3
+
+    for _ in range(int(round(t / dt))):
+        k1 = rate(x, v)
+        k2 = rate(x + 0.5 * dt * k1[0], v + 0.5 * dt * k1[1])
+        k3 = rate(x + 0.5 * dt * k2[0], v + 0.5 * dt * k2[1])
+        k4 = rate(x + dt * k3[0], v + dt * k3[1])
+        x = x + dt / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        v = v + dt / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+    energy = 0.5 * v * v - 0.5 * x * x + 0.25 * x**4
+    return np.where(energy < 0.0, (x > 0.0).astype(int), -1)
+
+
+def test_uncertainty_exponent_of_an_ode_with_a_smooth_basin_boundary():
+    # the two wells' basins are separated by the stable manifold of the saddle at the origin,
+    # a smooth curve: alpha = 1 (measured 1.016 [0.878, 1.154])
+    rng = np.random.default_rng(2)
+    x0, v0 = rng.uniform(-2, 2, 3000), rng.uniform(-2, 2, 3000)
+    eps = np.array([0.1, 0.03, 0.01, 0.003])
+    ends = double_well(np.concatenate([x0, *(x0 + e for e in eps)]), np.tile(v0, 5))
+    base, twins = ends[:3000], ends[3000:].reshape(4, 3000)
+    both = (base >= 0) & (twins >= 0)
+    k = ((base != twins) & both).sum(axis=1)
+    est, lo, hi = attractors.uncertainty_exponent(eps, k, both.sum(axis=1))
+    assert lo <= 1.0 <= hi and hi - lo < 0.4, (est, lo, hi, k)
