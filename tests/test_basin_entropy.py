@@ -95,7 +95,8 @@ def mgoy(x: np.ndarray, y: np.ndarray, lx: int, ly: float, n: int = 60) -> np.nd
         # the boundary y = -sum ly^-(j+1) cos(2 pi lx^j x) has box dimension 2 - ln ly / ln lx
         # for lx > ly > 1 (McDonald, Grebogi, Ott & Yorke 1985), so alpha = ln 1.5 / ln 3
         (3, 1.5, 10.0 ** -np.arange(2, 7), math.log(1.5) / math.log(3.0)),
-        (2, 3.0, 10.0 ** -np.arange(1, 5), 1.0),  # ly > lx: a smooth curve, alpha = 1
+        # ly > lx: a smooth curve, alpha = 1
+        (2, 3.0, np.array([3e-2, 1e-2, 3e-3, 1e-3, 3e-4]), 1.0),
     ],
 )
 def test_uncertainty_exponent_and_basin_entropy_of_the_mgoy_map(lx, ly, eps, alpha):
@@ -110,10 +111,11 @@ def test_uncertainty_exponent_and_basin_entropy_of_the_mgoy_map(lx, ly, eps, alp
         k.append(int((base[both] != twin[both]).sum()))
         n.append(int(both.sum()))
     est, lo, hi = attractors.uncertainty_exponent(eps, np.array(k), np.array(n))
+    # measured 0.363 [0.352, 0.374] (exact 0.369) and 0.977 [0.934, 1.019] (exact 1)
     assert lo <= alpha <= hi, (est, lo, hi, k)
-    assert hi - lo < 0.45
+    assert est == pytest.approx(alpha, abs=0.05) and hi - lo < 0.1
     # S_b of 5 x 5 boxes falls like the box side ^ alpha (Daza et al. 2016): measured slope
-    # 0.43 over 100 ... 400 points a side for alpha = 0.369, 1.00 for the smooth curve
+    # 0.43 over 100 ... 400 points a side for alpha = 0.369, 0.997 for the smooth curve
     res = np.array([100, 200, 400])
     s_b, s_bb = [], []
     for r in res:

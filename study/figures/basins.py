@@ -3,6 +3,7 @@ basin of one grid cell (each initial state coloured by the attractor it reached)
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +66,7 @@ def basin_figure(
     ax.set_xlabel("initial dynamic TE δ₀ / b₀ [-]")
     ax.set_ylabel("initial DTE rate (dδ/dt)₀ / (b₀ ω_m) [-]")
     fig.legend(fontsize=7, loc="outside right upper", frameon=False)
-    ax.set_title(title + (f"\n{note}" if note else ""), fontsize=9)
+    ax.set_title(title + ("\n" + textwrap.fill(note, 80) if note else ""), fontsize=9)
     return style.save_or_return(fig, path)
 
 
