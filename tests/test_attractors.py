@@ -101,9 +101,15 @@ record_periods = 5
     assert cli_main.main(["run", str(study), "--output", str(ds)]) == 0
     capsys.readouterr()
     assert cli_main.main(["basins", str(ds), "--json", "--out", str(out)]) == 0
-    rows = json.loads(capsys.readouterr().out)
+    printed = capsys.readouterr()
+    rows = json.loads(printed.out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
     assert [r["n"] for r in rows] == [8, 8]
-    for name in ("attractors.csv", "basins.csv", "n_attractors.png", "safe_basin.png"):
+    for r in rows:  # basin entropy and P(harsh) beside the basin fractions
+        assert r["s_b"] >= 0.0 and r["n_boxes"] == 1  # 8 states: one box
+        assert r["n_harsh"] <= r["n_counted"] == 8 and 0.0 <= r["p_harsh"] <= 1.0
+    assert "S_b = " in printed.err
+    names = ("attractors.csv", "basins.csv", "n_attractors.png", "safe_basin.png", "p_harsh.png")
+    for name in (*names, "basin_entropy.png"):
         assert (out / name).exists(), name
     assert list(out.glob("basin_cell*.png"))
     # basin boundaries: every initial state of cell 1 rerun beside its twins
@@ -127,6 +133,8 @@ record_periods = 5
     assert cli_main.main(["report", str(ds), "-o", str(rep), "-q"]) == 0
     assert "Coexisting attractors" in (rep / "index.html").read_text(encoding="utf-8")
     for name in ("attractors_count.png", "attractors_safe_basin.png", "attractors_basin.png"):
+        assert (rep / name).exists(), name
+    for name in ("attractors_harsh.png", "attractors_entropy.png", "attractor_cells.csv"):
         assert (rep / name).exists(), name
     # the drawn initial states are the ones the instances started from
     table = __import__("gearsweep").open_table(ds)

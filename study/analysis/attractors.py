@@ -25,6 +25,11 @@ founds no group: it reached no attractor (:data:`UNSETTLED`). The statistics cov
 recorded window. Groups are numbered by basin size (0 = the largest),
 ties by first instance, so the assignment depends only on the instances' results, never on the
 chunking, partition or row order of a run.
+
+Per cell beside the basin stability: the probability that a random start ends on a harsh
+attractor (``HARSH_DEFINITION``, :func:`cell_summary`), the basin entropy of the initial states
+(:func:`with_entropy`, :mod:`~gearsweep.study.analysis.basin_entropy`) and the uncertainty
+fraction and exponent of twin runs (:func:`uncertainty`, :func:`with_uncertainty`).
 """
 
 from __future__ import annotations
