@@ -164,3 +164,30 @@ def test_uncertainty_exponent_of_an_ode_with_a_smooth_basin_boundary():
     k = ((base != twins) & both).sum(axis=1)
     est, lo, hi = attractors.uncertainty_exponent(eps, k, both.sum(axis=1))
     assert lo <= 1.0 <= hi and hi - lo < 0.4, (est, lo, hi, k)
+
+
+def grebogi_map(theta: np.ndarray, x: np.ndarray, n: int = 60) -> np.ndarray:
+    """The attractor each start of the map of Grebogi, McDonald, Ott & Yorke (Phys. Lett. A 99,
+    415 (1983)), theta' = theta + 1.32 sin 2 theta - 0.9 sin 4 theta - x sin theta (mod 2 pi),
+    x' = -0.3 cos theta, reaches after ``n`` steps: 0 for the fixed point theta = 0, 1 for
+    theta = pi, -1 for neither (within 0.1 rad)."""
+    for _ in range(n):
+        step = theta + 1.32 * np.sin(2 * theta) - 0.9 * np.sin(4 * theta) - x * np.sin(theta)
+        theta, x = np.mod(step, 2 * np.pi), -0.3 * np.cos(theta)
+    near0 = np.minimum(theta, 2 * np.pi - theta) < 0.1
+    return np.where(near0, 0, np.where(np.abs(theta - np.pi) < 0.1, 1, -1))
+
+
+def test_uncertainty_exponent_of_the_published_fractal_boundary():
+    # the map of the paper that introduced the uncertainty exponent: its fractal basin boundary
+    # has alpha = 0.2, dimension 1.8 (Grebogi et al. 1983; ChaosTools.jl tests 0.2 <= alpha <=
+    # 0.3 on it); measured 0.195 [0.179, 0.211] with twins eps away in x
+    rng = np.random.default_rng(1)
+    theta, x = rng.uniform(0, 2 * np.pi, 6000), rng.uniform(-0.5, 0.5, 6000)
+    base = grebogi_map(theta, x)
+    assert (base >= 0).all()
+    eps = 10.0 ** -np.arange(2, 7)
+    twins = np.array([grebogi_map(theta, x + e) for e in eps])
+    k = (twins != base).sum(axis=1)
+    est, lo, hi = attractors.uncertainty_exponent(eps, k, np.full(len(eps), 6000))
+    assert est == pytest.approx(0.2, abs=0.03) and hi < 0.3, (est, lo, hi, k)
