@@ -461,3 +461,40 @@ def test_harsh_needs_the_force_statistics():
     table = attractors.basins(frame, attractors.assign(frame), ["speed_rph"])
     assert table["dynamic_factor"].isna().all()
     assert table["harsh"].sum() == 1  # only the chaotic attractor
+
+
+def test_multistability_and_entropy_maps_and_the_basin_figure_fit():
+    from figure_layout import layout_problems
+
+    from gearsweep.study.figures import style
+    from gearsweep.study.figures.basins import basin_figure, basin_maps
+
+    grid = {"speed_rph": [18000, 36000, 54000], "load": [0.0, 150.0], "D": [1.1, 1.5, 1.9]}
+    cells = pd.MultiIndex.from_product(list(grid.values()), names=list(grid)).to_frame(index=False)
+    rng = np.random.default_rng(2)
+    p = rng.random(len(cells))
+    summary = cells.assign(
+        cell=np.arange(len(cells)),
+        n=64,
+        n_attractors=rng.integers(1, 4, len(cells)),
+        n_unsettled=0,
+        safe_basin=0.0,
+        safe_basin_low=0.0,
+        safe_basin_high=0.06,
+        n_counted=64,
+        n_harsh=np.round(64 * p).astype(int),
+        p_harsh=np.round(64 * p) / 64,
+        p_harsh_low=np.maximum(p - 0.1, 0),
+        p_harsh_high=np.minimum(p + 0.1, 1),
+        s_b=0.3 * p,
+        s_bb=np.where(p > 0.3, 0.6, np.nan),
+    )
+    figs = basin_maps(summary, list(grid), "synthetic", units={"speed_rph": "r/h", "load": "N"})
+    assert {"p_harsh", "basin_entropy"} <= set(figs)
+    problems = {stem: layout_problems(fig) for stem, fig in figs.items()}
+    frame = synthetic_cells()
+    label = attractors.assign(frame)
+    fig = basin_figure(frame, label, 0, None, "synthetic", note=attractors.PICTURE_NOTE)
+    problems["basin"] = layout_problems(fig)
+    style.plt().close("all")
+    assert not {k: v for k, v in problems.items() if v}, problems
