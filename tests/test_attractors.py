@@ -101,9 +101,15 @@ record_periods = 5
     assert cli_main.main(["run", str(study), "--output", str(ds)]) == 0
     capsys.readouterr()
     assert cli_main.main(["basins", str(ds), "--json", "--out", str(out)]) == 0
-    rows = json.loads(capsys.readouterr().out)
+    printed = capsys.readouterr()
+    rows = json.loads(printed.out, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
     assert [r["n"] for r in rows] == [8, 8]
-    for name in ("attractors.csv", "basins.csv", "n_attractors.png", "safe_basin.png"):
+    for r in rows:  # basin entropy and P(harsh) beside the basin fractions
+        assert r["s_b"] >= 0.0 and r["n_boxes"] == 1  # 8 states: one box
+        assert r["n_harsh"] <= r["n_counted"] == 8 and 0.0 <= r["p_harsh"] <= 1.0
+    assert "S_b = " in printed.err
+    names = ("attractors.csv", "basins.csv", "n_attractors.png", "safe_basin.png", "p_harsh.png")
+    for name in (*names, "basin_entropy.png"):
         assert (out / name).exists(), name
     assert list(out.glob("basin_cell*.png"))
     # basin boundaries: every initial state of cell 1 rerun beside its twins
@@ -127,6 +133,8 @@ record_periods = 5
     assert cli_main.main(["report", str(ds), "-o", str(rep), "-q"]) == 0
     assert "Coexisting attractors" in (rep / "index.html").read_text(encoding="utf-8")
     for name in ("attractors_count.png", "attractors_safe_basin.png", "attractors_basin.png"):
+        assert (rep / name).exists(), name
+    for name in ("attractors_harsh.png", "attractors_entropy.png", "attractor_cells.csv"):
         assert (rep / name).exists(), name
     # the drawn initial states are the ones the instances started from
     table = __import__("gearsweep").open_table(ds)
@@ -379,3 +387,115 @@ def test_twins_start_in_units_of_the_backlash_used(tmp_path, capsys):
     args = ["basins", str(ds), "--out", str(out), "--uncertainty", "--eps", "1e-3", "-q"]
     assert cli_main.main(args) == 0, capsys.readouterr().err
     assert pd.read_csv(out / "uncertainty_cell0.csv")["n"].tolist() == [3]
+
+
+def synthetic_cells() -> pd.DataFrame:
+    """Two cells of 16 initial states on a 4 x 4 grid over [-1, 1]^2 (b_0 = 1 m, w_m = 1 rad/s,
+    load 100 N, mean mesh force 100 N): in cell 0 the column x = 0.75 reaches a period-1 orbit
+    with peak force 300 N (dynamic factor 3), the rest one of 150 N (factor 1.5); in cell 1 the
+    column x = 0.75 is chaotic with double-sided impacts."""
+    g = np.array([-0.75, -0.25, 0.25, 0.75])
+    x, y = (a.ravel() for a in np.meshgrid(g, g))
+    rows = []
+    for cell in (0, 1):
+        for i, (xi, yi) in enumerate(zip(x, y, strict=True)):
+            edge = xi > 0.5
+            chaotic = cell == 1 and edge
+            rows.append(
+                {
+                    "cell": cell,
+                    "instance": 16 * cell + i,
+                    "speed_rph": 1000.0 * (cell + 1),
+                    "dte_initial": xi,
+                    "dte_rate_initial": yi,
+                    "backlash_used": 1.0,
+                    "mesh_frequency": 1.0 / (2 * np.pi),
+                    "load": 100.0,
+                    "regime": "chaotic" if chaotic else "periodic",
+                    "impact_class": "DSI" if chaotic else "NI",
+                    "poincare_period": 0 if chaotic else 1,
+                    "diverged": False,
+                    "poincare_dte": np.array([1.0 if edge else 2.0]),
+                    "dte_min": 0.0,
+                    "dte_max": 1.0,
+                    "dte_rms": 0.5 if edge else 0.3,
+                    "force_mean": 100.0,
+                    "force_max": 300.0 if edge and cell == 0 else 150.0,
+                    "force_min": 0.0,
+                    "force_std": 10.0,
+                    "mesh_stiffness_used": 1e8,
+                    "frac_back": 0.0,
+                    "impacts_drive": 0.0,
+                    "impacts_back": 0.0,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def test_harsh_probability_and_basin_entropy_per_cell():
+    frame = synthetic_cells()
+    label = attractors.assign(frame)
+    table = attractors.basins(frame, label, ["speed_rph"])
+    assert len(table) == 4
+    edge = table[table["k"] == 4]
+    np.testing.assert_allclose(edge["dynamic_factor"], [3.0, 1.5])  # peak force / 100 N
+    assert edge["harsh"].tolist() == [True, True]  # factor 3 > 2; chaotic
+    assert not table.loc[table["k"] == 12, "harsh"].any()  # factor 1.5, periodic
+    summary = attractors.with_entropy(attractors.cell_summary(table, ["speed_rph"]), frame, label)
+    p, lo, hi = (np.asarray(v) for v in attractors.maps.wilson(4, 16))
+    np.testing.assert_allclose(summary["p_harsh"], [p, p])
+    np.testing.assert_allclose(summary["p_harsh_low"], [lo, lo])
+    assert summary["n_harsh"].tolist() == [4, 4] and summary["n_counted"].tolist() == [16, 16]
+    # 2 x 2 boxes of 4 states: the two right boxes hold x = 0.25 and 0.75, shares 1/2 each
+    assert summary["n_boxes"].tolist() == [4, 4] and summary["n_boundary"].tolist() == [2, 2]
+    np.testing.assert_allclose(summary["s_bb"], np.log(2.0))
+    np.testing.assert_allclose(summary["s_b"], np.log(2.0) / 2)
+    assert not summary["fractal_log2"].any()
+    row = summary.iloc[0].copy()
+    assert not attractors.picture_not_converged(row)
+    row["alpha_high"] = 0.4  # a fractal boundary measured by the twins
+    assert attractors.picture_not_converged(row)
+
+
+def test_harsh_needs_the_force_statistics():
+    frame = synthetic_cells().drop(columns=["mesh_stiffness_used"])
+    table = attractors.basins(frame, attractors.assign(frame), ["speed_rph"])
+    assert table["dynamic_factor"].isna().all()
+    assert table["harsh"].sum() == 1  # only the chaotic attractor
+
+
+def test_multistability_and_entropy_maps_and_the_basin_figure_fit():
+    from figure_layout import layout_problems
+
+    from gearsweep.study.figures import style
+    from gearsweep.study.figures.basins import basin_figure, basin_maps
+
+    grid = {"speed_rph": [18000, 36000, 54000], "load": [0.0, 150.0], "D": [1.1, 1.5, 1.9]}
+    cells = pd.MultiIndex.from_product(list(grid.values()), names=list(grid)).to_frame(index=False)
+    rng = np.random.default_rng(2)
+    p = rng.random(len(cells))
+    summary = cells.assign(
+        cell=np.arange(len(cells)),
+        n=64,
+        n_attractors=rng.integers(1, 4, len(cells)),
+        n_unsettled=0,
+        safe_basin=0.0,
+        safe_basin_low=0.0,
+        safe_basin_high=0.06,
+        n_counted=64,
+        n_harsh=np.round(64 * p).astype(int),
+        p_harsh=np.round(64 * p) / 64,
+        p_harsh_low=np.maximum(p - 0.1, 0),
+        p_harsh_high=np.minimum(p + 0.1, 1),
+        s_b=0.3 * p,
+        s_bb=np.where(p > 0.3, 0.6, np.nan),
+    )
+    figs = basin_maps(summary, list(grid), "synthetic", units={"speed_rph": "r/h", "load": "N"})
+    assert {"p_harsh", "basin_entropy"} <= set(figs)
+    problems = {stem: layout_problems(fig) for stem, fig in figs.items()}
+    frame = synthetic_cells()
+    label = attractors.assign(frame)
+    fig = basin_figure(frame, label, 0, None, "synthetic", note=attractors.PICTURE_NOTE)
+    problems["basin"] = layout_problems(fig)
+    style.plt().close("all")
+    assert not {k: v for k, v in problems.items() if v}, problems
