@@ -14,27 +14,20 @@ def run(args: argparse.Namespace) -> int:
     """``gearsweep basins DATASET``."""
     from gearsweep.study.analysis import attractors
     from gearsweep.study.dataset.layout import write_csv
-    from gearsweep.study.dataset.read import load
     from gearsweep.study.figures.basins import basin_figure, basin_maps
     from gearsweep.study.figures.style import level_text, save_or_return
+    from gearsweep.study.run import notebook
 
-    if args.tol is None:
-        args.tol = attractors.TOL
-    if not 0.0 < args.tol < 1.0:  # NaN fails too
-        raise InputError(f"--tol {args.tol}: allowed 0 < tol < 1 (default {attractors.TOL})")
     if args.uncertainty:
         from gearsweep.study.run import boundaries
 
         eps = boundaries.check_eps(args.eps or boundaries.DEFAULT_EPS)
-    data = load(args.dataset)
-    frame = data.frame
-    needed = ("dte_initial", "dte_rate_initial", "poincare_dte")
-    if any(c not in frame for c in needed):
-        raise InputError(
-            f"'{args.dataset}' has no initial-state columns (made before they existed): "
-            "rerun it with --overwrite"
-        )
-    same = attractors.one_start_cells(frame)
+    try:
+        found_basins = notebook.basins(args.dataset, tol=args.tol)
+    except InputError as e:  # the API's spelling of the option is the CLI's --tol
+        raise InputError(str(e).replace("tol ", "--tol ", 1)) from None
+    data, frame, label = found_basins.data, found_basins.data.frame, found_basins.attractor
+    same = found_basins.one_start
     if len(same):
         console.warn(
             f"{len(same)} of {frame['cell'].nunique()} cells start every instance from one "
@@ -42,16 +35,8 @@ def run(args: argparse.Namespace) -> int:
             "their basin stability measures nothing; give the study initial = 'random' or "
             "drawn initial states"
         )
-    label = attractors.assign(frame, tol=args.tol)
     axes = list(data.grid_axes)
-    table = attractors.basins(
-        frame,
-        label,
-        axes,
-        load=data.setting("load"),
-        te_amplitude=data.setting("te_amplitude"),
-    )
-    summary = attractors.with_entropy(attractors.cell_summary(table, axes), frame, label)
+    table, summary = found_basins.attractors, found_basins.cells
     cell = (
         args.cell
         if args.cell is not None
@@ -68,7 +53,9 @@ def run(args: argparse.Namespace) -> int:
     where = ", ".join(f"{ax} = {level_text(levels[ax])}" for ax in axes)
     uncertain = None
     if args.uncertainty:
-        found = boundaries.measure(args.dataset, cell, eps=eps, dt_half=args.dt_half, tol=args.tol)
+        found = boundaries.measure(
+            args.dataset, cell, eps=eps, dt_half=args.dt_half, tol=args.tol or attractors.TOL
+        )
         write_csv(found.table, out / f"uncertainty_cell{cell}.csv")
         summary = attractors.with_uncertainty(summary, found.table)
         uncertain = found.instance[found.uncertain]

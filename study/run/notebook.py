@@ -320,9 +320,12 @@ def basins(dataset: str | Path, *, tol: float | None = None) -> Basins:
     """Group each grid cell's instances of ``dataset`` by the attractor they reached (their
     Poincare strobes agree within ``tol`` [-] of the cell's scale, default 0.02;
     :mod:`gearsweep.study.analysis.attractors`): ``attractors`` per (cell, attractor) with
-    the basin stability k / n and its Wilson 95 % interval, ``cells`` per cell with the
-    number of attractors and the safe basin stability. Raises :class:`gearsweep.InputError`
-    for a ``tol`` outside (0, 1) or a dataset without initial-state columns."""
+    the basin stability k / n and its Wilson 95 % interval, each attractor's median dynamic
+    factor [-] and whether it is harsh; ``cells`` per cell with the number of attractors, the
+    safe basin stability, P(harsh) with its Wilson interval and the basin entropy S_b and
+    boundary basin entropy S_bb [nat] with their bootstrap intervals. Raises
+    :class:`gearsweep.InputError` for a ``tol`` outside (0, 1) or a dataset without
+    initial-state columns."""
     tol = attractors.TOL if tol is None else tol
     if not isinstance(tol, float | int) or not 0.0 < tol < 1.0:  # NaN fails too
         raise InputError(f"tol {tol!r}: allowed 0 < tol < 1 (default {attractors.TOL})")
@@ -334,9 +337,12 @@ def basins(dataset: str | Path, *, tol: float | None = None) -> Basins:
             "rerun it with --overwrite"
         )
     label = attractors.assign(frame, tol=float(tol))
-    table = attractors.basins(frame, label, list(data.grid_axes))
-    summary_ = attractors.cell_summary(table, list(data.grid_axes))
-    return Basins(table, summary_, label, attractors.one_start_cells(frame), data)
+    axes = list(data.grid_axes)
+    table = attractors.basins(
+        frame, label, axes, load=data.setting("load"), te_amplitude=data.setting("te_amplitude")
+    )
+    cells = attractors.with_entropy(attractors.cell_summary(table, axes), frame, label)
+    return Basins(table, cells, label, attractors.one_start_cells(frame), data)
 
 
 @dataclass(frozen=True)
