@@ -34,8 +34,8 @@ class Signal:
     theta2), ``d`` delta, ``force`` F_m, ``torque2`` the gear's mesh torque, ``bm`` b_m,
     ``drive`` / ``back`` 1 while that flank is in contact else 0 (``drive_prev`` /
     ``back_prev`` at the step before), ``hf`` / ``lf`` the high- and low-passed signals
-    (float64), ``one``, ``zero``; ``+``, ``-``, ``times(a, b)`` the product, ``gt(a, b)`` 1
-    where a > b else 0. Its value is taken to float64 as it is."""
+    (float64), ``one``, ``zero``; ``+``, ``-``, ``Num64(x)`` x in float64, ``times(a, b)`` the
+    product, ``gt(a, b)`` 1 where a > b else 0. Its value is taken to float64 as it is."""
 
     name: str
     unit: str
@@ -125,6 +125,13 @@ STEP_SIGNALS: tuple[Signal, ...] = (
         "gear's vibratory angular velocity after the 4th-order Butterworth low-pass",
         "lf",
     ),
+    Signal(
+        "omega_gear_mb",
+        "rad/s",
+        "mesh band of the gear's vibratory angular velocity: omega_gear - omega_gear_lf (the "
+        "complement of the low-pass)",
+        "Num64(v[5]) - lf",
+    ),
 )
 
 #: Observed once per recorded mesh period (Benettin renormalisation, ``lyapunov = on``).
@@ -141,7 +148,7 @@ def _acc(signal: str, **ops: str) -> tuple[Accumulator, ...]:
 _STEADY: tuple[Accumulator, ...] = (
     Accumulator("n_rec", "one", "sum"),
     *_acc("dte", d_sum="sum", d_sq="sq", d_min="min", d_max="max"),
-    *_acc("force", f_sum="sum", f_sq="sq", f_min="min", f_max="max"),
+    *_acc("force", f_sum="sum", f_sq="sq", f_min="min", f_max="max", f_pk="peak"),
     Accumulator("n_drive", "in_drive", "sum"),
     Accumulator("n_back", "in_back", "sum"),
     Accumulator("n_gap", "in_gap", "sum"),
@@ -157,6 +164,7 @@ _STEADY: tuple[Accumulator, ...] = (
     Accumulator("x2_sq", "radial2_gear", "sum"),
     *_acc("force_hf", hf_sq="sq", hf_pk="peak", hf_q4="quad"),
     Accumulator("lf_sq", "omega_gear_lf", "sq"),
+    Accumulator("mb_sq", "omega_gear_mb", "sq"),
 )
 
 ACCUMULATORS: tuple[Accumulator, ...] = (
@@ -233,6 +241,12 @@ _BASE_TABLE: tuple[Statistic, ...] = (
     S("force_std", "N", "standard deviation of F_m", lambda f: f.std("f")),
     S("force_min", "N", "minimum of F_m", lambda f: f.f_min),
     S("force_max", "N", "maximum of F_m", lambda f: f.f_max),
+    S(
+        "force_peak",
+        "N",
+        "peak |F_m| (the largest force magnitude on either flank; force_max is the signed maximum)",
+        lambda f: f.f_pk,
+    ),
     S("force_crest", "-", "crest factor of F_m, max |F_m - mean| / std (0 where std = 0)", _crest),
     S(
         "frac_drive",
@@ -370,6 +384,14 @@ _BASE_TABLE: tuple[Statistic, ...] = (
         "low-frequency swing: RMS of the gear's vibratory angular velocity below "
         "lf_cutoff_orders x mesh frequency (4th-order Butterworth low-pass)",
         lambda f: f.rms("lf_sq"),
+    ),
+    S(
+        "omega_gear_mb_rms",
+        "rad/s",
+        "mesh-band swing: RMS of the gear's vibratory angular velocity less its low-passed part "
+        "(omega_gear - omega_gear_lf: the complement 1 - H of the lf_cutoff_orders low-pass H, "
+        "gain |1 - H| 0.26 at 0.1 f_c, 1.7 at f_c, 0.99 at 2 f_c; it removes the mean)",
+        lambda f: f.rms("mb_sq"),
     ),
     S(
         "settling_time",
