@@ -21,7 +21,9 @@ from numpy.typing import ArrayLike
 
 __all__ = [
     "SEED_TABLE",
+    "SEED_TABLE_READINGS",
     "HelicalGeometry",
+    "backlash_from_centre_distance",
     "centre_distance_seed_formula",
     "centre_distance_standard",
     "helical_geometry",
@@ -30,6 +32,7 @@ __all__ = [
     "inv_inverse",
     "iso6336_mesh_stiffness",
     "mesh_equivalent_mass",
+    "seed_table_backlash",
     "seed_table_comparison",
     "stiffness_harmonics",
 ]
@@ -469,6 +472,58 @@ SEED_TABLE: tuple[tuple[float, float, float], ...] = (
     (1.7, 7.1635, 324.088),
     (1.9, 8.6869, 324.264),
 )
+
+
+def backlash_from_centre_distance(
+    *,
+    centre_distance: ArrayLike,
+    teeth_pinion: ArrayLike,
+    teeth_gear: ArrayLike,
+    normal_module: ArrayLike,
+    pressure_angle_deg: ArrayLike,
+    helix_angle_deg: ArrayLike,
+    shift_pinion: ArrayLike = 0.0,
+    shift_gear: ArrayLike = 0.0,
+) -> np.ndarray:
+    """Total transverse backlash ``j_bt`` [m] that the standard relation of
+    :func:`centre_distance_standard` gives at the operating centre distance ``a_w`` [m] (its
+    inverse): ``cos(alpha_wt) = a cos(alpha_t) / a_w``, ``j_bt = (inv(alpha_wt) - inv(alpha_t)
+    - 2 (x1 + x2) tan(alpha_n) / (z1 + z2)) m_t (z1 + z2) cos(alpha_t)``."""
+    a_w = _f64(centre_distance)
+    zs = _f64(teeth_pinion) + _f64(teeth_gear)
+    an = np.deg2rad(_f64(pressure_angle_deg))
+    beta = np.deg2rad(_f64(helix_angle_deg))
+    alpha_t = np.arctan(np.tan(an) / np.cos(beta))
+    mt = _f64(normal_module) / np.cos(beta)
+    a = mt * zs / 2.0
+    alpha_wt = np.arccos(a * np.cos(alpha_t) / a_w)
+    shift = 2.0 * (_f64(shift_pinion) + _f64(shift_gear)) * np.tan(an) / zs
+    j = (inv(alpha_wt) - inv(alpha_t) - shift) * mt * zs * np.cos(alpha_t)
+    return np.asarray(j, dtype=np.float64)
+
+
+#: The readings of the seed table's backlash (``backlash_model``): b_0 (the model's half-width
+#: of the dead zone) from a row's printed backlash b_tb or centre distance a_w.
+SEED_TABLE_READINGS = {
+    "seed_table": "b_0 = b_tb in um (b_tb read as the half-width)",
+    "seed_table_total": "b_0 = b_tb / 2 in um (b_tb read as the total backlash j_bt)",
+    "seed_table_centre": "b_0 = j_bt / 2, j_bt from the printed a_w by the standard relation",
+}
+
+
+def seed_table_backlash(reading: str) -> np.ndarray:
+    """b_0 [m] at the rows of :data:`SEED_TABLE` under ``reading`` (one of
+    :data:`SEED_TABLE_READINGS`); for ``seed_table_centre`` j_bt = 5.23, 19.34, 47.61, 129.48,
+    226.13 um (:func:`backlash_from_centre_distance` of the printed centre distances)."""
+    rows = np.array(SEED_TABLE)
+    if reading == "seed_table":
+        return rows[:, 1] * 1e-6
+    if reading == "seed_table_total":
+        return rows[:, 1] * 1e-6 / 2.0
+    if reading == "seed_table_centre":
+        return backlash_from_centre_distance(centre_distance=rows[:, 2] * 1e-3, **_SEED_GEARS) / 2
+    raise ValueError(f"seed table reading {reading!r}: allowed {sorted(SEED_TABLE_READINGS)}")
+
 
 #: Seed gear pair used by ``seed_table_comparison`` (MODEL.md section 1).
 _SEED_GEARS: dict[str, float] = {

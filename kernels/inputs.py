@@ -140,10 +140,13 @@ def build(
 
 
 def _backlash(c, f) -> np.ndarray:
-    """b_0 [m] per instance: the ``backlash`` key (``backlash_model = wm``) or, for
-    ``seed_table``, the seed paper's calculated backlash at D read in um
-    (:data:`geometry.SEED_TABLE`, linear between its rows; both gears' D equal, 1.1 to 1.9)."""
-    table = np.asarray(c.get("backlash_model", np.full(len(f["backlash"]), "wm"))) == "seed_table"
+    """b_0 [m] per instance: the ``backlash`` key (``backlash_model = wm``) or, for a seed-table
+    reading (:data:`geometry.SEED_TABLE_READINGS`), the seed paper's table at D (linear between
+    its rows; both gears' D equal, 1.1 to 1.9): ``seed_table`` its backlash in um as b_0,
+    ``seed_table_total`` half of it (the table's b_tb the total backlash), ``seed_table_centre``
+    half the j_bt its printed centre distances imply."""
+    model = np.asarray(c.get("backlash_model", np.full(len(f["backlash"]), "wm"))).astype(str)
+    table = np.char.startswith(model, "seed_table")
     if not table.any():
         return f["backlash"]
     d1, d2 = f["D_pinion"], f["D_gear"]
@@ -152,26 +155,33 @@ def _backlash(c, f) -> np.ndarray:
     if bad.any():
         i = np.flatnonzero(bad)[0]
         raise InputError(
-            f"backlash_model = 'seed_table' with D_pinion = {d1[i]:g}, D_gear = {d2[i]:g}: "
+            f"backlash_model = {model[i]!r} with D_pinion = {d1[i]:g}, D_gear = {d2[i]:g}: "
             f"allowed one D for both gears within the seed table, {rows[0, 0]:g} <= D <= "
             f"{rows[-1, 0]:g}"
         )
-    return np.where(table, np.interp(d1, rows[:, 0], rows[:, 1]) * 1e-6, f["backlash"])
+    out = f["backlash"].copy()
+    for reading in np.unique(model[table]):
+        at = model == reading
+        out[at] = np.interp(d1[at], rows[:, 0], geometry.seed_table_backlash(reading))
+    return out
 
 
 def reading_validity(f, w: SimpleNamespace) -> dict[str, np.ndarray]:
     """Whether each instance's inputs are a physically meaningful reading, and why not.
 
-    ``wm_amplitude_exceeds_backlash`` makes a reading invalid: a gear's W-M prefactor A_i is
-    >= b_0 (e.g. ``mb`` with G fixed at low D: millimetres of "roughness" on a micrometre
-    backlash, physically meaningless). The engine adds the note ``roughness_closes_backlash``
-    after the run where the backlash closed locally (b_m < 0 at a recorded step, i.e.
-    ``frac_interference`` > 0): interference, both flanks can touch -- a state the model
-    describes and that a sizeable roughness reaches at its peaks; such readings stay valid
-    (excluding them would select by D). Reasons are joined with ``;``."""
-    amp = (np.maximum(w.amps[0], w.amps[1]) >= f["backlash"]) & (w.n_terms > 0)
-    issue = np.where(amp, "wm_amplitude_exceeds_backlash", "")
-    return {"reading_valid": ~amp, "reading_issue": issue.astype(str)}
+    ``wm_rms_exceeds_backlash`` makes a reading invalid: the RMS of the roughness sum
+    Z_1 + Z_2 over the flank, sqrt(1/2 sum_n (C_n^2 + S_n^2)) of its combined terms (the R_q of
+    the sum, phases included), is >= b_0: the backlash is closed over much of the flank (e.g.
+    ``mb`` with G fixed at low D: millimetres of "roughness" on a micrometre backlash). The
+    engine adds the note ``roughness_closes_backlash`` after the run where the backlash closed
+    locally (b_m < 0 at a recorded step, i.e. ``frac_interference`` > 0): interference, both
+    flanks can touch -- a state the model describes and that a sizeable roughness reaches at
+    its peaks; such readings stay valid (excluding them would select by D). Reasons are joined
+    with ``;``."""
+    rms = np.sqrt(0.5 * np.sum(w.wm_c**2 + w.wm_s**2, axis=1))
+    bad = (rms >= f["backlash"]) & (w.n_terms > 0)
+    issue = np.where(bad, "wm_rms_exceeds_backlash", "")
+    return {"reading_valid": ~bad, "reading_issue": issue.astype(str)}
 
 
 def _mesh(f: dict[str, np.ndarray]) -> SimpleNamespace:
@@ -257,7 +267,8 @@ def _wm_terms(c, f, instance: np.ndarray, m: SimpleNamespace) -> SimpleNamespace
             )
         )
     if "backlash_model" in c:
-        table = np.asarray(c["backlash_model"]) == "seed_table"  # constant backlash, no W-M
+        # a seed-table reading: constant backlash, no W-M
+        table = np.char.startswith(np.asarray(c["backlash_model"]).astype(str), "seed_table")
         amps = [np.where(table, 0.0, a) for a in amps]
     ph = [
         wm.phases(c["wm_phases"], seed=c["seed"], instance=instance, stream=s, n=nn)

@@ -462,15 +462,15 @@ _BASE_TABLE: tuple[Statistic, ...] = (
     S(
         "reading_valid",
         "bool",
-        "the inputs are a physically meaningful reading: no W-M amplitude reaches the "
-        "backlash (see reading_issue)",
+        "the inputs are a physically meaningful reading: the RMS of the roughness sum "
+        "Z_1 + Z_2 is below the backlash b_0 (see reading_issue)",
         windowed=False,
     ),
     S(
         "reading_issue",
         "label",
-        "reading notes ('' when none): wm_amplitude_exceeds_backlash (a W-M amplitude "
-        ">= b_0: invalid) and roughness_closes_backlash (b_m < 0 at a recorded step, "
+        "reading notes ('' when none): wm_rms_exceeds_backlash (RMS of Z_1 + Z_2 over the "
+        "flank >= b_0: invalid) and roughness_closes_backlash (b_m < 0 at a recorded step, "
         "frac_interference > 0: the backlash closes locally; kept, counted)",
         windowed=False,
     ),

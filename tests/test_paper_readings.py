@@ -12,7 +12,7 @@ import pytest
 
 from gearsweep.study.config import studyfile
 from gearsweep.study.dataset.read import Data
-from gearsweep.study.paper import verdicts
+from gearsweep.study.paper import seed_claims, verdicts
 from gearsweep.study.report import readings
 
 STUDIES = Path(__file__).parent.parent / "study" / "studies"
@@ -161,3 +161,29 @@ def test_seed_table_readings_draw_the_te_phase():
         study = studyfile.load(path)
         assert study.model["backlash_model"] == "seed_table"
         assert set(study.random) == {"te_phase"}, path.name
+
+
+def test_band_split_says_which_part_of_the_speed_moves():
+    """1a on the two bands of the start-up speed: a flat low band and a mesh band that rises
+    40 % with D (against the claim): the verdict says the mesh band moves, the low band stays."""
+    rng = np.random.default_rng(3)
+    d = np.repeat(verdicts.PAPER_D, 16)
+    frame = pd.DataFrame(
+        {
+            "D": d,
+            "startup_omega_gear_lf_rms": 0.13 * np.exp(0.01 * rng.normal(size=len(d))),
+            "startup_omega_gear_mb_rms": 0.05
+            * 1.4 ** ((d - 1.1) / 0.8)
+            * np.exp(0.02 * rng.normal(size=len(d))),
+        }
+    )
+    bands = tuple(c for c in verdicts.CLAIMS if c.id in verdicts.BAND_SPLITS["1a"])
+    tab = verdicts.evaluate_claims({1: frame}, bands, n_boot=200, rule="effect")
+    by = tab.set_index("claim")["verdict"]
+    assert by["1a-lf"] == "no effect" and by["1a-mb"] == "opposite"
+    text = seed_claims.band_split(tab, "1a")
+    assert text.startswith("the mesh band moves:") and "low band stays" in text
+    # without the mesh-band column there is no split to state
+    assert seed_claims.band_split(tab[tab["claim"] == "1a-lf"], "1a") == ""
+    (row,) = seed_claims.band_rows(tab)
+    assert row["claim"] == "1a bands" and row["verdict"] == text

@@ -220,10 +220,13 @@ KEYS: dict[str, Key] = {
             "backlash_model",
             "wm",
             "-",
-            "backlash reading: b_0 minus the W-M roughness sum (wm) or a constant backlash per D "
-            "from the seed paper's table, no W-M term (seed_table; D = 1.1 ... 1.9)",
+            "backlash reading: b_0 minus the W-M roughness sum (wm) or a constant b_0 per D "
+            "from the seed paper's table, no W-M term (D = 1.1 ... 1.9): its backlash in um as "
+            "b_0 (seed_table), half of it, the table's value read as the total backlash "
+            "(seed_table_total), or half the total backlash its centre distances imply "
+            "(seed_table_centre)",
             kind="choice",
-            choices=("wm", "seed_table"),
+            choices=("wm", "seed_table", "seed_table_total", "seed_table_centre"),
         ),
         _k(
             "wm_coordinate",

@@ -276,6 +276,7 @@ def quoted_table(tab: pd.DataFrame, cross: pd.DataFrame | None, bal: dict | None
                 AT_THRESHOLDS: at_thresholds(r._asdict()),
             }
         )
+    rows += band_rows(tab)
     rows.append(_balance_row(bal))
     for uid, quote, part, why in UNTESTABLE:
         rows.append(
@@ -343,3 +344,59 @@ def _balance_row(bal: dict | None) -> dict:
         "verdict": f"{v} (stability side; the cost side is untestable)",
         AT_THRESHOLDS: "–",
     }
+
+
+#: What a band's verdict says of it: the band moves with D (either side), stays, or is unclear.
+_MOVES = {verdicts.REPRODUCED: "moves", verdicts.OPPOSITE: "moves", verdicts.NO_EFFECT: "stays"}
+
+
+def band_split(tab: pd.DataFrame, cid: str) -> str:
+    """Which part of the gear speed moves with D for a claim of :data:`verdicts.BAND_SPLITS`
+    (its low band below lf_cutoff_orders, its mesh band above), from the claims table's
+    verdicts: "the mesh band moves: low band stays (1a-lf: no effect, ...); mesh band moves
+    (1a-mb: opposite, ...)"; ""
+    where the table lacks either band."""
+    by = tab.set_index("claim") if len(tab) else pd.DataFrame()
+    parts, moving = [], []
+    for band, bid in zip(("low band", "mesh band"), verdicts.BAND_SPLITS[cid], strict=True):
+        if bid not in by.index:
+            return ""
+        r = by.loc[bid]
+        ratio = _ratio_text(1 + r["effect"], 1 + r["effect_lo"], 1 + r["effect_hi"])
+        move = _MOVES.get(r["verdict"], "unclear")
+        moving += [band] if move == "moves" else []
+        parts.append(f"{band} {move} ({bid}: {r['verdict']}, {r['effect_kind']} {ratio})")
+    if len(moving) == 1:
+        lead = f"the {moving[0]} moves"
+    elif moving:
+        lead = "both bands move"
+    else:
+        lead = "neither band moves beyond the threshold"
+    return f"{lead}: " + "; ".join(parts)
+
+
+def band_rows(tab: pd.DataFrame) -> list[dict]:
+    """The quoted table's rows of :func:`band_split`: for each claim on the gear speed, which
+    of its frequency bands moves with D (the verdict column says it)."""
+    rows = []
+    for cid, (low, mesh) in verdicts.BAND_SPLITS.items():
+        text = band_split(tab, cid)
+        if not text:
+            continue
+        claim = next(c for c in verdicts.CLAIMS if c.id == cid)
+        rows.append(
+            {
+                "claim": f"{cid} bands",
+                "seed's sentence": SOURCES[cid],
+                "case": str(claim.case),
+                "statistic (window)": f"{low} / {mesh}: the speed below / above lf_cutoff_orders "
+                f"({claim.window})",
+                "claimed": "the fluctuation the sentence speaks of decreases with D",
+                "n (invalid)": "–",
+                "rho [95 %]": "–",
+                "effect [95 %]": "–",
+                "verdict": text,
+                AT_THRESHOLDS: "–",
+            }
+        )
+    return rows

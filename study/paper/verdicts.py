@@ -219,7 +219,49 @@ CLAIMS: tuple[Claim, ...] = (
     Claim(
         "3c'", 3, "higher D: steadier angular velocity (peak-to-peak)", "omega_gear_p2p", -1, False
     ),
+    # the frequency bands of 1a and 3c (BAND_SPLITS: which part of the speed moves with D) and
+    # the peaks of 1c and 2b' as peak |F_m| (force_max is a signed maximum)
+    Claim(
+        "1a-lf",
+        1,
+        "lower D: stronger angular-velocity fluctuation, low band (below lf_cutoff_orders)",
+        "omega_gear_lf_rms",
+        -1,
+        False,
+        "startup",
+    ),
+    Claim(
+        "1a-mb",
+        1,
+        "lower D: stronger angular-velocity fluctuation, mesh band (omega_gear - omega_gear_lf)",
+        "omega_gear_mb_rms",
+        -1,
+        False,
+        "startup",
+    ),
+    Claim(
+        "3c-mb",
+        3,
+        "higher D: steadier angular velocity, mesh band (omega_gear - omega_gear_lf)",
+        "omega_gear_mb_rms",
+        -1,
+        False,
+    ),
+    Claim(
+        "1c-pk",
+        1,
+        "lower D: larger impulsive mesh-force peaks (peak |F_m|, start-up)",
+        "force_peak",
+        -1,
+        False,
+        "startup",
+    ),
+    Claim("2b-pk", 2, "higher D: smaller mesh-force peaks (peak |F_m|)", "force_peak", -1, False),
 )
+
+#: The claims on the gear speed split into frequency bands: claim -> (its low-band claim, its
+#: mesh-band claim); 3c's low band is 3e's statistic (omega_gear_lf_rms, the same test).
+BAND_SPLITS = {"1a": ("1a-lf", "1a-mb"), "3c": ("3e", "3c-mb")}
 
 #: The issue's claim groups (one verdict each) and the claim parts they consist of.
 GROUPS = {
