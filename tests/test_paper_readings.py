@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from gearsweep.kernels import geometry
 from gearsweep.study.config import studyfile
 from gearsweep.study.dataset.read import Data
 from gearsweep.study.paper import seed_claims, verdicts
@@ -159,8 +160,11 @@ def test_seed_table_readings_draw_the_te_phase():
     random W-M phases alone every replicate would be the same run)."""
     for path in sorted(STUDIES.glob("*seed_table*.toml")):
         study = studyfile.load(path)
-        assert study.model["backlash_model"] == "seed_table"
+        assert study.model["backlash_model"] in geometry.SEED_TABLE_READINGS, path.name
         assert set(study.random) == {"te_phase"}, path.name
+    # every reading of the seed table has its readings study
+    names = {p.stem for p in STUDIES.glob("readings_seed_table*.toml")}
+    assert names == {f"readings_{r}" for r in geometry.SEED_TABLE_READINGS}
 
 
 def test_band_split_says_which_part_of_the_speed_moves():
@@ -187,3 +191,16 @@ def test_band_split_says_which_part_of_the_speed_moves():
     assert seed_claims.band_split(tab[tab["claim"] == "1a-lf"], "1a") == ""
     (row,) = seed_claims.band_rows(tab)
     assert row["claim"] == "1a bands" and row["verdict"] == text
+
+
+def test_every_shipped_reading_is_assessed_physically_not_by_its_verdicts():
+    """The page states per reading whether it is physically defensible (a fixed table, the same
+    whatever the verdicts); exactly one seed-table reading is."""
+    shipped = [p.stem.removeprefix(readings.READINGS) for p in STUDIES.glob("readings_*.toml")]
+    tab = readings.physical_table(sorted(shipped))
+    assert "not assessed" not in set(tab["physically defensible"])
+    seed = tab[tab["reading"].str.startswith("seed_table")].set_index("reading")
+    assert list(seed.index[seed["physically defensible"].str.startswith("yes")]) == [
+        "seed_table_total"
+    ]
+    assert readings.physical_table(["other"])["physically defensible"].iloc[0] == "not assessed"

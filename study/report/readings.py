@@ -143,8 +143,56 @@ def _score_text(ev: pd.DataFrame) -> str:
     return f"{rep} / {n} ({opp} opposite; {claims} claims)"
 
 
+#: Which readings of the seed are physically defensible, and why: stated from the model and the
+#: seed's text alone, before and independent of any verdict (choosing the reading that
+#: reproduces most would be circular). docs/report.md section 4.
+PHYSICAL: dict[str, tuple[str, str]] = {
+    "rms": (
+        "yes",
+        "the roughness RMS R_q is fixed, so D changes the spectral shape of the flank only: a "
+        "test of D at a given roughness, dimensionally consistent",
+    ),
+    "continuous": ("yes", "as rms, with new roughness at every engagement (no wrap at p_bt)"),
+    "gamma2": ("yes", "as rms, with another admissible W-M scaling constant (gamma = 2)"),
+    "mb": (
+        "no",
+        "with G fixed the roughness amplitude changes by orders of magnitude with D (RMS 12 to "
+        "13,700 b_0 at D = 1.1-1.3): the trend is the amplitude's, not D's",
+    ),
+    "seed": ("no", "as mb, and A = G^(D-1) with G in metres is dimensionally inconsistent"),
+    "seed_table": (
+        "no",
+        "takes the printed b_tb as the dead zone's half-width b_0, but the seed's own "
+        "centre-distance equation takes b_tb as the total backlash (twice b_0)",
+    ),
+    "seed_table_total": (
+        "yes (of the seed-table readings)",
+        "b_0 = b_tb / 2: the printed value is the total backlash its equation uses, in um, the "
+        "unit in which the standard relation reproduces the first row's centre distance",
+    ),
+    "seed_table_centre": (
+        "no",
+        "j_bt from the printed centre distances (5.2 to 226 um): they rise about 70 times faster "
+        "than the printed backlash through an equation printed with a wrong sign and no cos(beta), "
+        "and a 40-fold clearance change from a surface fractal dimension is not physical",
+    ),
+}
+
+
+def physical_table(names: list[str]) -> pd.DataFrame:
+    """:data:`PHYSICAL` for the readings ``names`` (those present), in the order given."""
+    rows = [
+        {"reading": n, "physically defensible": PHYSICAL[n][0], "why": PHYSICAL[n][1]}
+        if n in PHYSICAL
+        else {"reading": n, "physically defensible": "not assessed", "why": "–"}
+        for n in names
+    ]
+    return pd.DataFrame(rows, columns=["reading", "physically defensible", "why"])
+
+
 def best_reading(evals: dict[str, pd.DataFrame]) -> str | None:
-    """The reading with most claims reproduced (ties: fewer opposite, then the first)."""
+    """The reading with most claims reproduced (ties: fewer opposite, then the first): a tally
+    shown for information, never the choice of a reading (:data:`PHYSICAL` is)."""
     if not evals:
         return None
     return max(evals, key=lambda k: (score(evals[k])[0], -score(evals[k])[1]))
@@ -259,6 +307,7 @@ def readings_section(
         broken=sorted(k for k, d in found.items() if d is None),
         threshold=threshold,
         instances=table(inst),
+        physical=table(physical_table(list(ok))),
         matrix=table(mat, classes="small"),
         best=best,
         best_score=_score_text(evals[best]) if best else "",
