@@ -180,8 +180,10 @@ def test_shipped_studies_validate(path):
     plan = make_plan(study)
     assert plan.n == study.n_instances and plan.n_parts >= 1
     # Monte Carlo studies draw the W-M phases; the bifurcation sweep and the basin-stability
-    # study keep one fixed surface (there only the initial state differs)
-    expected = "zero" if path.stem in ("bifurcation_speed", "basins") else "random"
+    # study keep one fixed surface (there only the initial state differs), and so does the
+    # Saltelli study (its output must be a function of the drawn inputs alone)
+    fixed = ("bifurcation_speed", "basins", "sensitivity_saltelli")
+    expected = "zero" if path.stem in fixed else "random"
     assert study.constant_settings()["wm_phases"] == expected
 
 
