@@ -204,3 +204,17 @@ def test_every_shipped_reading_is_assessed_physically_not_by_its_verdicts():
         "seed_table_total"
     ]
     assert readings.physical_table(["other"])["physically defensible"].iloc[0] == "not assessed"
+
+
+def test_steady_contact_case2_differs_from_case2_only_in_e1_and_rq():
+    """paper_case2_contact.toml is the shipped Case 2 with e_1 = 0.05 um and R_q = 0.02 um (the
+    issue's steady-contact variant); every other setting, the grid and the windows are equal."""
+    base = studyfile.load(STUDIES / "paper_case2.toml")
+    contact = studyfile.load(STUDIES / "paper_case2_contact.toml")
+    assert contact.model["te_amplitude"] == 5e-8 and contact.model["roughness_rms"] == 2e-8
+    drop = {"te_amplitude", "roughness_rms"}
+    assert {k: v for k, v in contact.model.items() if k not in drop} == {
+        k: v for k, v in base.model.items() if k not in drop
+    }
+    assert contact.grid == base.grid and contact.replicates == base.replicates
+    assert contact.integration == base.integration
