@@ -218,3 +218,20 @@ def test_steady_contact_case2_differs_from_case2_only_in_e1_and_rq():
     }
     assert contact.grid == base.grid and contact.replicates == base.replicates
     assert contact.integration == base.integration
+
+
+def test_variant_table_puts_a_variant_beside_the_shipped_case():
+    d = _data(+1)
+    case2 = d.frame[(d.frame["load"] == 150.0) & (d.frame["speed_rph"] == 12000.0)]
+    own = tuple(c for c in verdicts.CLAIMS if c.case == 2)
+    kw = {"n_boot": 200, "rule": "effect"}
+    shipped = verdicts.evaluate_claims({2: case2}, own, **kw)
+    flipped = case2.assign(omega_gear_std=case2["omega_gear_std"].to_numpy()[::-1])
+    variant = verdicts.evaluate_claims({2: flipped}, own, **kw)
+    mat = readings.variant_table(shipped, {"contact": variant}).set_index("claim")
+    assert list(mat.columns) == ["statistic", "shipped", "contact"]
+    assert mat.loc["2b", "shipped"].startswith("reproduced (ρ -")
+    assert mat.loc["2b", "contact"] == mat.loc["2b", "shipped"]  # force_std unchanged
+    # D descending in the rows reversed: omega_gear_std now rises with D
+    assert mat.loc["2a", "contact"].startswith("opposite (ρ +")
+    assert "reproduced / reproduced / reproduced" in mat.loc["2a", "shipped"]

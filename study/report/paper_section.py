@@ -10,7 +10,7 @@ from gearsweep.study.dataset.read import Data, find_conventions, find_steady
 from gearsweep.study.figures import paper as figures_paper
 from gearsweep.study.paper import claims, seed_claims, verdicts
 from gearsweep.study.report.histories import history_sections
-from gearsweep.study.report.readings import readings_section
+from gearsweep.study.report.readings import readings_section, variants_section
 from gearsweep.study.report.render import Report, Section, table
 
 
@@ -234,6 +234,7 @@ def paper_section(
     result["balance"] = _balance(rep, sec, cases, n_boot, seed)
     _quoted(rep, sec, result)
     result.update(readings_section(rep, sec, first, n_boot=n_boot, seed=seed, threshold=threshold))
+    result.update(variants_section(rep, sec, cases, n_boot=n_boot, seed=seed, threshold=threshold))
     primary = result["claims"][result["claims"]["primary"]]
     result.update(
         _conventions(

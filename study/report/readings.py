@@ -2,12 +2,15 @@
 (``readings_<name>`` datasets beside the paper datasets: amplitude conventions, the seed
 table's constant backlash, the W-M coordinate, gamma), the readings x claims matrix with the
 reading that reproduces most, invalid readings counted with their reasons, and the robustness
-of each verdict over one-at-a-time settings (``robust_<reading>_<factor>`` datasets)."""
+of each verdict over one-at-a-time settings (``robust_<reading>_<factor>`` datasets), and the
+paper-case variants beside the shipped cases (``paper_case<c>_<variant>`` datasets, e.g. the
+steady-contact Case 2)."""
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -326,3 +329,65 @@ def readings_section(
         "best_overall": overall,
         "robust": counts,
     }
+
+
+#: A paper-case variant's dataset: ``paper_case<case>_<variant>`` beside the paper datasets.
+VARIANT = re.compile(r"paper_case([123])_(\w+)")
+
+
+def variant_table(shipped: pd.DataFrame, variants: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """One row per claim of the shipped case's claims table ``shipped`` (columns ``claim``,
+    ``column``, ``rho``, ``effect``, ``verdict`` and the threshold verdicts): its rho, median
+    ratio and verdict at the three thresholds, then the same for each variant's table."""
+
+    def cell(r) -> str:
+        ratio = f"{1 + r['effect']:.3g}" if math.isfinite(r["effect"]) else "–"
+        return f"{r['verdict']} (ρ {r['rho']:+.2f}, ratio {ratio}; {seed_claims.at_thresholds(r)})"
+
+    rows = []
+    by = {name: t.set_index("claim") for name, t in variants.items()}
+    for r in shipped.to_dict("records"):
+        row = {"claim": r["claim"], "statistic": r["column"], "shipped": cell(r)}
+        for name, t in by.items():
+            row[name] = cell(t.loc[r["claim"]]) if r["claim"] in t.index else "–"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _case_claims(d: Data, case: int, *, n_boot: int, seed: int, threshold: float) -> pd.DataFrame:
+    """The claims of paper case ``case`` (all its rows) on the whole of dataset ``d``."""
+    frames = claims.censor_settling({case: d.frame}, d)
+    own = tuple(c for c in verdicts.CLAIMS if c.case == case)
+    kw = dict(n_boot=n_boot, seed=seed, threshold=threshold)
+    return claims.evaluate(frames, **kw, label=claims.steady_label(d), claims=own)
+
+
+def variants_section(
+    rep: Report, sec: Section, cases: dict[int, Data], *, n_boot: int, seed: int, threshold: float
+) -> dict:
+    """The verdicts of each paper-case variant beside its shipped case (the variants found
+    beside the paper datasets, :data:`VARIANT`)."""
+    first = cases[min(cases)]
+    found: dict[int, dict[str, Data]] = {}
+    for path in sorted(first.root.parent.glob("paper_case*_*")):
+        m = VARIANT.fullmatch(path.name)
+        if m and int(m.group(1)) in cases and (path / layout.STUDY_FILE).exists():
+            found.setdefault(int(m.group(1)), {})[m.group(2)] = load(path)
+    out = {}
+    for case, named in found.items():
+        kw = dict(n_boot=n_boot, seed=seed, threshold=threshold)
+        shipped = _case_claims(cases[case], case, **kw)
+        mat = variant_table(shipped, {n: _case_claims(d, case, **kw) for n, d in named.items()})
+        rep.csv(mat, f"paper_case{case}_variants")
+        rep.add(
+            sec,
+            "paper_variants.html",
+            case=case,
+            title=verdicts.CASES[case]["title"],
+            variants={name: d.model for name, d in named.items()},
+            shipped=cases[case].model,
+            matrix=table(mat, classes="small"),
+            threshold=threshold,
+        )
+        out[f"case{case}_variants"] = mat
+    return out
