@@ -32,7 +32,7 @@ __all__ = [
     "inv_inverse",
     "iso6336_mesh_stiffness",
     "mesh_equivalent_mass",
-    "seed_table_backlash",
+    "seed_table_backlash_um",
     "seed_table_comparison",
     "stiffness_harmonics",
 ]
@@ -511,17 +511,18 @@ SEED_TABLE_READINGS = {
 }
 
 
-def seed_table_backlash(reading: str) -> np.ndarray:
-    """b_0 [m] at the rows of :data:`SEED_TABLE` under ``reading`` (one of
+def seed_table_backlash_um(reading: str) -> np.ndarray:
+    """b_0 [um] at the rows of :data:`SEED_TABLE` under ``reading`` (one of
     :data:`SEED_TABLE_READINGS`); for ``seed_table_centre`` j_bt = 5.23, 19.34, 47.61, 129.48,
     226.13 um (:func:`backlash_from_centre_distance` of the printed centre distances)."""
     rows = np.array(SEED_TABLE)
     if reading == "seed_table":
-        return rows[:, 1] * 1e-6
+        return rows[:, 1]
     if reading == "seed_table_total":
-        return rows[:, 1] * 1e-6 / 2.0
+        return rows[:, 1] / 2.0
     if reading == "seed_table_centre":
-        return backlash_from_centre_distance(centre_distance=rows[:, 2] * 1e-3, **_SEED_GEARS) / 2
+        j = backlash_from_centre_distance(centre_distance=rows[:, 2] * 1e-3, **_SEED_GEARS)
+        return j * 1e6 / 2.0
     raise ValueError(f"seed table reading {reading!r}: allowed {sorted(SEED_TABLE_READINGS)}")
 
 

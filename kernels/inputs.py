@@ -162,7 +162,7 @@ def _backlash(c, f) -> np.ndarray:
     out = f["backlash"].copy()
     for reading in np.unique(model[table]):
         at = model == reading
-        out[at] = np.interp(d1[at], rows[:, 0], geometry.seed_table_backlash(reading))
+        out[at] = np.interp(d1[at], rows[:, 0], geometry.seed_table_backlash_um(reading)) * 1e-6
     return out
 
 

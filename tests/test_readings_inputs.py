@@ -59,8 +59,9 @@ def test_seed_table_readings_half_width_total_and_centre(d):
     centre = _build(backlash_model="seed_table_centre", D=d)
     assert half == pytest.approx(b_tb, rel=1e-15)
     assert total.params["b0"][0] == pytest.approx(b_tb / 2, rel=1e-15)
-    j = geometry.seed_table_backlash("seed_table_centre")
-    assert centre.params["b0"][0] == pytest.approx(np.interp(d, rows[:, 0], j), rel=1e-15)
+    b_um = geometry.seed_table_backlash_um("seed_table_centre")
+    assert centre.params["b0"][0] == pytest.approx(np.interp(d, rows[:, 0], b_um) * 1e-6)
+    np.testing.assert_allclose(b_um * 2, [5.23, 19.34, 47.61, 129.48, 226.13], atol=0.005)
     for b in (total, centre):  # constant backlash, no W-M term, in both readings
         assert b.params["n_terms"][0] == 0 and b.readings["reading_valid"][0]
     with pytest.raises(InputError, match="seed_table_centre"):
