@@ -41,8 +41,7 @@ HIGHPASS = 18  # two transposed direct-form-II biquads (float64)
 LOWPASS = 18  # the 4th-order low-pass of the gear speed (omega_gear_lf_rms): two biquads
 #: Flops of one accumulator update per op (``observers.apply_op``; comparisons not counted).
 OP_FLOPS = {"sum": 1, "sq": 2, "min": 0, "max": 0, "peak": 0, "quad": 3}
-SIGNALS = 7  # step signals: squared radial displacements q0^2 + q1^2, q3^2 + q4^2 (3 each);
-# omega_gear - omega_gear_lf (1)
+SIGNALS = 6  # step signals: squared radial displacements q0^2 + q1^2, q3^2 + q4^2 (3 each)
 #: The per-step accumulators of the outputs table over the recorded window (float64).
 STATISTICS = SIGNALS + sum(OP_FLOPS[a.op] for a in outputs.ACCUMULATORS if a.when == "step")
 DIVERGENCE = 10  # delta at the new step start (its rate is dead code)

@@ -95,9 +95,9 @@ OP_CODES = {"sum": 0, "sq": 1, "min": 2, "max": 3, "peak": 4, "quad": 5}
 _SIGNALS = (
     "one", "dte", "force", "in_drive", "in_back", "in_gap", "interference", "enter_drive",
     "enter_back", "omega_pinion", "omega_gear", "alpha_pinion", "alpha_gear", "torque_gear",
-    "radial2_pinion", "radial2_gear", "force_hf", "omega_gear_lf", "omega_gear_mb",
+    "radial2_pinion", "radial2_gear", "force_hf", "omega_gear_lf",
 )  # fmt: skip
-N_SIGNALS = 19
+N_SIGNALS = 18
 assert len(_SIGNALS) == N_SIGNALS and tuple(s.name for s in outputs.STEP_SIGNALS) == _SIGNALS, (
     "outputs.STEP_SIGNALS changed: update bench/numba_rk4.py _step_signals"
 )
@@ -538,7 +538,6 @@ def _step_signals(sig, d, fx, flags, prev_flags, bm, q, v, a1, torque2, y2, u2):
     sig[15] = np.float64(q[3] * q[3] + q[4] * q[4])
     sig[16] = y2
     sig[17] = u2
-    sig[18] = np.float64(v[5]) - u2
 
 
 @njit(**_JIT)

@@ -547,7 +547,6 @@ def step_signals(q, v, a1, force, torque2, d, flags, prev_flags, bm, hf, lf) -> 
         "radial2_gear": (q[:, 3] * q[:, 3] + q[:, 4] * q[:, 4]).astype(f64),
         "force_hf": hf,
         "omega_gear_lf": lf,
-        "omega_gear_mb": v[:, 5].astype(f64) - lf,
     }
     if len(s) != len(outputs.STEP_SIGNALS):
         raise RuntimeError("outputs.STEP_SIGNALS changed: update bench step_signals")

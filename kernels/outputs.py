@@ -34,8 +34,8 @@ class Signal:
     theta2), ``d`` delta, ``force`` F_m, ``torque2`` the gear's mesh torque, ``bm`` b_m,
     ``drive`` / ``back`` 1 while that flank is in contact else 0 (``drive_prev`` /
     ``back_prev`` at the step before), ``hf`` / ``lf`` the high- and low-passed signals
-    (float64), ``one``, ``zero``; ``+``, ``-``, ``Num64(x)`` x in float64, ``times(a, b)`` the
-    product, ``gt(a, b)`` 1 where a > b else 0. Its value is taken to float64 as it is."""
+    (float64), ``one``, ``zero``; ``+``, ``-``, ``times(a, b)`` the product, ``gt(a, b)`` 1
+    where a > b else 0. Its value is taken to float64 as it is."""
 
     name: str
     unit: str
@@ -125,14 +125,8 @@ STEP_SIGNALS: tuple[Signal, ...] = (
         "gear's vibratory angular velocity after the 4th-order Butterworth low-pass",
         "lf",
     ),
-    Signal(
-        "omega_gear_mb",
-        "rad/s",
-        "mesh band of the gear's vibratory angular velocity: omega_gear - omega_gear_lf (the "
-        "complement of the low-pass)",
-        "Num64(v[5]) - lf",
-    ),
 )
+
 
 #: Observed once per recorded mesh period (Benettin renormalisation, ``lyapunov = on``).
 PERIOD_SIGNALS: tuple[Signal, ...] = (
@@ -164,7 +158,6 @@ _STEADY: tuple[Accumulator, ...] = (
     Accumulator("x2_sq", "radial2_gear", "sum"),
     *_acc("force_hf", hf_sq="sq", hf_pk="peak", hf_q4="quad"),
     Accumulator("lf_sq", "omega_gear_lf", "sq"),
-    Accumulator("mb_sq", "omega_gear_mb", "sq"),
 )
 
 ACCUMULATORS: tuple[Accumulator, ...] = (
@@ -229,6 +222,10 @@ def _hf_crest(f: Finals) -> np.ndarray:
 def _hf_kurtosis(f: Finals) -> np.ndarray:
     ms = f.hf_sq / f.n
     return _ratio(f.hf_q4 / f.n, ms * ms)
+
+
+def _mb_rms(f: Finals) -> np.ndarray:
+    return np.sqrt(np.maximum(f.w2_sq / f.n - f.lf_sq / f.n, 0.0))
 
 
 S = Statistic
@@ -388,10 +385,11 @@ _BASE_TABLE: tuple[Statistic, ...] = (
     S(
         "omega_gear_mb_rms",
         "rad/s",
-        "mesh-band swing: RMS of the gear's vibratory angular velocity less its low-passed part "
-        "(omega_gear - omega_gear_lf: the complement 1 - H of the lf_cutoff_orders low-pass H, "
-        "gain |1 - H| 0.26 at 0.1 f_c, 1.7 at f_c, 0.99 at 2 f_c; it removes the mean)",
-        lambda f: f.rms("mb_sq"),
+        "mesh-band swing: RMS of the gear's vibratory angular velocity above lf_cutoff_orders x "
+        "mesh frequency, sqrt(max(mean(w^2) - mean(w_lf^2), 0)) of w = omega_gear and its "
+        "low-passed w_lf: the power-complementary Butterworth high-pass (|H_hp|^2 = 1 - "
+        "|H_lp|^2), exact for a stationary signal over a long window",
+        _mb_rms,
     ),
     S(
         "settling_time",
