@@ -1,7 +1,8 @@
 """Section 4, readings and robustness: the paper's claims under every reading of the seed
 (``readings_<name>`` datasets beside the paper datasets: amplitude conventions, the seed
-table's constant backlash, the W-M coordinate, gamma), the readings x claims matrix with the
-reading that reproduces most, invalid readings counted with their reasons, and the robustness
+table's constant backlash under its three readings, the W-M coordinate, gamma), the readings x
+claims matrix, which reading is physically defensible (:data:`PHYSICAL`, independent of the
+verdicts), invalid readings counted with their reasons, and the robustness
 of each verdict over one-at-a-time settings (``robust_<reading>_<factor>`` datasets), and the
 paper-case variants beside the shipped cases (``paper_case<c>_<variant>`` datasets, e.g. the
 steady-contact Case 2)."""
