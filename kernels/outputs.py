@@ -127,6 +127,7 @@ STEP_SIGNALS: tuple[Signal, ...] = (
     ),
 )
 
+
 #: Observed once per recorded mesh period (Benettin renormalisation, ``lyapunov = on``).
 PERIOD_SIGNALS: tuple[Signal, ...] = (
     Signal("one", "-", "1 (counts renormalisations)"),
@@ -141,7 +142,7 @@ def _acc(signal: str, **ops: str) -> tuple[Accumulator, ...]:
 _STEADY: tuple[Accumulator, ...] = (
     Accumulator("n_rec", "one", "sum"),
     *_acc("dte", d_sum="sum", d_sq="sq", d_min="min", d_max="max"),
-    *_acc("force", f_sum="sum", f_sq="sq", f_min="min", f_max="max"),
+    *_acc("force", f_sum="sum", f_sq="sq", f_min="min", f_max="max", f_pk="peak"),
     Accumulator("n_drive", "in_drive", "sum"),
     Accumulator("n_back", "in_back", "sum"),
     Accumulator("n_gap", "in_gap", "sum"),
@@ -223,6 +224,10 @@ def _hf_kurtosis(f: Finals) -> np.ndarray:
     return _ratio(f.hf_q4 / f.n, ms * ms)
 
 
+def _mb_rms(f: Finals) -> np.ndarray:
+    return np.sqrt(np.maximum(f.w2_sq / f.n - f.lf_sq / f.n, 0.0))
+
+
 S = Statistic
 _BASE_TABLE: tuple[Statistic, ...] = (
     S("dte_mean", "m", "mean dynamic transmission error delta", lambda f: f.mean("d")),
@@ -233,6 +238,12 @@ _BASE_TABLE: tuple[Statistic, ...] = (
     S("force_std", "N", "standard deviation of F_m", lambda f: f.std("f")),
     S("force_min", "N", "minimum of F_m", lambda f: f.f_min),
     S("force_max", "N", "maximum of F_m", lambda f: f.f_max),
+    S(
+        "force_peak",
+        "N",
+        "peak |F_m| (the largest force magnitude on either flank; force_max is the signed maximum)",
+        lambda f: f.f_pk,
+    ),
     S("force_crest", "-", "crest factor of F_m, max |F_m - mean| / std (0 where std = 0)", _crest),
     S(
         "frac_drive",
@@ -372,6 +383,15 @@ _BASE_TABLE: tuple[Statistic, ...] = (
         lambda f: f.rms("lf_sq"),
     ),
     S(
+        "omega_gear_mb_rms",
+        "rad/s",
+        "mesh-band swing: RMS of the gear's vibratory angular velocity above lf_cutoff_orders x "
+        "mesh frequency, sqrt(max(mean(w^2) - mean(w_lf^2), 0)) of w = omega_gear and its "
+        "low-passed w_lf: the power-complementary Butterworth high-pass (|H_hp|^2 = 1 - "
+        "|H_lp|^2), exact for a stationary signal over a long window",
+        _mb_rms,
+    ),
+    S(
         "settling_time",
         "s",
         "time after the ramp (t = ramp_time) until the per-mesh-period envelope "
@@ -440,15 +460,15 @@ _BASE_TABLE: tuple[Statistic, ...] = (
     S(
         "reading_valid",
         "bool",
-        "the inputs are a physically meaningful reading: no W-M amplitude reaches the "
-        "backlash (see reading_issue)",
+        "the inputs are a physically meaningful reading: the RMS of the roughness sum "
+        "Z_1 + Z_2 is below the backlash b_0 (see reading_issue)",
         windowed=False,
     ),
     S(
         "reading_issue",
         "label",
-        "reading notes ('' when none): wm_amplitude_exceeds_backlash (a W-M amplitude "
-        ">= b_0: invalid) and roughness_closes_backlash (b_m < 0 at a recorded step, "
+        "reading notes ('' when none): wm_rms_exceeds_backlash (RMS of Z_1 + Z_2 over the "
+        "flank >= b_0: invalid) and roughness_closes_backlash (b_m < 0 at a recorded step, "
         "frac_interference > 0: the backlash closes locally; kept, counted)",
         windowed=False,
     ),

@@ -10,9 +10,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from gearsweep.kernels import geometry
 from gearsweep.study.config import studyfile
 from gearsweep.study.dataset.read import Data
-from gearsweep.study.paper import verdicts
+from gearsweep.study.paper import seed_claims, verdicts
 from gearsweep.study.report import readings
 
 STUDIES = Path(__file__).parent.parent / "study" / "studies"
@@ -159,5 +160,78 @@ def test_seed_table_readings_draw_the_te_phase():
     random W-M phases alone every replicate would be the same run)."""
     for path in sorted(STUDIES.glob("*seed_table*.toml")):
         study = studyfile.load(path)
-        assert study.model["backlash_model"] == "seed_table"
+        assert study.model["backlash_model"] in geometry.SEED_TABLE_READINGS, path.name
         assert set(study.random) == {"te_phase"}, path.name
+    # every reading of the seed table has its readings study
+    names = {p.stem for p in STUDIES.glob("readings_seed_table*.toml")}
+    assert names == {f"readings_{r}" for r in geometry.SEED_TABLE_READINGS}
+
+
+def test_band_split_says_which_part_of_the_speed_moves():
+    """1a on the two bands of the start-up speed: a flat low band and a mesh band that rises
+    40 % with D (against the claim): the verdict says the mesh band moves, the low band stays."""
+    rng = np.random.default_rng(3)
+    d = np.repeat(verdicts.PAPER_D, 16)
+    frame = pd.DataFrame(
+        {
+            "D": d,
+            "startup_omega_gear_lf_rms": 0.13 * np.exp(0.01 * rng.normal(size=len(d))),
+            "startup_omega_gear_mb_rms": 0.05
+            * 1.4 ** ((d - 1.1) / 0.8)
+            * np.exp(0.02 * rng.normal(size=len(d))),
+        }
+    )
+    bands = tuple(c for c in verdicts.CLAIMS if c.id in verdicts.BAND_SPLITS["1a"])
+    tab = verdicts.evaluate_claims({1: frame}, bands, n_boot=200, rule="effect")
+    by = tab.set_index("claim")["verdict"]
+    assert by["1a-lf"] == "no effect" and by["1a-mb"] == "opposite"
+    text = seed_claims.band_split(tab, "1a")
+    assert text.startswith("the mesh band moves:") and "low band stays" in text
+    # without the mesh-band column there is no split to state
+    assert seed_claims.band_split(tab[tab["claim"] == "1a-lf"], "1a") == ""
+    (row,) = seed_claims.band_rows(tab)
+    assert row["claim"] == "1a bands" and row["verdict"] == text
+
+
+def test_every_shipped_reading_is_assessed_physically_not_by_its_verdicts():
+    """The page states per reading whether it is physically defensible (a fixed table, the same
+    whatever the verdicts); exactly one seed-table reading is."""
+    shipped = [p.stem.removeprefix(readings.READINGS) for p in STUDIES.glob("readings_*.toml")]
+    tab = readings.physical_table(sorted(shipped))
+    assert "not assessed" not in set(tab["physically defensible"])
+    seed = tab[tab["reading"].str.startswith("seed_table")].set_index("reading")
+    assert list(seed.index[seed["physically defensible"].str.startswith("yes")]) == [
+        "seed_table_total"
+    ]
+    assert readings.physical_table(["other"])["physically defensible"].iloc[0] == "not assessed"
+
+
+def test_steady_contact_case2_differs_from_case2_only_in_e1_and_rq():
+    """paper_case2_contact.toml is the shipped Case 2 with e_1 = 0.05 um and R_q = 0.02 um (the
+    issue's steady-contact variant); every other setting, the grid and the windows are equal."""
+    base = studyfile.load(STUDIES / "paper_case2.toml")
+    contact = studyfile.load(STUDIES / "paper_case2_contact.toml")
+    assert contact.model["te_amplitude"] == 5e-8 and contact.model["roughness_rms"] == 2e-8
+    drop = {"te_amplitude", "roughness_rms"}
+    assert {k: v for k, v in contact.model.items() if k not in drop} == {
+        k: v for k, v in base.model.items() if k not in drop
+    }
+    assert contact.grid == base.grid and contact.replicates == base.replicates
+    assert contact.integration == base.integration
+
+
+def test_variant_table_puts_a_variant_beside_the_shipped_case():
+    d = _data(+1)
+    case2 = d.frame[(d.frame["load"] == 150.0) & (d.frame["speed_rph"] == 12000.0)]
+    own = tuple(c for c in verdicts.CLAIMS if c.case == 2)
+    kw = {"n_boot": 200, "rule": "effect"}
+    shipped = verdicts.evaluate_claims({2: case2}, own, **kw)
+    flipped = case2.assign(omega_gear_std=case2["omega_gear_std"].to_numpy()[::-1])
+    variant = verdicts.evaluate_claims({2: flipped}, own, **kw)
+    mat = readings.variant_table(shipped, {"contact": variant}).set_index("claim")
+    assert list(mat.columns) == ["statistic", "shipped", "contact"]
+    assert mat.loc["2b", "shipped"].startswith("reproduced (ρ -")
+    assert mat.loc["2b", "contact"] == mat.loc["2b", "shipped"]  # force_std unchanged
+    # D descending in the rows reversed: omega_gear_std now rises with D
+    assert mat.loc["2a", "contact"].startswith("opposite (ρ +")
+    assert "reproduced / reproduced / reproduced" in mat.loc["2a", "shipped"]

@@ -1,13 +1,17 @@
 """Section 4, readings and robustness: the paper's claims under every reading of the seed
 (``readings_<name>`` datasets beside the paper datasets: amplitude conventions, the seed
-table's constant backlash, the W-M coordinate, gamma), the readings x claims matrix with the
-reading that reproduces most, invalid readings counted with their reasons, and the robustness
-of each verdict over one-at-a-time settings (``robust_<reading>_<factor>`` datasets)."""
+table's constant backlash under its three readings, the W-M coordinate, gamma), the readings x
+claims matrix, which reading is physically defensible (:data:`PHYSICAL`, independent of the
+verdicts), invalid readings counted with their reasons, and the robustness
+of each verdict over one-at-a-time settings (``robust_<reading>_<factor>`` datasets), and the
+paper-case variants beside the shipped cases (``paper_case<c>_<variant>`` datasets, e.g. the
+steady-contact Case 2)."""
 
 from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -143,8 +147,56 @@ def _score_text(ev: pd.DataFrame) -> str:
     return f"{rep} / {n} ({opp} opposite; {claims} claims)"
 
 
+#: Which readings of the seed are physically defensible, and why: stated from the model and the
+#: seed's text alone, before and independent of any verdict (choosing the reading that
+#: reproduces most would be circular). docs/report.md section 4.
+PHYSICAL: dict[str, tuple[str, str]] = {
+    "rms": (
+        "yes",
+        "the roughness RMS R_q is fixed, so D changes the spectral shape of the flank only: a "
+        "test of D at a given roughness, dimensionally consistent",
+    ),
+    "continuous": ("yes", "as rms, with new roughness at every engagement (no wrap at p_bt)"),
+    "gamma2": ("yes", "as rms, with another admissible W-M scaling constant (gamma = 2)"),
+    "mb": (
+        "no",
+        "with G fixed the roughness amplitude changes by orders of magnitude with D (RMS 12 to "
+        "13,700 b_0 at D = 1.1-1.3): the trend is the amplitude's, not D's",
+    ),
+    "seed": ("no", "as mb, and A = G^(D-1) with G in metres is dimensionally inconsistent"),
+    "seed_table": (
+        "no",
+        "takes the printed b_tb as the dead zone's half-width b_0, but the seed's own "
+        "centre-distance equation takes b_tb as the total backlash (twice b_0)",
+    ),
+    "seed_table_total": (
+        "yes (of the seed-table readings)",
+        "b_0 = b_tb / 2: the printed value is the total backlash its equation uses, in um, the "
+        "unit in which the standard relation reproduces the first row's centre distance",
+    ),
+    "seed_table_centre": (
+        "no",
+        "j_bt from the printed centre distances (5.2 to 226 um): they rise about 70 times faster "
+        "than the printed backlash through an equation printed with a wrong sign and no cos(beta), "
+        "and a 40-fold clearance change from a surface fractal dimension is not physical",
+    ),
+}
+
+
+def physical_table(names: list[str]) -> pd.DataFrame:
+    """:data:`PHYSICAL` for the readings ``names`` (those present), in the order given."""
+    rows = [
+        {"reading": n, "physically defensible": PHYSICAL[n][0], "why": PHYSICAL[n][1]}
+        if n in PHYSICAL
+        else {"reading": n, "physically defensible": "not assessed", "why": "–"}
+        for n in names
+    ]
+    return pd.DataFrame(rows, columns=["reading", "physically defensible", "why"])
+
+
 def best_reading(evals: dict[str, pd.DataFrame]) -> str | None:
-    """The reading with most claims reproduced (ties: fewer opposite, then the first)."""
+    """The reading with most claims reproduced (ties: fewer opposite, then the first): a tally
+    shown for information, never the choice of a reading (:data:`PHYSICAL` is)."""
     if not evals:
         return None
     return max(evals, key=lambda k: (score(evals[k])[0], -score(evals[k])[1]))
@@ -259,6 +311,7 @@ def readings_section(
         broken=sorted(k for k, d in found.items() if d is None),
         threshold=threshold,
         instances=table(inst),
+        physical=table(physical_table(list(ok))),
         matrix=table(mat, classes="small"),
         best=best,
         best_score=_score_text(evals[best]) if best else "",
@@ -277,3 +330,65 @@ def readings_section(
         "best_overall": overall,
         "robust": counts,
     }
+
+
+#: A paper-case variant's dataset: ``paper_case<case>_<variant>`` beside the paper datasets.
+VARIANT = re.compile(r"paper_case([123])_(\w+)")
+
+
+def variant_table(shipped: pd.DataFrame, variants: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """One row per claim of the shipped case's claims table ``shipped`` (columns ``claim``,
+    ``column``, ``rho``, ``effect``, ``verdict`` and the threshold verdicts): its rho, median
+    ratio and verdict at the three thresholds, then the same for each variant's table."""
+
+    def cell(r) -> str:
+        ratio = f"{1 + r['effect']:.3g}" if math.isfinite(r["effect"]) else "–"
+        return f"{r['verdict']} (ρ {r['rho']:+.2f}, ratio {ratio}; {seed_claims.at_thresholds(r)})"
+
+    rows = []
+    by = {name: t.set_index("claim") for name, t in variants.items()}
+    for r in shipped.to_dict("records"):
+        row = {"claim": r["claim"], "statistic": r["column"], "shipped": cell(r)}
+        for name, t in by.items():
+            row[name] = cell(t.loc[r["claim"]]) if r["claim"] in t.index else "–"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _case_claims(d: Data, case: int, *, n_boot: int, seed: int, threshold: float) -> pd.DataFrame:
+    """The claims of paper case ``case`` (all its rows) on the whole of dataset ``d``."""
+    frames = claims.censor_settling({case: d.frame}, d)
+    own = tuple(c for c in verdicts.CLAIMS if c.case == case)
+    kw = dict(n_boot=n_boot, seed=seed, threshold=threshold)
+    return claims.evaluate(frames, **kw, label=claims.steady_label(d), claims=own)
+
+
+def variants_section(
+    rep: Report, sec: Section, cases: dict[int, Data], *, n_boot: int, seed: int, threshold: float
+) -> dict:
+    """The verdicts of each paper-case variant beside its shipped case (the variants found
+    beside the paper datasets, :data:`VARIANT`)."""
+    first = cases[min(cases)]
+    found: dict[int, dict[str, Data]] = {}
+    for path in sorted(first.root.parent.glob("paper_case*_*")):
+        m = VARIANT.fullmatch(path.name)
+        if m and int(m.group(1)) in cases and (path / layout.STUDY_FILE).exists():
+            found.setdefault(int(m.group(1)), {})[m.group(2)] = load(path)
+    out = {}
+    for case, named in found.items():
+        kw = dict(n_boot=n_boot, seed=seed, threshold=threshold)
+        shipped = _case_claims(cases[case], case, **kw)
+        mat = variant_table(shipped, {n: _case_claims(d, case, **kw) for n, d in named.items()})
+        rep.csv(mat, f"paper_case{case}_variants")
+        rep.add(
+            sec,
+            "paper_variants.html",
+            case=case,
+            title=verdicts.CASES[case]["title"],
+            variants={name: d.model for name, d in named.items()},
+            shipped=cases[case].model,
+            matrix=table(mat, classes="small"),
+            threshold=threshold,
+        )
+        out[f"case{case}_variants"] = mat
+    return out
