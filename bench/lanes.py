@@ -26,7 +26,30 @@ from gearsweep.bench.common import (
 )
 from gearsweep.kernels import lanes
 
-CASES = {"steady default": {}, "150 N rattling": {"load": 150.0, "wm_phases": "random"}}
+#: The model settings of the default study (study/studies/default.toml) and the paper cases
+#: (study/studies/paper_case2.toml): e_1 = 0.8 b_0, R_q = 0.4 b_0, motor coupling, random phases.
+STUDY_MODEL = {
+    "wm_phases": "random",
+    "te_amplitude": 4e-6,
+    "roughness_rms": 2e-6,
+    "drive_stiffness": 5e4,
+    "drive_damping": 20.0,
+    "D": 1.5,
+}
+#: The four configurations of issue 24: flanks never touch; the default study's pair at
+#: 36,000 r/h and 150 N (double-sided-impact rattling); paper case 2's steady window (150 N,
+#: 12,000 r/h, rattling); the plain defaults at 150 N (drive-flank rattling, always touching).
+CASES = {
+    "steady default": {},
+    "default-study 36,000 r/h": {**STUDY_MODEL, "speed_rph": 36000.0, "load": 150.0},
+    "paper case 2 steady": {
+        **STUDY_MODEL,
+        "speed_rph": 12000.0,
+        "load": 150.0,
+        "wm_amplitude": "rms",
+    },
+    "150 N rattling": {"load": 150.0, "wm_phases": "random"},
+}
 #: Lane widths compared per precision (the first is kernels.lanes.DEFAULT_LANES).
 WIDTHS = {"float64": (4, 8), "float32": (8, 16)}
 SCALAR = "Warp scalar"

@@ -43,7 +43,6 @@ from gearsweep.kernels import (
     lane_types,
     observers,
     outputs,
-    stepping,
     structs,
 )
 from gearsweep.kernels.structs import CONTACT_LINEAR, FLAG_BACK, FLAG_DRIVE
@@ -117,7 +116,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     :mod:`~gearsweep.kernels.observers`)."""
     K = lanes
     t = structs.build(precision)
-    real, f64, vec6, Params, State = t.real, t.f64, t.vec6, t.Params, t.State
+    real, f64, Params, State = t.real, t.f64, t.Params, t.State
     lt = lane_types.build(precision, K)
     vK, vD, vI, M6, LaneParams = lt.vK, lt.vD, lt.vI, lt.M6, lt.LaneParams
     LExc, LConst, Fallback = lt.LExc, lt.LConst, lt.Fallback
@@ -127,7 +126,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     ls = lane_stepping.build(precision, K)
     accel_l, rk4_l, runaway_l = ls.accel_l, ls.rk4_l, ls.runaway_l
     exact_l = ls.exact_l
-    substeps = stepping.build(precision).substeps
+    substeps_l = ls.substeps_l
     gen = observers.generated(lt.names)
     signals_l, apply_l = gen.signals, gen.apply_op
     s_acc, s_op, s_sig = zip(*observers.program("step"), strict=True)
@@ -237,6 +236,16 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         for a in range(wp.static(n_acc)):
             st.acc[a] = lacc[g, a][l]
         states[i] = st
+
+    @wp.func(inline=True)
+    def sel_m(m: vI, a: M6, b: M6) -> M6:
+        """``a`` in the lanes where the mask ``m`` is non-zero, else ``b``."""
+        r = b
+        for l in range(wp.static(K)):
+            if m[l] != 0:
+                for c6 in range(6):
+                    r[c6, l] = a[c6, l]
+        return r
 
     @wp.func(inline=True)
     def strobe_l(strobe: wp.array3d(dtype=f64), idx: vI, alive: vI, strobes: vI, d: vK, dd: vK):
@@ -371,17 +380,18 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             back_p = back
             qn, vn, change = rk4_l(q, v, a1, drive, back, exh, ex1, p, c)
             if p.substeps[0] > 1:
-                # a flank opened or closed inside the step: redo it in substeps, that lane only
-                for l in range(nl):
+                # a flank opened or closed inside the step: the group redoes it in vector
+                # substeps, the lanes where it happened take their result
+                sub = vI()
+                n_sub = int(0)  # noqa: UP018
+                for l in range(wp.static(K)):
                     if change[l] != real(0.0) and alive[l] != 0:
-                        i = idx[l]
-                        qs, vs, dqs, dvs = substeps(
-                            column(q, l), column(v, l), vec6(), vec6(), scalar_exc(ex0, c, l),
-                            tk[l], params[i], i, wm_w, wm_c, wm_s, real(1.0), real(0.0),
-                        )  # fmt: skip
-                        for c6 in range(6):
-                            qn[c6, l] = qs[c6]
-                            vn[c6, l] = vs[c6]
+                        sub[l] = 1
+                        n_sub += 1
+                if n_sub != 0:
+                    qs, vs = substeps_l(q, v, ex0, tk, sub, p, c, fb)
+                    qn = sel_m(sub, qs, qn)
+                    vn = sel_m(sub, vs, vn)
             q = qn
             v = vn
             k += 1
