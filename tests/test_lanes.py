@@ -124,3 +124,30 @@ def test_plan_groups_equal_loop_integers_and_pads():
     assert sorted(set(idx.ravel().tolist())) == [0, 1, 2, 3, 4]
     # the short groups repeat their last row
     assert sorted(idx.tolist()) == [[0, 3, 3, 3], [1, 2, 4, 4]]
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_vector_substeps_double_sided_mix_bit_identical(precision):
+    # the default study's model at 36,000 r/h (double-sided impacts in most instances: several
+    # lanes of a group change contact state in the same steps, others not), two substep counts
+    # (two lane groups, one padded): the vector substeps give the scalar kernel's bits
+    n = 11
+    settings = {
+        "wm_phases": "random",
+        "te_amplitude": 4e-6,
+        "roughness_rms": 2e-6,
+        "drive_stiffness": 5e4,
+        "drive_damping": 20.0,
+        "speed_rph": 36000.0,
+        "load": np.where(np.arange(n) % 2 == 0, 150.0, 0.0),
+        "D": 1.1 + 0.08 * np.arange(n),
+        "impact_substeps": np.where(np.arange(n) < 7, 8, 3),
+        "warmup_periods": 1,
+        "record_periods": 3,
+        "precision": precision,
+    }
+    scalar = run({**settings, "kernel_variant": "scalar"}, n=n, history_ids=[1, 8], threads=1)
+    lane = run({**settings, "kernel_variant": "lanes"}, n=n, history_ids=[1, 8], threads=1)
+    assert np.nanmin(scalar.stats["impacts_drive"]) > 0
+    assert np.sum(scalar.stats["impacts_back"] > 0) > n // 2
+    _assert_identical(scalar, lane)
