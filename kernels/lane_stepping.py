@@ -85,19 +85,62 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         return a, force, torque2, d, dd, drive, back
 
     @wp.func(inline=True)
+    def tangent_accel_l(q: M6, v: M6, dq: M6, dv: M6, x: LExc, p: LaneParams, c: LConst) -> M6:
+        """:func:`tangent.tangent_accel` per lane (linear contact; its branches as selects)."""
+        zero = vK()
+        d = along_loa(q, x.e, p)
+        ddl = along_loa(dq, zero, p)
+        dddl = along_loa(dv, zero, p)
+        drive = gt(d, x.bm)
+        back = gt(-d, x.bm)
+        kd = wp.cw_mul(x.km, ddl)
+        df = sel(drive, zero + kd, zero)
+        df = sel(back, df + kd, df)
+        dfc = df
+        df = df + wp.cw_mul(p.c_m, dddl)
+        if p.damp_contact_only[0] != 0:
+            df = sel(drive + back, df, dfc)
+        ndf = -df
+        return wp.matrix_from_rows(
+            wp.cw_mul(
+                wp.cw_mul(ndf, c.gx) - wp.cw_mul(p.cx1, dv[0]) - wp.cw_mul(p.kx1, dq[0]), p.inv_m1
+            ),
+            wp.cw_mul(
+                wp.cw_mul(ndf, c.gy) - wp.cw_mul(p.cy1, dv[1]) - wp.cw_mul(p.ky1, dq[1]), p.inv_m1
+            ),
+            wp.cw_mul(
+                wp.cw_mul(wp.cw_mul(-p.R1, df), c.arm1)
+                - wp.cw_mul(p.k_in, dq[2])
+                - wp.cw_mul(p.c_in, dv[2]),
+                p.inv_I1,
+            ),
+            wp.cw_mul(
+                wp.cw_mul(df, c.gx) - wp.cw_mul(p.cx2, dv[3]) - wp.cw_mul(p.kx2, dq[3]), p.inv_m2
+            ),
+            wp.cw_mul(
+                wp.cw_mul(df, c.gy) - wp.cw_mul(p.cy2, dv[4]) - wp.cw_mul(p.ky2, dq[4]), p.inv_m2
+            ),
+            wp.cw_mul(wp.cw_mul(wp.cw_mul(p.R2, df), c.arm2), p.inv_I2),
+        )
+
+    @wp.func(inline=True)
     def rk4_l(
         q: M6,
         v: M6,
         a1: M6,
         drive: vK,
         back: vK,
+        dq: M6,
+        dv: M6,
+        ex0: LExc,
         exh: LExc,
         ex1: LExc,
         p: LaneParams,
         c: LConst,
     ):
-        """:func:`stepping.rk4_step` per lane (no tangent vector); ``crossed`` is 1 in the
-        lanes where a stage saw another contact state than (drive, back)."""
+        """:func:`stepping.rk4_step` per lane, with the tangent vector (dq, dv) carried along
+        when the group has ``lle`` set; ``crossed`` is 1 in the lanes where a stage saw another
+        contact state than (drive, back)."""
         hh = bc(c.half)
         q2 = q + wp.cw_mul(hh, v)
         v2 = v + wp.cw_mul(hh, a1)
@@ -120,9 +163,24 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             + wp.abs(dr4 - drive)
             + wp.abs(bk4 - back)
         )
-        return qn, vn, change
+        dqn = dq
+        dvn = dv
+        if p.lle[0] != 0:
+            b1 = tangent_accel_l(q, v, dq, dv, ex0, p, c)
+            dq2 = dq + wp.cw_mul(hh, dv)
+            dv2 = dv + wp.cw_mul(hh, b1)
+            b2 = tangent_accel_l(q2, v2, dq2, dv2, exh, p, c)
+            dq3 = dq + wp.cw_mul(hh, dv2)
+            dv3 = dv + wp.cw_mul(hh, b2)
+            b3 = tangent_accel_l(q3, v3, dq3, dv3, exh, p, c)
+            dq4 = dq + wp.cw_mul(hf, dv3)
+            dv4 = dv + wp.cw_mul(hf, b3)
+            b4 = tangent_accel_l(q4, v4, dq4, dv4, ex1, p, c)
+            dqn = dq + wp.cw_mul(hs, dv + real(2.0) * (dv2 + dv3) + dv4)
+            dvn = dv + wp.cw_mul(hs, b1 + real(2.0) * (b2 + b3) + b4)
+        return qn, vn, dqn, dvn, change
 
-    @wp.func
+    @wp.func(inline=True)
     def direct_l(t: vD, side: int, mask: vI, p: LaneParams, c: LConst, fb: Fallback) -> LExc:
         """:func:`excitation.excitation` of mode 0 (the harmonics and the W-M sum evaluated
         directly; steady speed, no friction) at ``t`` [s], ``side`` as there, in the lanes of
@@ -162,13 +220,23 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         x.bm = p.b0 - z
         return x
 
-    @wp.func
+    @wp.func(inline=True)
     def substeps_l(
-        q: M6, v: M6, ex0: LExc, t: vD, mask: vI, p: LaneParams, c: LConst, fb: Fallback
+        q: M6,
+        v: M6,
+        dq: M6,
+        dv: M6,
+        ex0: LExc,
+        t: vD,
+        mask: vI,
+        p: LaneParams,
+        c: LConst,
+        fb: Fallback,
     ):
         """:func:`stepping.substeps` in vector code: the step of ``p.dt`` from ``t`` [s] (state
         and excitation ``ex0`` at its start) redone in ``p.substeps`` RK4 substeps with directly
-        evaluated excitations, in the lanes of ``mask`` (other lanes undefined)."""
+        evaluated excitations, the tangent vector (dq, dv) carried along where the group has
+        ``lle`` set, in the lanes of ``mask`` (other lanes undefined)."""
         n_sub = p.substeps[0]
         hs = wp.cw_div(p.dt, vD(f64(n_sub)))
         cs = LConst()
@@ -184,15 +252,17 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         cs.sixth = cs.h / real(6.0)
         qn = q
         vn = v
+        dqn = dq
+        dvn = dv
         exs = ex0
         for j in range(n_sub):
             ts = t + f64(j) * hs
             exm = direct_l(ts + f64(0.5) * hs, 0, mask, p, c, fb)
             exe = direct_l(ts + hs, -1, mask, p, c, fb)
             a_s, f_s, t_s, d_s, e_s, dr_s, bk_s = accel_l(qn, vn, exs, p, cs)
-            qn, vn, ch = rk4_l(qn, vn, a_s, dr_s, bk_s, exm, exe, p, cs)
+            qn, vn, dqn, dvn, ch = rk4_l(qn, vn, a_s, dr_s, bk_s, dqn, dvn, exs, exm, exe, p, cs)
             exs = exe
-        return qn, vn
+        return qn, vn, dqn, dvn
 
     beyond_l = twins.instantiate(stepping.beyond, lt.names)
 
@@ -220,6 +290,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     return SimpleNamespace(
         along_loa=along_loa,
         accel_l=accel_l,
+        tangent_accel_l=tangent_accel_l,
         rk4_l=rk4_l,
         runaway_l=runaway_l,
         exact_l=exact_l,

@@ -44,6 +44,7 @@ from gearsweep.kernels import (
     observers,
     outputs,
     structs,
+    tangent,
 )
 from gearsweep.kernels.structs import CONTACT_LINEAR, FLAG_BACK, FLAG_DRIVE
 
@@ -61,6 +62,7 @@ GROUP_FIELDS = (
     "substeps",
     "hist_stride",
     "damp_contact_only",
+    "lle",
 )
 
 
@@ -70,7 +72,6 @@ def unsupported(params: np.ndarray) -> str | None:
         (params["phasor"] == 0, "wm_evaluation = direct or a start-up ramp (phasor path only)"),
         (params["contact"] != CONTACT_LINEAR, "contact = hertz (linear contact only)"),
         (params["mu"] != 0, "friction (mu > 0)"),
-        (params["lle"] != 0, "lyapunov = on"),
         (
             params["startup_end"] != 0,
             "startup_periods > 0 (start-up window and settling time: scalar kernel)",
@@ -131,11 +132,14 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     signals_l, apply_l = gen.signals, gen.apply_op
     s_acc, s_op, s_sig = zip(*observers.program("step"), strict=True)
     write_history = observers.build(precision).write_history
+    renormalise = tangent.build(precision).renormalise
+    p_acc, p_op, p_sig = zip(*observers.program("period"), strict=True)
     n_acc = len(outputs.ACCUMULATORS)
     # wp.static values inside unrolled loops are not in Warp's cache key: a digest of them,
     # kept to 31 bits so the generated C++ constant fits an int32 (the full CRC-32 drew a
     # truncation warning; the constant is unused, so no result depended on it)
-    program = zlib.crc32(repr((K, precision, n_acc, s_acc, s_op, s_sig)).encode()) & 0x7FFFFFFF
+    digest = repr((K, precision, n_acc, s_acc, s_op, s_sig, p_acc, p_op, p_sig))
+    program = zlib.crc32(digest.encode()) & 0x7FFFFFFF
 
     @wp.func
     def gather(
@@ -145,11 +149,13 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         lacc: wp.array2d(dtype=vD),
         g: int,
     ):
-        """The lanes' state (q, v, the filters' delay lines, strobes, contact masks, history
-        rows, live lanes, the step of the live lanes or -1, whether any has a history row); the
-        accumulators into ``lacc``."""
+        """The lanes' state (q, v, the tangent vector dq, dv, the filters' delay lines, strobes,
+        contact masks, history rows, live lanes, the step of the live lanes or -1, whether any
+        has a history row); the accumulators into ``lacc``."""
         q = M6()
         v = M6()
+        dq = M6()
+        dv = M6()
         hp0 = vD()
         hp1 = vD()
         hp2 = vD()
@@ -171,6 +177,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             for c6 in range(6):
                 q[c6, l] = st.q[c6]
                 v[c6, l] = st.v[c6]
+                dq[c6, l] = st.dq[c6]
+                dv[c6, l] = st.dv[c6]
             for a in range(wp.static(n_acc)):
                 lacc[g, a] = put_d(lacc[g, a], l, st.acc[a])
             hp0[l] = st.hp[0]
@@ -191,7 +199,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                 alive[l] = 1
                 k = st.step
         return (
-            q, v, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3,
+            q, v, dq, dv, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3,
             strobes, drive_p, back_p, rows, alive, k, any_row,
         )  # fmt: skip
 
@@ -202,6 +210,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         l: int,
         q: M6,
         v: M6,
+        dq: M6,
+        dv: M6,
         step: int,
         strobes: vI,
         drive: vK,
@@ -222,6 +232,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         st = states[i]
         st.q = column(q, l)
         st.v = column(v, l)
+        st.dq = column(dq, l)
+        st.dv = column(dv, l)
         st.step = step
         st.strobes = strobes[l]
         fl = 0
@@ -316,8 +328,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         fb.wm_c = wm_c
         fb.wm_s = wm_s
         # lanes that ran away before stay as they are
-        (q, v, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3, strobes, drive_p, back_p, rows, alive, k,
-         any_row) = gather(states, idx, hist_row, lacc, g)  # fmt: skip
+        (q, v, dq, dv, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3, strobes, drive_p, back_p, rows,
+         alive, k, any_row) = gather(states, idx, hist_row, lacc, g)  # fmt: skip
         if k < 0:
             return
         spp = p.spp[0]
@@ -378,7 +390,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                     history_l(history, rows, alive, r, tk, ex0, c, v, a1, force, torque2, d, fb)
             drive_p = drive
             back_p = back
-            qn, vn, change = rk4_l(q, v, a1, drive, back, exh, ex1, p, c)
+            qn, vn, dqn, dvn, change = rk4_l(q, v, a1, drive, back, dq, dv, ex0, exh, ex1, p, c)
             if p.substeps[0] > 1:
                 # a flank opened or closed inside the step: the group redoes it in vector
                 # substeps, the lanes where it happened take their result
@@ -389,15 +401,36 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                         sub[l] = 1
                         n_sub += 1
                 if n_sub != 0:
-                    qs, vs = substeps_l(q, v, ex0, tk, sub, p, c, fb)
+                    qs, vs, dqs, dvs = substeps_l(q, v, dq, dv, ex0, tk, sub, p, c, fb)
                     qn = sel_m(sub, qs, qn)
                     vn = sel_m(sub, vs, vn)
+                    dqn = sel_m(sub, dqs, dqn)
+                    dvn = sel_m(sub, dvs, dvn)
             q = qn
             v = vn
+            dq = dqn
+            dv = dvn
             k += 1
             kp += 1
             if kp == spp:
                 kp = 0
+            if p.lle[0] != 0 and kp == 0:
+                # Benettin renormalisation per lane (the scalar tangent.renormalise), once per
+                # mesh period
+                growth = vD()
+                for l in range(nl):
+                    dql, dvl, norm = renormalise(column(dq, l), column(dv, l), params[idx[l]])
+                    for c6 in range(6):
+                        dq[c6, l] = dql[c6]
+                        dv[c6, l] = dvl[c6]
+                    growth[l] = wp.log(f64(norm))
+                if k > warmup:
+                    psig = wp.matrix_from_rows(vD(f64(1.0)), growth)
+                    for j in range(wp.static(len(p_acc))):
+                        ka = wp.static(p_acc[j])
+                        lacc[g, ka] = apply_l(
+                            wp.static(p_op[j]), lacc[g, ka], psig[wp.static(p_sig[j])]
+                        )
             ex0 = ex1
             t1 = wp.cw_mul(vD(f64(k)), p.dt)
             hit, n_hit = at_boundary(t1, p)
@@ -412,7 +445,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                 if alive[l] != 0:
                     if bad[l] != real(0.0):
                         write_lane(
-                            states, idx[l], l, q, v, k, strobes, drive_p, back_p, 1,
+                            states, idx[l], l, q, v, dq, dv, k, strobes, drive_p, back_p, 1,
                             hp0, hp1, hp2, hp3, lacc, g, lp0, lp1, lp2, lp3,
                         )  # fmt: skip
                         alive[l] = 0
@@ -423,7 +456,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         for l in range(nl):
             if alive[l] != 0:
                 write_lane(
-                    states, idx[l], l, q, v, k, strobes, drive_p, back_p, 0,
+                    states, idx[l], l, q, v, dq, dv, k, strobes, drive_p, back_p, 0,
                     hp0, hp1, hp2, hp3, lacc, g, lp0, lp1, lp2, lp3,
                 )  # fmt: skip
 

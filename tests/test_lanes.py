@@ -151,3 +151,22 @@ def test_vector_substeps_double_sided_mix_bit_identical(precision):
     assert np.nanmin(scalar.stats["impacts_drive"]) > 0
     assert np.sum(scalar.stats["impacts_back"] > 0) > n // 2
     _assert_identical(scalar, lane)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_lanes_lyapunov_bit_identical(precision):
+    # lyapunov = on in the lanes: the tangent vector through the plain steps and the vector
+    # impact substeps, the renormalisation and the exponent's accumulators; a mix with it off
+    # (two lane groups) and a few instances running away
+    settings = {
+        **_mixed(precision),
+        "lyapunov": np.where(np.arange(N) % 5 == 0, "off", "on"),
+        "divergence_limit": np.where(np.arange(N) % 7 == 3, 6.86e-6, 1e-3),
+    }
+    cols = keys.resolve({**settings, "kernel_variant": "lanes"}, N)
+    assert lanes.unsupported(build(cols, np.arange(N), precision=precision).params) is None
+    scalar, lane = _pair(settings, history_ids=[0, 6], threads=1)
+    assert np.isfinite(scalar.stats["lle"]).sum() > N // 2
+    assert 0 < (scalar.state["diverged"] != 0).sum() < N
+    assert np.nanmax(scalar.stats["impacts_drive"]) > 0
+    _assert_identical(scalar, lane)
