@@ -1,9 +1,11 @@
-"""The lane kernel's physics (:mod:`~gearsweep.kernels.lanes`): the linear contact law and
-the RK4 step for K lanes at once, branch-free (the operations of :func:`contact.accel` and
-:func:`stepping.rk4_step` in the same order, per lane), the runaway test (the template
-:func:`stepping.beyond` compiled for lanes) and the exact excitation of the lanes at a mesh or
-flank boundary (the scalar :func:`excitation.excitation` per lane). A lane whose contact state
-changed inside a step redoes it with the scalar :func:`stepping.substeps` (in the kernel).
+"""The lane kernel's physics (:mod:`~gearsweep.kernels.lanes`): the linear contact law, its
+Jacobian on the tangent vector and the RK4 step for K lanes at once, branch-free (the
+operations of :func:`contact.accel`, :func:`tangent.tangent_accel` and
+:func:`stepping.rk4_step` in the same order, per lane), the impact substeps in vector code (the
+operations of :func:`stepping.substeps`, with :func:`excitation.excitation`'s directly
+evaluated harmonics and W-M sum: cosines and sines for the lanes that need them only), the
+runaway test (the template :func:`stepping.beyond` compiled for lanes) and the exact excitation
+of the lanes at a mesh or flank boundary (the scalar :func:`excitation.excitation` per lane).
 """
 
 import functools
@@ -18,8 +20,8 @@ __all__ = ["build"]
 
 @functools.cache
 def build(precision: str, lanes: int) -> SimpleNamespace:
-    """``along_loa``, ``accel_l``, ``rk4_l``, ``runaway_l`` and ``exact_l`` for ``precision``
-    and K = ``lanes``."""
+    """``along_loa``, ``accel_l``, ``tangent_accel_l``, ``rk4_l``, ``runaway_l``, ``exact_l``,
+    ``direct_l`` and ``substeps_l`` for ``precision`` and K = ``lanes``."""
     K = lanes
     t = structs.build(precision)
     real, f64 = t.real, t.f64

@@ -3,32 +3,39 @@
 Same model and, per instance, the same floating-point operations in the same order as the
 scalar kernel of :mod:`~gearsweep.kernels.integrator`, so the results are bit-identical
 (``docs/model.md`` section 8, *Lane kernel*). What differs is the layout: every per-instance
-quantity of the hot loop (state, excitation, forces) is a K-vector or a 6 x K matrix, the streaming
-accumulators K-vectors in a per-thread scratch array updated in place, and Warp's vector
-templates are small fixed-length loops that clang vectorises (``-march=native``).
+quantity of the hot loop (state, tangent vector, excitation, forces) is a K-vector or a 6 x K
+matrix, the streaming accumulators K-vectors in a per-thread scratch array updated in place,
+and Warp's vector templates are small fixed-length loops that clang vectorises
+(``-march=native``).
 
 Scope: the steady phasor path (``wm_evaluation = phasor``, no start-up ramp), linear
-contact, no friction, no Lyapunov exponent -- the default model and most sweeps. Anything
-else (:func:`unsupported` says why) runs the scalar kernel. Inside that scope:
+contact, no friction, with or without the Lyapunov exponent -- the default model and most
+sweeps. Anything else (:func:`unsupported` says why) runs the scalar kernel. Inside that scope:
 
-- the contact law, dead zone and damping switch are branch-free per lane (min / max and
-  selects on 0/1 masks);
+- the contact law, dead zone, damping switch and the tangent's Jacobian are branch-free per
+  lane (min / max and selects on 0/1 masks);
 - control flow is uniform per thread: lanes are grouped (:func:`plan`) by every integer that
   steers the loop (steps per period, warm-up, length, W-M terms, substeps, history stride,
-  start step, contact-only damping), a short last group repeats its last instance;
-- the rare per-lane events run the scalar kernel's own device functions for that lane only
-  (a masked scalar fallback): the impact substeps of a lane whose contact state changed
-  inside the step, the exact re-evaluation of the excitation at a mesh or flank boundary, the
-  phasor re-anchoring (a cosine and sine per term), Poincare strobes and history samples;
+  start step, contact-only damping, Lyapunov on / off), a short last group repeats its last
+  instance;
+- a step in which a lane's contact state changed is redone by the whole group in vector
+  substeps (:func:`lane_stepping.build`'s ``substeps_l``: the scalar
+  :func:`stepping.substeps` operation for operation, with the directly evaluated excitations'
+  cosines and sines computed for the changed lanes only), and the changed lanes take that
+  result;
+- the other rare per-lane events run the scalar kernel's own device functions for that lane
+  only (a masked scalar fallback): the exact re-evaluation of the excitation at a mesh or
+  flank boundary, the phasor re-anchoring (a cosine and sine per term), the tangent's
+  renormalisation once per mesh period, Poincare strobes and history samples;
 - a lane that runs away is written out at once (as the scalar kernel stops) and then carried
   along masked (its arithmetic continues but is never stored).
 
 The observers and tests are the scalar kernel's own parts, not copies: the per-step signals and
 the accumulator ops are generated from the outputs table (:func:`observers.generated`) and the
-updates run its program (:func:`observers.program`), the W-M sums of the backlash pair and the
-runaway test are templates compiled for lanes (:func:`excitation.wm_sums`,
-:func:`stepping.beyond`; :mod:`~gearsweep.kernels.twins`), and the phasor anchoring and history
-writes call the scalar device functions per lane.
+updates run its program (:func:`observers.program`, per step and per period), the W-M sums of
+the backlash pair and the runaway test are templates compiled for lanes
+(:func:`excitation.wm_sums`, :func:`stepping.beyond`; :mod:`~gearsweep.kernels.twins`), and the
+phasor anchoring, renormalisation and history writes call the scalar device functions per lane.
 """
 
 import functools
