@@ -1,11 +1,14 @@
 """Lane-kernel rows of ``gearsweep bench``: instance-steps/s of the lane kernel (K instances per
 Warp thread in SIMD lanes, kernels/lanes.py) against today's scalar kernel in the same run, at
-N = 1e4 and 1e5 on 1 and every core, both precisions, for the steady default model and the
-150 N rattling case, plus the lane-width comparison and the fraction of the vector peak.
+N = 1e4 and 1e5 on 1 and every core, both precisions, for the configurations of :data:`CASES`
+(the steady default model, the impacting default-study pair and paper case 2, the 150 N
+rattling case, the impacting ones with the Lyapunov exponent on), plus the lane-width comparison
+and the fraction of the vector peak.
 
 Also runnable alone (the full bench takes minutes more)::
 
     python -m gearsweep.bench.lanes [--sizes 10000,100000] [--threads 1,2] [--repeat 3]
+        [--cases "steady default;paper case 2 steady"]
 """
 
 from __future__ import annotations
@@ -36,19 +39,19 @@ STUDY_MODEL = {
     "drive_damping": 20.0,
     "D": 1.5,
 }
+DEFAULT_STUDY = {**STUDY_MODEL, "speed_rph": 36000.0, "load": 150.0}
+PAPER_CASE2 = {**STUDY_MODEL, "speed_rph": 12000.0, "load": 150.0, "wm_amplitude": "rms"}
 #: The four configurations of issue 24: flanks never touch; the default study's pair at
 #: 36,000 r/h and 150 N (double-sided-impact rattling); paper case 2's steady window (150 N,
-#: 12,000 r/h, rattling); the plain defaults at 150 N (drive-flank rattling, always touching).
+#: 12,000 r/h, rattling, no start-up ramp); the plain defaults at 150 N (drive-flank rattling,
+#: always touching); and the two impacting ones with the Lyapunov exponent on.
 CASES = {
     "steady default": {},
-    "default-study 36,000 r/h": {**STUDY_MODEL, "speed_rph": 36000.0, "load": 150.0},
-    "paper case 2 steady": {
-        **STUDY_MODEL,
-        "speed_rph": 12000.0,
-        "load": 150.0,
-        "wm_amplitude": "rms",
-    },
+    "default-study 36,000 r/h": DEFAULT_STUDY,
+    "paper case 2 steady": PAPER_CASE2,
     "150 N rattling": {"load": 150.0, "wm_phases": "random"},
+    "default-study 36,000 r/h, LLE": {**DEFAULT_STUDY, "lyapunov": "on"},
+    "paper case 2 steady, LLE": {**PAPER_CASE2, "lyapunov": "on"},
 }
 #: Lane widths compared per precision (the first is kernels.lanes.DEFAULT_LANES).
 WIDTHS = {"float64": (4, 8), "float32": (8, 16)}
@@ -84,12 +87,18 @@ def lane_config(
 
 
 def configs(
-    sizes: list[int], threads_list: list[int], spp: int, widths: bool = True
+    sizes: list[int],
+    threads_list: list[int],
+    spp: int,
+    widths: bool = True,
+    *,
+    cases: list[str] | None = None,
 ) -> list[Config]:
-    """Scalar and lane rows at every size, thread count, precision and case; with ``widths``
-    the other lane width at the largest thread count and the first size."""
+    """Scalar and lane rows at every size, thread count, precision and case (``cases``, default
+    all of :data:`CASES`); with ``widths`` the other lane width at the largest thread count and
+    the first size."""
     out = []
-    for case in CASES:
+    for case in cases or CASES:
         for precision in PRECISIONS:
             k0 = lanes.DEFAULT_LANES[precision]
             for n in sizes:
@@ -170,7 +179,12 @@ def main(argv=None) -> int:
     ap.add_argument("--target", type=float, default=1.5)
     ap.add_argument("--json", default="")
     ap.add_argument("--no-widths", action="store_true", help="only the default lane width")
+    ap.add_argument("--cases", default="", help="';'-separated names of CASES (default: all)")
     args = ap.parse_args(argv)
+    cases = [c for c in args.cases.split(";") if c] or list(CASES)
+    unknown = sorted(set(cases) - set(CASES))
+    if unknown:
+        ap.error(f"--cases {unknown[0]!r}: allowed {', '.join(CASES)}")
     sizes = [int(s) for s in args.sizes.split(",")]
     ncpu = os.cpu_count() or 1
     threads = sorted({int(t) for t in args.threads.split(",")} if args.threads else {1, ncpu})
@@ -178,7 +192,7 @@ def main(argv=None) -> int:
     info = machine()
     load0 = os.getloadavg()[0]
     started = time.strftime("%Y-%m-%d %H:%M")
-    cfgs = configs(sizes, threads, spp, widths=not args.no_widths)
+    cfgs = configs(sizes, threads, spp, widths=not args.no_widths, cases=cases)
     measure(cfgs, args.repeat, args.target)
     res = {
         "machine": info,

@@ -1,11 +1,10 @@
 """The lane kernel's physics (:mod:`~gearsweep.kernels.lanes`): the linear contact law, its
 Jacobian on the tangent vector and the RK4 step for K lanes at once, branch-free (the
 operations of :func:`contact.accel`, :func:`tangent.tangent_accel` and
-:func:`stepping.rk4_step` in the same order, per lane), the impact substeps in vector code (the
-operations of :func:`stepping.substeps`, with :func:`excitation.excitation`'s directly
-evaluated harmonics and W-M sum: cosines and sines for the lanes that need them only), the
-runaway test (the template :func:`stepping.beyond` compiled for lanes) and the exact excitation
-of the lanes at a mesh or flank boundary (the scalar :func:`excitation.excitation` per lane).
+:func:`stepping.rk4_step` in the same order, per lane), the runaway test (the template
+:func:`stepping.beyond` compiled for lanes) and the exact excitation of the lanes at a mesh or
+flank boundary (the scalar :func:`excitation.excitation` per lane). A lane whose contact state
+changed inside a step redoes it with the scalar :func:`stepping.substeps` (in the kernel).
 """
 
 import functools
@@ -20,17 +19,16 @@ __all__ = ["build"]
 
 @functools.cache
 def build(precision: str, lanes: int) -> SimpleNamespace:
-    """``along_loa``, ``accel_l``, ``tangent_accel_l``, ``rk4_l``, ``runaway_l``, ``exact_l``,
-    ``direct_l`` and ``substeps_l`` for ``precision`` and K = ``lanes``."""
+    """``along_loa``, ``accel_l``, ``tangent_accel_l``, ``rk4_l``, ``runaway_l`` and ``exact_l``
+    for ``precision`` and K = ``lanes``."""
     K = lanes
     t = structs.build(precision)
-    real, f64 = t.real, t.f64
+    real = t.real
     lt = lane_types.build(precision, K)
     vK, vD, vI, M6, LaneParams = lt.vK, lt.vD, lt.vI, lt.M6, lt.LaneParams
     LExc, LConst, Fallback = lt.LExc, lt.LConst, lt.Fallback
-    bc, gt, sel, lane_exc, harmonics = lt.bc, lt.gt, lt.sel, lt.lane_exc, lt.harmonics
-    ex = excitation.build(precision)
-    evaluate, boundary_frac = ex.excitation, ex.boundary_frac
+    bc, gt, sel, lane_exc = lt.bc, lt.gt, lt.sel, lt.lane_exc
+    evaluate = excitation.build(precision).excitation
 
     @wp.func(inline=True)
     def along_loa(q: M6, e: vK, p: LaneParams) -> vK:
@@ -182,90 +180,6 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             dvn = dv + wp.cw_mul(hs, b1 + real(2.0) * (b2 + b3) + b4)
         return qn, vn, dqn, dvn, change
 
-    @wp.func(inline=True)
-    def direct_l(t: vD, side: int, mask: vI, p: LaneParams, c: LConst, fb: Fallback) -> LExc:
-        """:func:`excitation.excitation` of mode 0 (the harmonics and the W-M sum evaluated
-        directly; steady speed, no friction) at ``t`` [s], ``side`` as there, in the lanes of
-        ``mask`` (the cosines and sines per lane, the rest in vector code; other lanes
-        undefined)."""
-        phi = wp.cw_mul(p.omega, t)
-        um = wp.cw_mul(p.mesh_turns, phi)
-        uf = wp.cw_mul(p.flank_turns, phi)
-        cm = vK()
-        sm = vK()
-        ff = vK()
-        nl = int(K)  # noqa: UP018 (a loop over lanes, not K inlined copies)
-        for l in range(nl):
-            if mask[l] != 0:
-                fm, at_mesh = boundary_frac(um[l], side)
-                phm = real(f64(6.283185307179586) * fm)
-                cm[l] = wp.cos(phm)
-                sm[l] = wp.sin(phm)
-                fu, at_wrap = boundary_frac(uf[l], side)
-                ff[l] = real(fu)
-        x = harmonics(cm, sm, p, c, LExc())
-        z = vK()
-        for n in range(p.n_terms[0]):
-            cw = vK()
-            sw = vK()
-            cn = vK()
-            sn = vK()
-            for l in range(nl):
-                if mask[l] != 0:
-                    i = fb.idx[l]
-                    a = fb.wm_w[i, n] * ff[l]
-                    cw[l] = wp.cos(a)
-                    sw[l] = wp.sin(a)
-                    cn[l] = fb.wm_c[i, n]
-                    sn[l] = fb.wm_s[i, n]
-            z = z + (wp.cw_mul(cn, cw) - wp.cw_mul(sn, sw))
-        x.bm = p.b0 - z
-        return x
-
-    @wp.func(inline=True)
-    def substeps_l(
-        q: M6,
-        v: M6,
-        dq: M6,
-        dv: M6,
-        ex0: LExc,
-        t: vD,
-        mask: vI,
-        p: LaneParams,
-        c: LConst,
-        fb: Fallback,
-    ):
-        """:func:`stepping.substeps` in vector code: the step of ``p.dt`` from ``t`` [s] (state
-        and excitation ``ex0`` at its start) redone in ``p.substeps`` RK4 substeps with directly
-        evaluated excitations, the tangent vector (dq, dv) carried along where the group has
-        ``lle`` set, in the lanes of ``mask`` (other lanes undefined)."""
-        n_sub = p.substeps[0]
-        hs = wp.cw_div(p.dt, vD(f64(n_sub)))
-        cs = LConst()
-        cs.gx = c.gx
-        cs.gy = c.gy
-        cs.arm1 = c.arm1
-        cs.arm2 = c.arm2
-        cs.rom = c.rom
-        cs.omega = c.omega
-        cs.z1dphi = c.z1dphi
-        cs.h = vK(hs)
-        cs.half = real(0.5) * cs.h
-        cs.sixth = cs.h / real(6.0)
-        qn = q
-        vn = v
-        dqn = dq
-        dvn = dv
-        exs = ex0
-        for j in range(n_sub):
-            ts = t + f64(j) * hs
-            exm = direct_l(ts + f64(0.5) * hs, 0, mask, p, c, fb)
-            exe = direct_l(ts + hs, -1, mask, p, c, fb)
-            a_s, f_s, t_s, d_s, e_s, dr_s, bk_s = accel_l(qn, vn, exs, p, cs)
-            qn, vn, dqn, dvn, ch = rk4_l(qn, vn, a_s, dr_s, bk_s, dqn, dvn, exs, exm, exe, p, cs)
-            exs = exe
-        return qn, vn, dqn, dvn
-
     beyond_l = twins.instantiate(stepping.beyond, lt.names)
 
     @wp.func(inline=True)
@@ -296,6 +210,4 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         rk4_l=rk4_l,
         runaway_l=runaway_l,
         exact_l=exact_l,
-        direct_l=direct_l,
-        substeps_l=substeps_l,
     )

@@ -160,10 +160,11 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         return x
 
     @wp.func(inline=True)
-    def harmonics(cm: vK, sm: vK, p: LaneParams, c: LConst, ex: LExc) -> LExc:
-        """``ex`` with the mesh stiffness [N/m], static transmission error [m] and its rate
-        [m/s] of excitation() from the mesh phasor (cos, sin) ``cm``, ``sm`` (steady speed)."""
+    def rotate(mzc: vK, mzs: vK, rc: vK, rs: vK, p: LaneParams, c: LConst, ex: LExc) -> LExc:
+        """Mesh harmonics of excitation() modes 1 / 2: the phasor rotated by (rc, rs)."""
         x = ex
+        cm = wp.cw_mul(mzc, rc) - wp.cw_mul(mzs, rs)
+        sm = wp.cw_mul(mzc, rs) + wp.cw_mul(mzs, rc)
         x.mzc = cm
         x.mzs = sm
         one = vK(real(1.0))
@@ -173,13 +174,6 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         x.e = wp.cw_mul(p.e1, wp.cw_mul(sm, p.cpe) + wp.cw_mul(cm, p.spe))
         x.edot = wp.cw_mul(wp.cw_mul(p.e1, wp.cw_mul(cm, p.cpe) - wp.cw_mul(sm, p.spe)), c.z1dphi)
         return x
-
-    @wp.func(inline=True)
-    def rotate(mzc: vK, mzs: vK, rc: vK, rs: vK, p: LaneParams, c: LConst, ex: LExc) -> LExc:
-        """Mesh harmonics of excitation() modes 1 / 2: the phasor rotated by (rc, rs)."""
-        cm = wp.cw_mul(mzc, rc) - wp.cw_mul(mzs, rs)
-        sm = wp.cw_mul(mzc, rs) + wp.cw_mul(mzs, rc)
-        return harmonics(cm, sm, p, c, ex)
 
     @wp.func(inline=True)
     def at_boundary(t: vD, p: LaneParams):
@@ -301,7 +295,6 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         biquads_l=biquads_l,
         scalar_exc=scalar_exc,
         rotate=rotate,
-        harmonics=harmonics,
         at_boundary=at_boundary,
         consts=consts,
         column=column,

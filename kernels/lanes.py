@@ -18,14 +18,11 @@ sweeps. Anything else (:func:`unsupported` says why) runs the scalar kernel. Ins
   steers the loop (steps per period, warm-up, length, W-M terms, substeps, history stride,
   start step, contact-only damping, Lyapunov on / off), a short last group repeats its last
   instance;
-- a step in which a lane's contact state changed is redone by the whole group in vector
-  substeps (:func:`lane_stepping.build`'s ``substeps_l``: the scalar
-  :func:`stepping.substeps` operation for operation, with the directly evaluated excitations'
-  cosines and sines computed for the changed lanes only), and the changed lanes take that
-  result;
-- the other rare per-lane events run the scalar kernel's own device functions for that lane
-  only (a masked scalar fallback): the exact re-evaluation of the excitation at a mesh or
-  flank boundary, the phasor re-anchoring (a cosine and sine per term), the tangent's
+- the rare per-lane events run the scalar kernel's own device functions for that lane only (a
+  masked scalar fallback): the impact substeps of a lane whose contact state changed inside
+  the step (:func:`stepping.substeps`, tangent vector included; a group-wide vector version
+  was measured slower, reports/benchmarks.md), the exact re-evaluation of the excitation at a
+  mesh or flank boundary, the phasor re-anchoring (a cosine and sine per term), the tangent's
   renormalisation once per mesh period, Poincare strobes and history samples;
 - a lane that runs away is written out at once (as the scalar kernel stops) and then carried
   along masked (its arithmetic continues but is never stored).
@@ -50,6 +47,7 @@ from gearsweep.kernels import (
     lane_types,
     observers,
     outputs,
+    stepping,
     structs,
     tangent,
 )
@@ -134,7 +132,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     ls = lane_stepping.build(precision, K)
     accel_l, rk4_l, runaway_l = ls.accel_l, ls.rk4_l, ls.runaway_l
     exact_l = ls.exact_l
-    substeps_l = ls.substeps_l
+    substeps = stepping.build(precision).substeps
     gen = observers.generated(lt.names)
     signals_l, apply_l = gen.signals, gen.apply_op
     s_acc, s_op, s_sig = zip(*observers.program("step"), strict=True)
@@ -255,16 +253,6 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         for a in range(wp.static(n_acc)):
             st.acc[a] = lacc[g, a][l]
         states[i] = st
-
-    @wp.func(inline=True)
-    def sel_m(m: vI, a: M6, b: M6) -> M6:
-        """``a`` in the lanes where the mask ``m`` is non-zero, else ``b``."""
-        r = b
-        for l in range(wp.static(K)):
-            if m[l] != 0:
-                for c6 in range(6):
-                    r[c6, l] = a[c6, l]
-        return r
 
     @wp.func(inline=True)
     def strobe_l(strobe: wp.array3d(dtype=f64), idx: vI, alive: vI, strobes: vI, d: vK, dd: vK):
@@ -399,20 +387,21 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             back_p = back
             qn, vn, dqn, dvn, change = rk4_l(q, v, a1, drive, back, dq, dv, ex0, exh, ex1, p, c)
             if p.substeps[0] > 1:
-                # a flank opened or closed inside the step: the group redoes it in vector
-                # substeps, the lanes where it happened take their result
-                sub = vI()
-                n_sub = int(0)  # noqa: UP018
-                for l in range(wp.static(K)):
+                # a flank opened or closed inside the step: redo it in substeps, that lane only
+                # (the scalar kernel's substeps, tangent vector included)
+                for l in range(nl):
                     if change[l] != real(0.0) and alive[l] != 0:
-                        sub[l] = 1
-                        n_sub += 1
-                if n_sub != 0:
-                    qs, vs, dqs, dvs = substeps_l(q, v, dq, dv, ex0, tk, sub, p, c, fb)
-                    qn = sel_m(sub, qs, qn)
-                    vn = sel_m(sub, vs, vn)
-                    dqn = sel_m(sub, dqs, dqn)
-                    dvn = sel_m(sub, dvs, dvn)
+                        i = idx[l]
+                        qs, vs, dqs, dvs = substeps(
+                            column(q, l), column(v, l), column(dq, l), column(dv, l),
+                            scalar_exc(ex0, c, l), tk[l], params[i], i, wm_w, wm_c, wm_s,
+                            real(1.0), real(0.0),
+                        )  # fmt: skip
+                        for c6 in range(6):
+                            qn[c6, l] = qs[c6]
+                            vn[c6, l] = vs[c6]
+                            dqn[c6, l] = dqs[c6]
+                            dvn[c6, l] = dvs[c6]
             q = qn
             v = vn
             dq = dqn

@@ -170,3 +170,22 @@ def test_lanes_lyapunov_bit_identical(precision):
     assert 0 < (scalar.state["diverged"] != 0).sum() < N
     assert np.nanmax(scalar.stats["impacts_drive"]) > 0
     _assert_identical(scalar, lane)
+
+
+def test_lane_bench_cases():
+    from gearsweep.bench import lanes as lane_bench
+
+    cfgs = lane_bench.configs([16], [1], 64, widths=False, cases=["paper case 2 steady, LLE"])
+    assert [(c.impl, c.precision) for c in cfgs] == [
+        ("Warp scalar", "float32"),
+        ("Warp lanes K=8", "float32"),
+        ("Warp scalar", "float64"),
+        ("Warp lanes K=4", "float64"),
+    ]
+    # every case is a model the lane kernel covers (else kernel_variant = lanes is an error)
+    for case, extra in lane_bench.CASES.items():
+        cols = keys.resolve({**extra, "kernel_variant": "lanes"}, 2)
+        params = build(cols, np.arange(2), precision="float64").params
+        assert lanes.unsupported(params) is None, case
+    with pytest.raises(SystemExit):
+        lane_bench.main(["--cases", "no such case"])
