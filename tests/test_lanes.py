@@ -127,10 +127,10 @@ def test_plan_groups_equal_loop_integers_and_pads():
 
 
 @pytest.mark.parametrize("precision", ["float64", "float32"])
-def test_vector_substeps_double_sided_mix_bit_identical(precision):
+def test_lanes_double_sided_impact_mix_bit_identical(precision):
     # the default study's model at 36,000 r/h (double-sided impacts in most instances: several
     # lanes of a group change contact state in the same steps, others not), two substep counts
-    # (two lane groups, one padded): the vector substeps give the scalar kernel's bits
+    # (two lane groups, one padded): the lanes' impact substeps give the scalar kernel's bits
     n = 11
     settings = {
         "wm_phases": "random",
@@ -155,8 +155,8 @@ def test_vector_substeps_double_sided_mix_bit_identical(precision):
 
 @pytest.mark.parametrize("precision", ["float64", "float32"])
 def test_lanes_lyapunov_bit_identical(precision):
-    # lyapunov = on in the lanes: the tangent vector through the plain steps and the vector
-    # impact substeps, the renormalisation and the exponent's accumulators; a mix with it off
+    # lyapunov = on in the lanes: the tangent vector through the plain steps and the impact
+    # substeps, the renormalisation and the exponent's accumulators; a mix with it off
     # (two lane groups) and a few instances running away
     settings = {
         **_mixed(precision),
