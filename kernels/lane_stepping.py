@@ -1,5 +1,6 @@
-"""The lane kernel's physics (:mod:`~gearsweep.kernels.lanes`): the linear contact law and
-the RK4 step for K lanes at once, branch-free (the operations of :func:`contact.accel` and
+"""The lane kernel's physics (:mod:`~gearsweep.kernels.lanes`): the linear contact law, its
+Jacobian on the tangent vector and the RK4 step for K lanes at once, branch-free (the
+operations of :func:`contact.accel`, :func:`tangent.tangent_accel` and
 :func:`stepping.rk4_step` in the same order, per lane), the runaway test (the template
 :func:`stepping.beyond` compiled for lanes) and the exact excitation of the lanes at a mesh or
 flank boundary (the scalar :func:`excitation.excitation` per lane). A lane whose contact state
@@ -18,8 +19,8 @@ __all__ = ["build"]
 
 @functools.cache
 def build(precision: str, lanes: int) -> SimpleNamespace:
-    """``along_loa``, ``accel_l``, ``rk4_l``, ``runaway_l`` and ``exact_l`` for ``precision``
-    and K = ``lanes``."""
+    """``along_loa``, ``accel_l``, ``tangent_accel_l``, ``rk4_l``, ``runaway_l`` and ``exact_l``
+    for ``precision`` and K = ``lanes``."""
     K = lanes
     t = structs.build(precision)
     real = t.real
@@ -84,19 +85,62 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         return a, force, torque2, d, dd, drive, back
 
     @wp.func(inline=True)
+    def tangent_accel_l(q: M6, v: M6, dq: M6, dv: M6, x: LExc, p: LaneParams, c: LConst) -> M6:
+        """:func:`tangent.tangent_accel` per lane (linear contact; its branches as selects)."""
+        zero = vK()
+        d = along_loa(q, x.e, p)
+        ddl = along_loa(dq, zero, p)
+        dddl = along_loa(dv, zero, p)
+        drive = gt(d, x.bm)
+        back = gt(-d, x.bm)
+        kd = wp.cw_mul(x.km, ddl)
+        df = sel(drive, zero + kd, zero)
+        df = sel(back, df + kd, df)
+        dfc = df
+        df = df + wp.cw_mul(p.c_m, dddl)
+        if p.damp_contact_only[0] != 0:
+            df = sel(drive + back, df, dfc)
+        ndf = -df
+        return wp.matrix_from_rows(
+            wp.cw_mul(
+                wp.cw_mul(ndf, c.gx) - wp.cw_mul(p.cx1, dv[0]) - wp.cw_mul(p.kx1, dq[0]), p.inv_m1
+            ),
+            wp.cw_mul(
+                wp.cw_mul(ndf, c.gy) - wp.cw_mul(p.cy1, dv[1]) - wp.cw_mul(p.ky1, dq[1]), p.inv_m1
+            ),
+            wp.cw_mul(
+                wp.cw_mul(wp.cw_mul(-p.R1, df), c.arm1)
+                - wp.cw_mul(p.k_in, dq[2])
+                - wp.cw_mul(p.c_in, dv[2]),
+                p.inv_I1,
+            ),
+            wp.cw_mul(
+                wp.cw_mul(df, c.gx) - wp.cw_mul(p.cx2, dv[3]) - wp.cw_mul(p.kx2, dq[3]), p.inv_m2
+            ),
+            wp.cw_mul(
+                wp.cw_mul(df, c.gy) - wp.cw_mul(p.cy2, dv[4]) - wp.cw_mul(p.ky2, dq[4]), p.inv_m2
+            ),
+            wp.cw_mul(wp.cw_mul(wp.cw_mul(p.R2, df), c.arm2), p.inv_I2),
+        )
+
+    @wp.func(inline=True)
     def rk4_l(
         q: M6,
         v: M6,
         a1: M6,
         drive: vK,
         back: vK,
+        dq: M6,
+        dv: M6,
+        ex0: LExc,
         exh: LExc,
         ex1: LExc,
         p: LaneParams,
         c: LConst,
     ):
-        """:func:`stepping.rk4_step` per lane (no tangent vector); ``crossed`` is 1 in the
-        lanes where a stage saw another contact state than (drive, back)."""
+        """:func:`stepping.rk4_step` per lane, with the tangent vector (dq, dv) carried along
+        when the group has ``lle`` set; ``crossed`` is 1 in the lanes where a stage saw another
+        contact state than (drive, back)."""
         hh = bc(c.half)
         q2 = q + wp.cw_mul(hh, v)
         v2 = v + wp.cw_mul(hh, a1)
@@ -119,7 +163,22 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             + wp.abs(dr4 - drive)
             + wp.abs(bk4 - back)
         )
-        return qn, vn, change
+        dqn = dq
+        dvn = dv
+        if p.lle[0] != 0:
+            b1 = tangent_accel_l(q, v, dq, dv, ex0, p, c)
+            dq2 = dq + wp.cw_mul(hh, dv)
+            dv2 = dv + wp.cw_mul(hh, b1)
+            b2 = tangent_accel_l(q2, v2, dq2, dv2, exh, p, c)
+            dq3 = dq + wp.cw_mul(hh, dv2)
+            dv3 = dv + wp.cw_mul(hh, b2)
+            b3 = tangent_accel_l(q3, v3, dq3, dv3, exh, p, c)
+            dq4 = dq + wp.cw_mul(hf, dv3)
+            dv4 = dv + wp.cw_mul(hf, b3)
+            b4 = tangent_accel_l(q4, v4, dq4, dv4, ex1, p, c)
+            dqn = dq + wp.cw_mul(hs, dv + real(2.0) * (dv2 + dv3) + dv4)
+            dvn = dv + wp.cw_mul(hs, b1 + real(2.0) * (b2 + b3) + b4)
+        return qn, vn, dqn, dvn, change
 
     beyond_l = twins.instantiate(stepping.beyond, lt.names)
 
@@ -147,6 +206,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     return SimpleNamespace(
         along_loa=along_loa,
         accel_l=accel_l,
+        tangent_accel_l=tangent_accel_l,
         rk4_l=rk4_l,
         runaway_l=runaway_l,
         exact_l=exact_l,

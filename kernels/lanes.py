@@ -3,32 +3,36 @@
 Same model and, per instance, the same floating-point operations in the same order as the
 scalar kernel of :mod:`~gearsweep.kernels.integrator`, so the results are bit-identical
 (``docs/model.md`` section 8, *Lane kernel*). What differs is the layout: every per-instance
-quantity of the hot loop (state, excitation, forces) is a K-vector or a 6 x K matrix, the streaming
-accumulators K-vectors in a per-thread scratch array updated in place, and Warp's vector
-templates are small fixed-length loops that clang vectorises (``-march=native``).
+quantity of the hot loop (state, tangent vector, excitation, forces) is a K-vector or a 6 x K
+matrix, the streaming accumulators K-vectors in a per-thread scratch array updated in place,
+and Warp's vector templates are small fixed-length loops that clang vectorises
+(``-march=native``).
 
 Scope: the steady phasor path (``wm_evaluation = phasor``, no start-up ramp), linear
-contact, no friction, no Lyapunov exponent -- the default model and most sweeps. Anything
-else (:func:`unsupported` says why) runs the scalar kernel. Inside that scope:
+contact, no friction, with or without the Lyapunov exponent -- the default model and most
+sweeps. Anything else (:func:`unsupported` says why) runs the scalar kernel. Inside that scope:
 
-- the contact law, dead zone and damping switch are branch-free per lane (min / max and
-  selects on 0/1 masks);
+- the contact law, dead zone, damping switch and the tangent's Jacobian are branch-free per
+  lane (min / max and selects on 0/1 masks);
 - control flow is uniform per thread: lanes are grouped (:func:`plan`) by every integer that
   steers the loop (steps per period, warm-up, length, W-M terms, substeps, history stride,
-  start step, contact-only damping), a short last group repeats its last instance;
-- the rare per-lane events run the scalar kernel's own device functions for that lane only
-  (a masked scalar fallback): the impact substeps of a lane whose contact state changed
-  inside the step, the exact re-evaluation of the excitation at a mesh or flank boundary, the
-  phasor re-anchoring (a cosine and sine per term), Poincare strobes and history samples;
+  start step, contact-only damping, Lyapunov on / off), a short last group repeats its last
+  instance;
+- the rare per-lane events run the scalar kernel's own device functions for that lane only (a
+  masked scalar fallback): the impact substeps of a lane whose contact state changed inside
+  the step (:func:`stepping.substeps`, tangent vector included; a group-wide vector version
+  was measured slower, reports/benchmarks.md), the exact re-evaluation of the excitation at a
+  mesh or flank boundary, the phasor re-anchoring (a cosine and sine per term), the tangent's
+  renormalisation once per mesh period, Poincare strobes and history samples;
 - a lane that runs away is written out at once (as the scalar kernel stops) and then carried
   along masked (its arithmetic continues but is never stored).
 
 The observers and tests are the scalar kernel's own parts, not copies: the per-step signals and
 the accumulator ops are generated from the outputs table (:func:`observers.generated`) and the
-updates run its program (:func:`observers.program`), the W-M sums of the backlash pair and the
-runaway test are templates compiled for lanes (:func:`excitation.wm_sums`,
-:func:`stepping.beyond`; :mod:`~gearsweep.kernels.twins`), and the phasor anchoring and history
-writes call the scalar device functions per lane.
+updates run its program (:func:`observers.program`, per step and per period), the W-M sums of
+the backlash pair and the runaway test are templates compiled for lanes
+(:func:`excitation.wm_sums`, :func:`stepping.beyond`; :mod:`~gearsweep.kernels.twins`), and the
+phasor anchoring, renormalisation and history writes call the scalar device functions per lane.
 """
 
 import functools
@@ -45,6 +49,7 @@ from gearsweep.kernels import (
     outputs,
     stepping,
     structs,
+    tangent,
 )
 from gearsweep.kernels.structs import CONTACT_LINEAR, FLAG_BACK, FLAG_DRIVE
 
@@ -62,6 +67,7 @@ GROUP_FIELDS = (
     "substeps",
     "hist_stride",
     "damp_contact_only",
+    "lle",
 )
 
 
@@ -71,7 +77,6 @@ def unsupported(params: np.ndarray) -> str | None:
         (params["phasor"] == 0, "wm_evaluation = direct or a start-up ramp (phasor path only)"),
         (params["contact"] != CONTACT_LINEAR, "contact = hertz (linear contact only)"),
         (params["mu"] != 0, "friction (mu > 0)"),
-        (params["lle"] != 0, "lyapunov = on"),
         (
             params["startup_end"] != 0,
             "startup_periods > 0 (start-up window and settling time: scalar kernel)",
@@ -117,7 +122,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     :mod:`~gearsweep.kernels.observers`)."""
     K = lanes
     t = structs.build(precision)
-    real, f64, vec6, Params, State = t.real, t.f64, t.vec6, t.Params, t.State
+    real, f64, Params, State = t.real, t.f64, t.Params, t.State
     lt = lane_types.build(precision, K)
     vK, vD, vI, M6, LaneParams = lt.vK, lt.vD, lt.vI, lt.M6, lt.LaneParams
     LExc, LConst, Fallback = lt.LExc, lt.LConst, lt.Fallback
@@ -132,11 +137,14 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     signals_l, apply_l = gen.signals, gen.apply_op
     s_acc, s_op, s_sig = zip(*observers.program("step"), strict=True)
     write_history = observers.build(precision).write_history
+    renormalise = tangent.build(precision).renormalise
+    p_acc, p_op, p_sig = zip(*observers.program("period"), strict=True)
     n_acc = len(outputs.ACCUMULATORS)
     # wp.static values inside unrolled loops are not in Warp's cache key: a digest of them,
     # kept to 31 bits so the generated C++ constant fits an int32 (the full CRC-32 drew a
     # truncation warning; the constant is unused, so no result depended on it)
-    program = zlib.crc32(repr((K, precision, n_acc, s_acc, s_op, s_sig)).encode()) & 0x7FFFFFFF
+    digest = repr((K, precision, n_acc, s_acc, s_op, s_sig, p_acc, p_op, p_sig))
+    program = zlib.crc32(digest.encode()) & 0x7FFFFFFF
 
     @wp.func
     def gather(
@@ -146,11 +154,13 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         lacc: wp.array2d(dtype=vD),
         g: int,
     ):
-        """The lanes' state (q, v, the filters' delay lines, strobes, contact masks, history
-        rows, live lanes, the step of the live lanes or -1, whether any has a history row); the
-        accumulators into ``lacc``."""
+        """The lanes' state (q, v, the tangent vector dq, dv, the filters' delay lines, strobes,
+        contact masks, history rows, live lanes, the step of the live lanes or -1, whether any
+        has a history row); the accumulators into ``lacc``."""
         q = M6()
         v = M6()
+        dq = M6()
+        dv = M6()
         hp0 = vD()
         hp1 = vD()
         hp2 = vD()
@@ -172,6 +182,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             for c6 in range(6):
                 q[c6, l] = st.q[c6]
                 v[c6, l] = st.v[c6]
+                dq[c6, l] = st.dq[c6]
+                dv[c6, l] = st.dv[c6]
             for a in range(wp.static(n_acc)):
                 lacc[g, a] = put_d(lacc[g, a], l, st.acc[a])
             hp0[l] = st.hp[0]
@@ -192,7 +204,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                 alive[l] = 1
                 k = st.step
         return (
-            q, v, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3,
+            q, v, dq, dv, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3,
             strobes, drive_p, back_p, rows, alive, k, any_row,
         )  # fmt: skip
 
@@ -203,6 +215,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         l: int,
         q: M6,
         v: M6,
+        dq: M6,
+        dv: M6,
         step: int,
         strobes: vI,
         drive: vK,
@@ -223,6 +237,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         st = states[i]
         st.q = column(q, l)
         st.v = column(v, l)
+        st.dq = column(dq, l)
+        st.dv = column(dv, l)
         st.step = step
         st.strobes = strobes[l]
         fl = 0
@@ -307,8 +323,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         fb.wm_c = wm_c
         fb.wm_s = wm_s
         # lanes that ran away before stay as they are
-        (q, v, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3, strobes, drive_p, back_p, rows, alive, k,
-         any_row) = gather(states, idx, hist_row, lacc, g)  # fmt: skip
+        (q, v, dq, dv, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3, strobes, drive_p, back_p, rows,
+         alive, k, any_row) = gather(states, idx, hist_row, lacc, g)  # fmt: skip
         if k < 0:
             return
         spp = p.spp[0]
@@ -369,25 +385,48 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                     history_l(history, rows, alive, r, tk, ex0, c, v, a1, force, torque2, d, fb)
             drive_p = drive
             back_p = back
-            qn, vn, change = rk4_l(q, v, a1, drive, back, exh, ex1, p, c)
+            qn, vn, dqn, dvn, change = rk4_l(q, v, a1, drive, back, dq, dv, ex0, exh, ex1, p, c)
             if p.substeps[0] > 1:
                 # a flank opened or closed inside the step: redo it in substeps, that lane only
+                # (the scalar kernel's substeps, tangent vector included)
                 for l in range(nl):
                     if change[l] != real(0.0) and alive[l] != 0:
                         i = idx[l]
                         qs, vs, dqs, dvs = substeps(
-                            column(q, l), column(v, l), vec6(), vec6(), scalar_exc(ex0, c, l),
-                            tk[l], params[i], i, wm_w, wm_c, wm_s, real(1.0), real(0.0),
+                            column(q, l), column(v, l), column(dq, l), column(dv, l),
+                            scalar_exc(ex0, c, l), tk[l], params[i], i, wm_w, wm_c, wm_s,
+                            real(1.0), real(0.0),
                         )  # fmt: skip
                         for c6 in range(6):
                             qn[c6, l] = qs[c6]
                             vn[c6, l] = vs[c6]
+                            dqn[c6, l] = dqs[c6]
+                            dvn[c6, l] = dvs[c6]
             q = qn
             v = vn
+            dq = dqn
+            dv = dvn
             k += 1
             kp += 1
             if kp == spp:
                 kp = 0
+            if p.lle[0] != 0 and kp == 0:
+                # Benettin renormalisation per lane (the scalar tangent.renormalise), once per
+                # mesh period
+                growth = vD()
+                for l in range(nl):
+                    dql, dvl, norm = renormalise(column(dq, l), column(dv, l), params[idx[l]])
+                    for c6 in range(6):
+                        dq[c6, l] = dql[c6]
+                        dv[c6, l] = dvl[c6]
+                    growth[l] = wp.log(f64(norm))
+                if k > warmup:
+                    psig = wp.matrix_from_rows(vD(f64(1.0)), growth)
+                    for j in range(wp.static(len(p_acc))):
+                        ka = wp.static(p_acc[j])
+                        lacc[g, ka] = apply_l(
+                            wp.static(p_op[j]), lacc[g, ka], psig[wp.static(p_sig[j])]
+                        )
             ex0 = ex1
             t1 = wp.cw_mul(vD(f64(k)), p.dt)
             hit, n_hit = at_boundary(t1, p)
@@ -402,7 +441,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                 if alive[l] != 0:
                     if bad[l] != real(0.0):
                         write_lane(
-                            states, idx[l], l, q, v, k, strobes, drive_p, back_p, 1,
+                            states, idx[l], l, q, v, dq, dv, k, strobes, drive_p, back_p, 1,
                             hp0, hp1, hp2, hp3, lacc, g, lp0, lp1, lp2, lp3,
                         )  # fmt: skip
                         alive[l] = 0
@@ -413,7 +452,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         for l in range(nl):
             if alive[l] != 0:
                 write_lane(
-                    states, idx[l], l, q, v, k, strobes, drive_p, back_p, 0,
+                    states, idx[l], l, q, v, dq, dv, k, strobes, drive_p, back_p, 0,
                     hp0, hp1, hp2, hp3, lacc, g, lp0, lp1, lp2, lp3,
                 )  # fmt: skip
 

@@ -124,3 +124,68 @@ def test_plan_groups_equal_loop_integers_and_pads():
     assert sorted(set(idx.ravel().tolist())) == [0, 1, 2, 3, 4]
     # the short groups repeat their last row
     assert sorted(idx.tolist()) == [[0, 3, 3, 3], [1, 2, 4, 4]]
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_lanes_double_sided_impact_mix_bit_identical(precision):
+    # the default study's model at 36,000 r/h (double-sided impacts in most instances: several
+    # lanes of a group change contact state in the same steps, others not), two substep counts
+    # (two lane groups, one padded): the lanes' impact substeps give the scalar kernel's bits
+    n = 11
+    settings = {
+        "wm_phases": "random",
+        "te_amplitude": 4e-6,
+        "roughness_rms": 2e-6,
+        "drive_stiffness": 5e4,
+        "drive_damping": 20.0,
+        "speed_rph": 36000.0,
+        "load": np.where(np.arange(n) % 2 == 0, 150.0, 0.0),
+        "D": 1.1 + 0.08 * np.arange(n),
+        "impact_substeps": np.where(np.arange(n) < 7, 8, 3),
+        "warmup_periods": 1,
+        "record_periods": 3,
+        "precision": precision,
+    }
+    scalar = run({**settings, "kernel_variant": "scalar"}, n=n, history_ids=[1, 8], threads=1)
+    lane = run({**settings, "kernel_variant": "lanes"}, n=n, history_ids=[1, 8], threads=1)
+    assert np.nanmin(scalar.stats["impacts_drive"]) > 0
+    assert np.sum(scalar.stats["impacts_back"] > 0) > n // 2
+    _assert_identical(scalar, lane)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_lanes_lyapunov_bit_identical(precision):
+    # lyapunov = on in the lanes: the tangent vector through the plain steps and the impact
+    # substeps, the renormalisation and the exponent's accumulators; a mix with it off
+    # (two lane groups) and a few instances running away
+    settings = {
+        **_mixed(precision),
+        "lyapunov": np.where(np.arange(N) % 5 == 0, "off", "on"),
+        "divergence_limit": np.where(np.arange(N) % 7 == 3, 6.86e-6, 1e-3),
+    }
+    cols = keys.resolve({**settings, "kernel_variant": "lanes"}, N)
+    assert lanes.unsupported(build(cols, np.arange(N), precision=precision).params) is None
+    scalar, lane = _pair(settings, history_ids=[0, 6], threads=1)
+    assert np.isfinite(scalar.stats["lle"]).sum() > N // 2
+    assert 0 < (scalar.state["diverged"] != 0).sum() < N
+    assert np.nanmax(scalar.stats["impacts_drive"]) > 0
+    _assert_identical(scalar, lane)
+
+
+def test_lane_bench_cases():
+    from gearsweep.bench import lanes as lane_bench
+
+    cfgs = lane_bench.configs([16], [1], 64, widths=False, cases=["paper case 2 steady, LLE"])
+    assert [(c.impl, c.precision) for c in cfgs] == [
+        ("Warp scalar", "float32"),
+        ("Warp lanes K=8", "float32"),
+        ("Warp scalar", "float64"),
+        ("Warp lanes K=4", "float64"),
+    ]
+    # every case is a model the lane kernel covers (else kernel_variant = lanes is an error)
+    for case, extra in lane_bench.CASES.items():
+        cols = keys.resolve({**extra, "kernel_variant": "lanes"}, 2)
+        params = build(cols, np.arange(2), precision="float64").params
+        assert lanes.unsupported(params) is None, case
+    with pytest.raises(SystemExit):
+        lane_bench.main(["--cases", "no such case"])
