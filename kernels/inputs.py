@@ -260,7 +260,7 @@ def _wm_terms(c, f, instance: np.ndarray, m: SimpleNamespace) -> SimpleNamespace
         table = np.asarray(c["backlash_model"]) == "seed_table"  # constant backlash, no W-M
         amps = [np.where(table, 0.0, a) for a in amps]
     ph = [
-        wm.phases(c["wm_phases"], seed=c["seed"], instance=instance, stream=s, n=nn)
+        wm.phases(c["wm_phases"], seed=c["seed"], instance=_rng_ids(c, instance), stream=s, n=nn)
         for s in (rng.STREAM_WM_PHASE_PINION, rng.STREAM_WM_PHASE_GEAR)
     ]
     wm_w, wm_c, wm_s = wm.combined_coefficients(
@@ -557,12 +557,19 @@ def _derived(f, m, w, t) -> dict[str, np.ndarray]:
     }
 
 
+def _rng_ids(c, instance: np.ndarray) -> np.ndarray:
+    """Ids that key the random draws with the seed: the ``rng_key`` column where set (>= 0,
+    a study's replicate number under pairing = 'replicate'), else the instance id."""
+    key = np.asarray(c["rng_key"], dtype=np.int64)
+    return np.where(key >= 0, key, np.asarray(instance, dtype=np.int64))
+
+
 def _initial_dte(c, f, m, instance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """delta_0 [m] and delta_dot_0 [m/s] of the ``initial`` keys; NaN for ``equilibrium``.
 
     Units: b_0 (1 um where the backlash is 0) and b_0 w_m, w_m = z_1 Omega_1; ``random`` draws
     both uniformly within +-``initial_dte_range`` / +-``initial_rate_range``, keyed by
-    (seed, instance) like the W-M phases (stream ``rng.STREAM_INITIAL``)."""
+    (seed, :func:`_rng_ids`) like the W-M phases (stream ``rng.STREAM_INITIAL``)."""
     mode = np.asarray(c["initial"])
     bad = (mode != "equilibrium") & (f["ramp_time"] > 0.0)
     if bad.any():
@@ -578,7 +585,7 @@ def _initial_dte(c, f, m, instance: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     rand = mode == "random"
     for seed in np.unique(np.asarray(c["seed"])[rand]):
         rows = rand & (np.asarray(c["seed"]) == seed)
-        u = rng.uniform(int(seed), np.asarray(instance)[rows, None], rng.STREAM_INITIAL, [0, 1])
+        u = rng.uniform(int(seed), _rng_ids(c, instance)[rows, None], rng.STREAM_INITIAL, [0, 1])
         d[rows] = (2.0 * u[:, 0] - 1.0) * f["initial_dte_range"][rows]
         r[rows] = (2.0 * u[:, 1] - 1.0) * f["initial_rate_range"][rows]
     return d * unit, r * rate_unit

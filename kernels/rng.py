@@ -1,7 +1,9 @@
 """Counter-based random numbers: a value depends only on (seed, instance, stream, index).
 
 Instance ``i`` therefore gets the same draws whatever the ensemble size, the chunking or the
-device. The mixer is SplitMix64's finaliser applied to a combination of the four counters
+device. The "instance" counter is the id that keys the draws: the instance id, or under a study's
+``pairing = "replicate"`` (common random numbers) its replicate number. The mixer is
+SplitMix64's finaliser applied to a combination of the four counters
 (statistically good, not cryptographic); it runs vectorised in NumPy ``uint64`` arithmetic.
 """
 

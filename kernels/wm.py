@@ -52,7 +52,9 @@ def amplitude(
 def phases(
     mode: np.ndarray, *, seed: np.ndarray, instance: np.ndarray, stream: int, n: np.ndarray
 ) -> np.ndarray:
-    """W-M phases [rad], shape [N, T]: 0 for ``zero``, U[0, 2 pi) keyed by (seed, instance, n)."""
+    """W-M phases [rad], shape [N, T]: 0 for ``zero``, U[0, 2 pi) keyed by (seed, instance, n);
+    ``instance`` holds the ids that key the draws (instance ids, or a study's replicate numbers
+    under common random numbers)."""
     out = np.zeros(n.shape)
     rand = np.asarray(mode) == "random"
     for s in np.unique(np.asarray(seed)[rand]):

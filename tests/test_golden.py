@@ -4,7 +4,13 @@ bit. Columns added since (new statistics) are allowed; every golden column must 
 
 One deliberate re-base: the Lyapunov columns (``lle``, ``lle_per_period``) of the three tables
 were rewritten when the tangent vector's norm became the energy norm (docs/model.md section 8;
-the regime labels did not change); every other column is still the pre-refactor value."""
+the regime labels did not change); every other column is still the pre-refactor value.
+
+``golden_study.toml`` pins ``pairing = "instance"`` (W-M phases and initial states keyed by
+(seed, instance id), the keying the table was written with): a study's default is now
+``"replicate"`` (common random numbers across the cells, docs/study.md), which would give the
+instances of one replicate the same phases in every cell and so other values. The golden
+tables themselves are unchanged."""
 
 from __future__ import annotations
 

@@ -307,3 +307,58 @@ def test_quoted_table_marks_cost_untestable():
     assert not q["verdict"].str.contains("not reproduced").any()
     assert (q.set_index("claim").loc["1e", "verdict"]) == "not measured"  # no settling column
     assert q["seed's sentence"].map(len).min() > 30
+
+
+def _paired_case(effect: float, *, n: int = 48, spread: float = 0.5, noise: float = 0.03, seed=0):
+    """Paired replicates: value(D, r) = (1 + effect)^((D - 1.1)/0.8) x u_r x e_(D, r), a large
+    replicate factor u_r (lognormal, sigma ``spread``) shared by every D and a small noise e."""
+    rng = np.random.default_rng(seed)
+    u = np.exp(spread * rng.normal(size=n))
+    d = np.repeat(verdicts.PAPER_D, n)
+    r = np.tile(np.arange(n), len(verdicts.PAPER_D))
+    trend = (1.0 + effect) ** ((d - 1.1) / 0.8)
+    s = trend * u[r] * np.exp(noise * rng.normal(size=len(d)))
+    return pd.DataFrame({"D": d, "replicate": r, "omega_gear_std": s})
+
+
+def test_paired_ratio_interval_is_narrower_and_holds_the_true_ratio():
+    """A multiplicative effect x replicate noise: the median per-replicate ratio with a paired
+    bootstrap is much narrower than the ratio of medians, and both contain the true ratio."""
+    frame = _paired_case(-0.3)
+    a, b = verdicts.pairs(frame, "omega_gear_std", 1.1, 1.9)
+    ratio, lo, hi = verdicts.paired_ratio_ci(a, b, n_boot=500)
+    ulo, uhi = verdicts.ratio_ci(a, b, n_boot=500)[1:]
+    assert lo < 0.7 < hi and ulo < 0.7 < uhi
+    assert abs(ratio - 0.7) < 0.02
+    assert (hi - lo) < 0.25 * (uhi - ulo)
+    paired = _verdict(frame, paired=(1,))
+    unpaired = _verdict(frame)
+    assert paired["pairing"] == "paired" and unpaired["pairing"] == "unpaired"
+    assert paired["effect_kind"] == "median per-replicate ratio"
+    assert paired["ratio_unpaired_lo"] == unpaired["ratio_lo"]  # the unpaired one kept beside
+    assert paired["ratio_hi"] - paired["ratio_lo"] < 0.25 * (
+        unpaired["ratio_hi"] - unpaired["ratio_lo"]
+    )
+    assert paired["verdict"] == verdicts.REPRODUCED
+    assert unpaired["rho"] == paired["rho"]  # rho as before
+
+
+def test_paired_ratio_needs_unique_replicates_per_d():
+    """Several cells at one D (replicate ids repeat): no pairing, the unpaired ratio is used."""
+    frame = pd.concat([_paired_case(-0.3), _paired_case(-0.3, seed=1)])
+    assert len(verdicts.pairs(frame, "omega_gear_std", 1.1, 1.9)[0]) == 0
+    assert _verdict(frame, paired=(1,))["pairing"] == "unpaired"
+
+
+def test_resolution_is_the_spread_of_a_median_and_flags_a_smaller_threshold():
+    """Lognormal replicates (sigma 0.2, 64 per D, no trend): the median's 95 % half-width of a
+    D against itself is about 1.96 sqrt(2) sqrt(pi / 2) sigma / sqrt(n) = 8.7 % in log."""
+    frame = _case(0.0, n=64, noise=0.2, seed=3)
+    res = verdicts.resolution(frame, "omega_gear_std", n_boot=1000)
+    want = math.expm1(1.96 * math.sqrt(2.0) * math.sqrt(math.pi / 2.0) * 0.2 / 8.0)
+    assert 0.7 * want < res < 1.4 * want
+    low = _verdict(frame, threshold=0.05)
+    assert low["below_resolution"] and "below the statistic's resolution" in low["effect_reason"]
+    high = _verdict(frame, threshold=0.20)
+    assert not high["below_resolution"] and "resolution" not in high["effect_reason"]
+    assert high["resolution"] == pytest.approx(low["resolution"])

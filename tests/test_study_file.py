@@ -225,6 +225,8 @@ def test_design_columns_equal_keys_resolve():
     design = build_design(study)
     params = design.parameters(0, study.n_instances)
     settings = dict(study.constant_settings(), **params)
+    assert study.pairing == "replicate"  # the study's default: rng_key is the replicate number
+    settings["rng_key"] = design.ids(0, study.n_instances)[2]
     ref = keys.resolve(settings, study.n_instances)
     cols = design.columns(0, study.n_instances)
     assert set(cols) == set(ref)

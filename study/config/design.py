@@ -3,9 +3,11 @@
 Instances are numbered replicate-major, ``instance = replicate * n_cells + cell``, with the grid
 cells in C order over the axes as written (the last axis varies fastest): raising the replicate
 count (or refining some cells, ``gearsweep refine``) appends ids and keeps every existing one,
-with its (cell, replicate), its W-M phases and initial state (keyed by (seed, instance) in the
-kernels) and its draws. The random draws come from :mod:`gearsweep.study.config.sampling`,
-one unit-cube design per grid cell of which a cell with n instances takes the first n points.
+with its (cell, replicate), its W-M phases and initial state (keyed in the kernels by (seed,
+replicate) under the study's ``pairing = "replicate"``, common random numbers across the cells,
+or by (seed, instance) under ``"instance"``) and its draws. The random draws come from
+:mod:`gearsweep.study.config.sampling`, one unit-cube design per grid cell of which a cell with
+n instances takes the first n points.
 The whole design is a pure function of the study (and the per-cell counts), so any set of instance
 ids can be built alone and equals the same rows of the full design: sharding and chunking cannot
 change a draw.
@@ -58,6 +60,8 @@ class Design:
         range or ids."""
         _, cell, rep = self.ids(start, stop)
         cols = {name: values[cell] for name, values in self.cell_cols.items()}
+        if self.study.pairing == "replicate":  # common random numbers across the cells
+            cols["rng_key"] = rep
         for name, values in self.draws.items():
             for col in keys.lookup(name)[1]:
                 cols[col] = values[cell, rep]

@@ -243,6 +243,17 @@ KEYS: dict[str, Key] = {
             choices=("zero", "random"),
         ),
         _k("seed", 0, "-", "random seed of the W-M phases", kind="int", lo=0, hi=2**62),
+        _k(
+            "rng_key",
+            -1,
+            "-",
+            "id that keys the random W-M phases and initial state with the seed: -1 the "
+            "instance id; a study's pairing = 'replicate' sets the replicate number, so "
+            "replicate r has the same draws in every grid cell (common random numbers)",
+            kind="int",
+            lo=-1,
+            hi=2**62,
+        ),
         # contact law
         _k("contact", "linear", "-", "contact law", kind="choice", choices=("linear", "hertz")),
         _k(
@@ -565,6 +576,7 @@ SECTIONS: dict[str, tuple[str, ...]] = {
         "wm_coordinate",
         "wm_phases",
         "seed",
+        "rng_key",
     ),
     "contact": (
         "contact",
@@ -614,7 +626,7 @@ KEYS = {
 ENSEMBLE_KEYS = ("precision", "poincare_points", "kernel_variant", "settle_block_periods")
 #: Keys a study record leaves out while they hold their default (so a study written before
 #: they existed keeps its hash, and means what it meant).
-OMITTED_AT_DEFAULT = SETTLING_KEYS
+OMITTED_AT_DEFAULT = (*SETTLING_KEYS, "rng_key")
 
 
 def column_names() -> list[str]:

@@ -42,6 +42,7 @@ TOP_LEVEL = (
     "description",
     "seed",
     "replicates",
+    "pairing",
     "model",
     "grid",
     "random",
@@ -50,6 +51,11 @@ TOP_LEVEL = (
     "histories",
 )
 SAMPLING_OPTIONS = ("method", "scramble", "strength", "optimization")
+#: What keys the random W-M phases and initial states of a study's instances (``pairing``):
+#: ``replicate`` (common random numbers: replicate r has the same draws in every grid cell, so
+#: cells compare paired; the default) or ``instance`` (every instance its own draws, the keying
+#: of datasets written before pairing existed).
+PAIRINGS = ("replicate", "instance")
 HISTORY_OPTIONS = ("instances", "cells", "replicates", "samples_per_period", "from_start")
 #: Largest study (instances) accepted.
 MAX_INSTANCES = 100_000_000
@@ -101,6 +107,7 @@ class Study:
     integration: dict[str, object]
     part_size: int | None  # None: automatic
     histories: HistorySpec
+    pairing: str = "replicate"  # one of PAIRINGS
 
     @property
     def n_cells(self) -> int:
@@ -130,6 +137,9 @@ class Study:
             "description": self.description,
             "seed": self.seed,
             "replicates": self.replicates,
+            # written only where it is not the keying of the datasets written before it
+            # existed, so the hash of an instance-paired study is unchanged
+            **({"pairing": self.pairing} if self.pairing != "instance" else {}),
             "model": dict(self.model),
             "grid": {k: list(v) for k, v in self.grid.items()},
             "random": {k: d.to_dict() for k, d in self.random.items()},
@@ -215,6 +225,7 @@ def loads(text: str, source: str = "<study>") -> Study:
 def from_record(resolved: dict, source: str) -> Study:
     """The study of a dataset's ``_study.json`` (its resolved ``study``), validated again."""
     data = {k: v for k, v in resolved.items() if k not in ("resolved_model", "varied")}
+    data.setdefault("pairing", "instance")  # a record without it: written before pairing existed
     data["histories"] = {k: v for k, v in resolved.get("histories", {}).items() if v is not None}
     if not data.get("random"):  # the record writes [sampling]'s defaults even without draws
         data.pop("sampling", None)
@@ -242,6 +253,12 @@ def from_data(data: dict, source: str = "<study>") -> Study:
         raise ck.fail("description", f"{description!r} is not a string")
     seed = ck.integer("seed", data.get("seed", 0), 0, 2**62)
     replicates = ck.integer("replicates", data.get("replicates", 1), 1, MAX_INSTANCES)
+    pairing = data.get("pairing", "replicate")
+    if pairing not in PAIRINGS:
+        raise ck.fail(
+            "pairing",
+            f"{pairing!r} is not a pairing: allowed " + ", ".join(repr(p) for p in PAIRINGS),
+        )
 
     model = _model(ck, ck.table(data, "model"))
     integration, part_size = _integration(ck, ck.table(data, "integration"), model)
@@ -310,6 +327,7 @@ def from_data(data: dict, source: str = "<study>") -> Study:
         integration,
         part_size,
         histories,
+        pairing,
     )
 
 
@@ -325,6 +343,12 @@ def _model(ck: _Checker, table: dict) -> dict:
             )
         if name == "seed":
             raise ck.fail("[model] seed", "the W-M phase seed is the study's top-level 'seed'")
+        if name == "rng_key":
+            raise ck.fail(
+                "[model] rng_key",
+                "a study sets it per instance from its top-level 'pairing' ('replicate' or "
+                "'instance')",
+            )
         _known(ck, "[model]", name)
     try:
         keys.resolve(table, 1)
@@ -377,6 +401,8 @@ def _grid(ck: _Checker, table: dict, const: dict) -> dict[str, list]:
                 "the W-M phase seed is the study's top-level 'seed'; "
                 "use replicates for Monte Carlo over phases",
             )
+        if name == "rng_key":
+            raise ck.fail(where, "a study sets it per instance from its top-level 'pairing'")
         if name == "precision":
             raise ck.fail(where, "precision takes one value per study: put it in [integration]")
         if not isinstance(values, list):

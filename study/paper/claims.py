@@ -260,8 +260,24 @@ def readings_frames(d: Data) -> dict[int, pd.DataFrame]:
     return case_frames(d, verdicts.ALL_CASES)
 
 
-def evaluate(frames, *, n_boot: int, seed: int, threshold: float, label: str, claims=None):
-    """The effect-size rule on ``frames`` (all claims by default)."""
+def paired(d: Data) -> bool:
+    """Whether a dataset's replicates are paired across its cells (common random numbers: the
+    study's ``pairing = "replicate"``; a record without ``pairing`` is instance-keyed)."""
+    return d.study.get("pairing") == "replicate"
+
+
+def evaluate(
+    frames,
+    *,
+    n_boot: int,
+    seed: int,
+    threshold: float,
+    label: str,
+    claims=None,
+    paired: tuple[int, ...] = (),
+):
+    """The effect-size rule on ``frames`` (all claims by default); ``paired``: the cases whose
+    frames are replicate-paired (paired effects, :func:`verdicts.evaluate_claims`)."""
     return verdicts.evaluate_claims(
         frames,
         claims or verdicts.CLAIMS,
@@ -270,6 +286,7 @@ def evaluate(frames, *, n_boot: int, seed: int, threshold: float, label: str, cl
         threshold=threshold,
         rule="effect",
         steady_label=label,
+        paired=paired,
     )
 
 
@@ -291,8 +308,9 @@ def effect_table(tab: pd.DataFrame, units: dict[str, str]) -> pd.DataFrame:
                     verdicts.survival_effect(r._asdict())
                     if r.km_medians
                     else f"{r.effect_kind} D={r.D_cmp:g}/{r.D_ref:g}: {1 + r.effect:.3g} "
-                    f"[{1 + r.effect_lo:.3g}, {1 + r.effect_hi:.3g}]"
+                    f"[{1 + r.effect_lo:.3g}, {1 + r.effect_hi:.3g}]" + _unpaired(r)
                 ),
+                "threshold (resolution)": _threshold_text(r),
                 "HL shift / median(D_ref) [95 %]": (
                     f"{r.hl_rel:+.3f} [{r.hl_rel_lo:+.3f}, {r.hl_rel_hi:+.3f}]"
                 ),
@@ -306,6 +324,23 @@ def effect_table(tab: pd.DataFrame, units: dict[str, str]) -> pd.DataFrame:
             }
         )
     return pd.DataFrame(rows)
+
+
+def _unpaired(r) -> str:
+    """The unpaired ratio of medians beside a paired effect (the interval pairing shrinks)."""
+    if r.pairing != "paired":
+        return ""
+    return (
+        f"; unpaired {r.ratio_unpaired:.3g} [{r.ratio_unpaired_lo:.3g}, {r.ratio_unpaired_hi:.3g}]"
+    )
+
+
+def _threshold_text(r) -> str:
+    """The threshold beside the statistic's resolution, flagged where it is below."""
+    if r.km_medians or not np.isfinite(r.resolution):
+        return f"{r.threshold:.0%}"
+    flag = ": threshold below resolution" if r.below_resolution else ""
+    return f"{r.threshold:.0%} ({r.resolution:.1%}{flag})"
 
 
 def contradictions_table() -> pd.DataFrame:

@@ -457,6 +457,55 @@ def ratio_ci(
     return float(np.median(b) / np.median(a)), float(lo), float(hi)
 
 
+def paired_ratio_ci(
+    a: np.ndarray, b: np.ndarray, *, n_boot: int = N_BOOT, seed: int = 0
+) -> tuple[float, float, float]:
+    """Median of the per-replicate ratios b_r / a_r with a paired percentile-bootstrap 95 %
+    interval (replicates resampled, each keeping its pair); ``a`` and ``b`` are aligned by
+    replicate. Pairs with a non-finite value or a_r <= 0 are left out; NaN where fewer than 2
+    pairs remain or a ratio is negative."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    ok = np.isfinite(a) & np.isfinite(b) & (a > 0)
+    r = b[ok] / a[ok]
+    if len(r) < 2 or np.any(r < 0):
+        return math.nan, math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    boot = np.median(r[rng.integers(0, len(r), (n_boot, len(r)))], axis=1)
+    lo, hi = np.percentile(boot, [2.5, 97.5])
+    return float(np.median(r)), float(lo), float(hi)
+
+
+def pairs(frame: pd.DataFrame, col: str, d_ref: float, d_cmp: float) -> tuple[np.ndarray, ...]:
+    """Values of ``col`` at ``d_ref`` and ``d_cmp`` aligned by ``replicate`` (the replicates
+    both D have), for the paired statistics of a replicate-paired dataset."""
+    a = frame.loc[np.isclose(frame["D"], d_ref)].set_index("replicate")[col]
+    b = frame.loc[np.isclose(frame["D"], d_cmp)].set_index("replicate")[col]
+    if not (a.index.is_unique and b.index.is_unique):  # several cells per D: no pairing
+        return np.array([]), np.array([])
+    both = a.index.intersection(b.index).sort_values()
+    return a.loc[both].to_numpy(dtype=float), b.loc[both].to_numpy(dtype=float)
+
+
+def resolution(frame: pd.DataFrame, col: str, *, n_boot: int = N_BOOT, seed: int = 0) -> float:
+    """The statistic's resolution as a relative change: at each D the 95 % half-width of the
+    log ratio of two independent bootstrap medians of the same replicates (the median ratio of
+    a D against itself, which is 1 but for the replicate-to-replicate spread), as exp(half-width)
+    - 1, the median over D. A threshold below it cannot show "no effect" (nor an effect of its
+    size) with these replicates. NaN where no D has 2 positive finite values."""
+    rng = np.random.default_rng(seed)
+    widths = []
+    for _, sub in frame.groupby("D"):
+        x = _finite(sub[col])
+        x = x[x > 0]
+        if len(x) < 2:
+            continue
+        m1 = np.median(x[rng.integers(0, len(x), (n_boot, len(x)))], axis=1)
+        m2 = np.median(x[rng.integers(0, len(x), (n_boot, len(x)))], axis=1)
+        lr = np.log(m1 / m2)
+        widths.append(0.5 * float(np.subtract(*np.percentile(lr, [97.5, 2.5]))))
+    return float(np.expm1(np.median(widths))) if widths else math.nan
+
+
 def hodges_lehmann(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
     """Hodges-Lehmann shift of b against a (median of all b_i - a_j) with its distribution-free
     95 % interval (Moses: the k-th smallest and largest pairwise differences, k from the
@@ -535,24 +584,36 @@ def _why_inconclusive(rank_claimed, rank_other, eff_claimed, eff_other) -> str:
     return f"rho interval: {rank}; effect interval: {eff}"
 
 
-def _effects(frame: pd.DataFrame, col: str, n_boot: int, seed: int) -> dict:
-    """Median ratio (largest / smallest D with values) and the relative HL shift."""
+def _effects(frame: pd.DataFrame, col: str, n_boot: int, seed: int, paired: bool) -> dict:
+    """Median ratio (largest / smallest D with values) and the relative HL shift; for a
+    replicate-paired frame the ratio is the median of the per-replicate ratios with a paired
+    bootstrap (:func:`paired_ratio_ci`), the unpaired ratio of medians kept beside it."""
     levels = sorted(d for d, sub in frame.groupby("D") if len(_finite(sub[col])) >= 2)
     out = {"D_ref": math.nan, "D_cmp": math.nan}
     nan3 = (math.nan, math.nan, math.nan)
-    ratio, hl = nan3, nan3
+    ratio, hl, unpaired = nan3, nan3, nan3
     if len(levels) >= 2:
         a = frame.loc[np.isclose(frame["D"], levels[0]), col].to_numpy(dtype=float)
         b = frame.loc[np.isclose(frame["D"], levels[-1]), col].to_numpy(dtype=float)
         out.update(D_ref=float(levels[0]), D_cmp=float(levels[-1]))
-        ratio = ratio_ci(a, b, n_boot=n_boot, seed=seed)
+        unpaired = ratio_ci(a, b, n_boot=n_boot, seed=seed)
+        ratio = unpaired
+        if paired:
+            ratio = paired_ratio_ci(
+                *pairs(frame, col, levels[0], levels[-1]), n_boot=n_boot, seed=seed
+            )
         med_a = float(np.median(_finite(a)))
         hl = tuple(v / med_a for v in hodges_lehmann(a, b)) if med_a > 0 else nan3
+    out["pairing"] = "paired" if paired and math.isfinite(ratio[0]) else "unpaired"
     out.update(zip(("ratio", "ratio_lo", "ratio_hi"), ratio, strict=True))
+    out.update(
+        zip(("ratio_unpaired", "ratio_unpaired_lo", "ratio_unpaired_hi"), unpaired, strict=True)
+    )
     out.update(zip(("hl_rel", "hl_rel_lo", "hl_rel_hi"), hl, strict=True))
     # the verdict's effect: the median ratio - 1, or the relative HL shift where no ratio
     use = ratio if math.isfinite(ratio[0]) else (1.0 + hl[0], 1.0 + hl[1], 1.0 + hl[2])
-    out["effect_kind"] = "median ratio" if math.isfinite(ratio[0]) else "relative HL shift"
+    kind = "median per-replicate ratio" if out["pairing"] == "paired" else "median ratio"
+    out["effect_kind"] = kind if math.isfinite(ratio[0]) else "relative HL shift"
     out.update(zip(("effect", "effect_lo", "effect_hi"), (v - 1.0 for v in use), strict=True))
     return out
 
@@ -658,14 +719,15 @@ def threshold_column(t: float) -> str:
     return f"verdict_{round(100 * t)}"
 
 
-def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label) -> dict:
+def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label, paired) -> dict:
     d = frame["D"].to_numpy(dtype=float)
     s = frame[col].to_numpy(dtype=float)
     n = int(np.isfinite(s).sum())
     rho, lo, hi = spearman_ci(d, s, n_boot=n_boot, seed=seed + k)
     flo, fhi = fisher_ci(rho, n)
     rv, rwhy = verdict(lo, hi, claim.sign, band)
-    eff = _effects(frame, col, n_boot, seed + 7919 * (k + 1))
+    eff = _effects(frame, col, n_boot, seed + 7919 * (k + 1), paired)
+    res = resolution(frame, col, n_boot=n_boot, seed=seed + 104729 * (k + 1))
     spread = replicate_spread(d, s)
     surv = survival_stats(frame, col)
 
@@ -680,6 +742,12 @@ def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label
     trend = rho_trend(rho, lo, hi)
     if ev == NO_EFFECT:
         ewhy = f"{ewhy}; {trend}"
+    below = surv is None and math.isfinite(res) and threshold < res
+    if below:
+        ewhy = (
+            f"{ewhy}; FLAG: the threshold {threshold:.0%} is below the statistic's resolution "
+            f"{res:.1%} (replicate-to-replicate spread of a median at one D)"
+        )
     at = {threshold_column(t): effect_rule(t)[0] for t in THRESHOLDS}
     med = medians_by_d(frame, col)
     return {
@@ -704,6 +772,8 @@ def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label
         "ratio_hi_lo_D": eff["ratio"],
         **eff,
         "threshold": threshold,
+        "resolution": res,
+        "below_resolution": below,
         "medians": med,
         "rank_verdict": rv,
         "rank_reason": rwhy,
@@ -733,12 +803,15 @@ def evaluate_claims(
     threshold: float = THRESHOLD,
     rule: str = "rank",
     steady_label: str = "steady",
+    paired: tuple[int, ...] = (),
 ) -> pd.DataFrame:
     """One row per claim part whose case is in ``frames`` (case -> instance table with ``D``)
     and whose statistic the frame has, on the column of the claim's window (:func:`column`).
     Both rules are computed; ``verdict`` is the one of ``rule``: "effect" (rho and the median
     ratio against ``threshold``, the report's rule) or "rank" (rho alone, the earlier rule).
-    Invalid readings are left out and counted (``n_invalid``)."""
+    Invalid readings are left out and counted (``n_invalid``). ``paired``: the cases whose
+    frames are replicate-paired (common random numbers, a study's ``pairing = "replicate"``):
+    their effect is the median per-replicate ratio with a paired bootstrap (rho as before)."""
     rows = []
     first: dict[tuple[int, str], int] = {}  # the bootstrap seed of each (case, column)
     for k, claim in enumerate(claims):
@@ -751,7 +824,8 @@ def evaluate_claims(
         frame, n_bad, issues = usable(frame)
         label, ok = _window_label(claim, col, steady_label)
         kk = first.setdefault((claim.case, col), k)  # one test, one set of resamples
-        row = _claim_row(claim, frame, col, kk, n_boot, seed, band, threshold, label)
+        pair = claim.case in paired and "replicate" in frame
+        row = _claim_row(claim, frame, col, kk, n_boot, seed, band, threshold, label, pair)
         row.update(window_ok=ok, n_invalid=n_bad, invalid_issues=json.dumps(issues))
         use = "effect" if rule == "effect" else "rank"
         row["verdict"], row["reason"] = row[f"{use}_verdict"], row[f"{use}_reason"]

@@ -36,6 +36,7 @@ def claims_on_dataset(
         threshold=threshold,
         label=claims.steady_label(d),
         claims=claims.primary_claims(),
+        paired=tuple(frames) if claims.paired(d) else (),
     )
     groups = verdicts.group_verdicts(tab)
     rep.csv(groups, f"{stem}_verdicts")
@@ -69,7 +70,10 @@ def _claims(
     frames = {c: claims.censor_settling({c: d.frame}, d)[c] for c, d in cases.items()}
     units = first.units
     label = claims.steady_label(first)
-    tab = claims.evaluate(frames, n_boot=n_boot, seed=seed, threshold=threshold, label=label)
+    paired = tuple(c for c, d in cases.items() if claims.paired(d))
+    tab = claims.evaluate(
+        frames, n_boot=n_boot, seed=seed, threshold=threshold, label=label, paired=paired
+    )
     groups = verdicts.group_verdicts(tab)
     rep.csv(groups, "paper_verdicts")
     primary = tab[tab["primary"]]
