@@ -4,13 +4,16 @@ replicates; under ``instance`` every instance keeps its own draws, as before pai
 
 from __future__ import annotations
 
+import tomllib
+
 import numpy as np
 import pytest
 
 from gearsweep.errors import StudyError
 from gearsweep.kernels import inputs, rng, wm
 from gearsweep.study.config.design import build_design
-from gearsweep.study.config.studyfile import from_record, loads
+from gearsweep.study.config.studyfile import from_data, from_record, loads
+from gearsweep.study.run.plan import with_sets
 
 STUDY = """
 name = "crn"
@@ -95,3 +98,9 @@ def test_pairing_is_in_the_record_and_refused_when_unknown():
         loads(_study(pairing='pairing = "cell"'))
     with pytest.raises(StudyError, match="rng_key.*pairing"):
         loads(_study(pairing="", model="\nrng_key = 2"))
+
+
+def test_set_pairing_on_the_command_line():
+    """``--set pairing=instance`` is a top-level name of the study file."""
+    data = with_sets(tomllib.loads(_study(pairing="")), {"pairing": "instance"})
+    assert from_data(data).pairing == "instance"

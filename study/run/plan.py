@@ -314,7 +314,7 @@ def make_plan(
 
 #: Top-level names of a study file that ``--set NAME=VALUE`` sets (a name with a dot,
 #: ``section.name``, sets that table's entry; any other name is a [model] or [integration] key).
-SET_TOP_LEVEL = ("name", "description", "seed", "replicates")
+SET_TOP_LEVEL = ("name", "description", "seed", "replicates", "pairing")
 #: Tables ``--set section.name=VALUE`` may write into.
 SET_TABLES = ("model", "integration", "sampling", "histories")
 
