@@ -744,10 +744,7 @@ def _claim_row(claim: Claim, frame, col, k, n_boot, seed, band, threshold, label
         ewhy = f"{ewhy}; {trend}"
     below = surv is None and math.isfinite(res) and threshold < res
     if below:
-        ewhy = (
-            f"{ewhy}; FLAG: the threshold {threshold:.0%} is below the statistic's resolution "
-            f"{res:.1%} (replicate-to-replicate spread of a median at one D)"
-        )
+        ewhy = f"{ewhy}; FLAG: threshold {threshold:.0%} below the statistic's resolution {res:.1%}"
     at = {threshold_column(t): effect_rule(t)[0] for t in THRESHOLDS}
     med = medians_by_d(frame, col)
     return {
