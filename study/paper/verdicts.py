@@ -597,14 +597,16 @@ def _effects(frame: pd.DataFrame, col: str, n_boot: int, seed: int, paired: bool
         b = frame.loc[np.isclose(frame["D"], levels[-1]), col].to_numpy(dtype=float)
         out.update(D_ref=float(levels[0]), D_cmp=float(levels[-1]))
         unpaired = ratio_ci(a, b, n_boot=n_boot, seed=seed)
-        ratio = unpaired
         if paired:
             ratio = paired_ratio_ci(
                 *pairs(frame, col, levels[0], levels[-1]), n_boot=n_boot, seed=seed
             )
+        # no pairs (repeated replicate ids, non-positive values): the unpaired ratio
+        paired = paired and math.isfinite(ratio[0])
+        ratio = ratio if paired else unpaired
         med_a = float(np.median(_finite(a)))
         hl = tuple(v / med_a for v in hodges_lehmann(a, b)) if med_a > 0 else nan3
-    out["pairing"] = "paired" if paired and math.isfinite(ratio[0]) else "unpaired"
+    out["pairing"] = "paired" if paired and len(levels) >= 2 else "unpaired"
     out.update(zip(("ratio", "ratio_lo", "ratio_hi"), ratio, strict=True))
     out.update(
         zip(("ratio_unpaired", "ratio_unpaired_lo", "ratio_unpaired_hi"), unpaired, strict=True)
