@@ -3,7 +3,10 @@
 Every claim of the paper's three cases ("lower D gives stronger angular-velocity fluctuation",
 ...) is a statistic of the instance table and the sign of its trend with D. Over all replicates
 of a case the Spearman rank correlation rho(statistic, D) is computed with a stratified bootstrap
-95 % interval (replicates resampled within each D). One vocabulary serves every rule:
+95 % interval (replicates resampled within each D); the effect is the median ratio D = 1.9 / 1.1,
+for a replicate-paired dataset (common random numbers) the median per-replicate ratio with a
+paired bootstrap, beside each statistic's resolution (:func:`resolution`). One vocabulary
+serves every rule:
 
 - a claim's verdict (``VERDICTS``, both the rank rule :func:`verdict` and the effect-size rule
   :func:`effect_verdict`): ``reproduced`` (the claimed side), ``opposite`` (the other side),
