@@ -174,6 +174,7 @@ TABLE = '[continuation]\naxis = "speed_rph"\nvalues = [12000, 18000]\n'
     [
         (BODY + "[model]\nspeed_rph = 1000.0\n" + TABLE, "axis = 'speed_rph': allowed a model"),
         (BODY + "[grid]\nspeed_rph = [1.0, 2.0]\n" + TABLE, "neither in [model] nor in [grid]"),
+        ('pairing = "replicate"\n' + BODY + TABLE, "allowed only 'instance' (each chain's"),
         (
             BODY + 'replicates = 3\n[model]\nwm_phases = "zero"\n' + TABLE,
             "makes every replicate identical",

@@ -259,7 +259,15 @@ def from_data(data: dict, source: str = "<study>") -> Study:
         raise ck.fail("description", f"{description!r} is not a string")
     seed = ck.integer("seed", data.get("seed", 0), 0, 2**62)
     replicates = ck.integer("replicates", data.get("replicates", 1), 1, MAX_INSTANCES)
-    pairing = data.get("pairing", "replicate")
+    # a continuation's chains are keyed by their chain id (gearsweep.study.run.continuation)
+    chained = "continuation" in data
+    pairing = data.get("pairing", "instance" if chained else "replicate")
+    if chained and pairing != "instance":
+        raise ck.fail(
+            "pairing",
+            f"{pairing!r} with a [continuation] table: allowed only 'instance' (each chain's "
+            "W-M phases and first state are keyed by its chain id)",
+        )
     if pairing not in PAIRINGS:
         raise ck.fail(
             "pairing",
