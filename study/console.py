@@ -89,7 +89,10 @@ def dumps(value: Any, *, indent: int | None = 2) -> str:
 
 def eng(value: Any, unit: str = "", digits: int = 4) -> str:
     """``value`` with ``digits`` significant digits, in engineering units where ``unit`` takes
-    an SI prefix (2.8696e-06 m -> ``2.870 µm``); non-finite values as ``n/a``."""
+    an SI prefix (2.8696e-06 m -> ``2.870 µm``); non-finite values as ``n/a``. Not
+    ``matplotlib.ticker.EngFormatter``: that counts decimal places, not significant digits,
+    prefixes any unit (``12 kr/h``), and importing matplotlib would cost every command's
+    start; for the prefixed units the two print the same (tests/test_report.py)."""
     if isinstance(value, (bool, np.bool_, str)) or value is None:
         return str(value)
     v = float(value)

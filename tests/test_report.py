@@ -260,6 +260,71 @@ def test_bootstrap_median_interval_covers_the_median():
     assert n == 400 and lo < med < hi and lo < 5.0 < hi and hi - lo < 0.4
 
 
+def test_wilson_equals_scipys_wilson_interval():
+    # the vectorised formula (one call for every cell) against scipy's scalar one
+    from scipy.stats import binomtest
+
+    n = np.concatenate([np.repeat(np.arange(1, 41), np.arange(2, 42)), [200, 200, 1000, 1000]])
+    k = np.concatenate([np.concatenate([np.arange(m + 1) for m in range(1, 41)]), [0, 37, 1, 999]])
+    p, lo, hi = maps.wilson(k, n)
+    for i in range(len(n)):
+        ci = binomtest(int(k[i]), int(n[i])).proportion_ci(method="wilson")
+        assert p[i] == k[i] / n[i]
+        assert lo[i] == pytest.approx(ci.low, rel=1e-12, abs=1e-15)
+        assert hi[i] == pytest.approx(ci.high, rel=1e-12, abs=1e-15)
+
+
+def test_bootstrap_median_equals_scipys_percentile_interval():
+    # the same generator draws the same resamples: the intervals agree to rounding
+    from scipy.stats import bootstrap
+
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        x = rng.normal(size=int(rng.integers(2, 40))) * 10.0 ** rng.integers(-6, 3)
+        x = np.round(x, 1) if trial % 5 == 0 else x  # ties
+        med, lo, hi, n = maps.bootstrap_median(x, n_boot=300, rng=np.random.default_rng(trial))
+        ci = bootstrap(
+            (x,),
+            np.median,
+            n_resamples=300,
+            method="percentile",
+            vectorized=True,
+            rng=np.random.default_rng(trial),
+        ).confidence_interval
+        assert (med, n) == (np.median(x), len(x))
+        assert lo == pytest.approx(ci.low, rel=1e-12, abs=1e-300)
+        assert hi == pytest.approx(ci.high, rel=1e-12, abs=1e-300)
+
+
+def test_spearman_equals_scipy_with_ties_and_nan_when_constant():
+    from scipy.stats import spearmanr
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = rng.integers(0, 5, 30).astype(float)  # many ties
+        y = x + rng.normal(0, 2, 30)
+        assert paper.spearman(x, y) == pytest.approx(spearmanr(x, y).statistic, rel=1e-12)
+    assert math.isnan(paper.spearman(np.ones(5), np.arange(5.0)))
+
+
+def test_eng_agrees_with_matplotlibs_engformatter():
+    # significant digits (eng) = EngFormatter's decimal places less the mantissa's extra digits
+    from matplotlib.ticker import EngFormatter
+
+    from gearsweep.study import console
+
+    rng = np.random.default_rng(4)
+    for v in np.concatenate([10.0 ** rng.uniform(-14, 11, 300), [1.0, 999.96, 2.8696e-06]]):
+        for sign in (1.0, -1.0):
+            for digits in (3, 4, 5):
+                r = sign * float(f"{v:.{digits}g}")
+                exp10 = math.floor(math.log10(abs(r)))
+                places = digits - 1 - (exp10 - exp10 // 3 * 3)
+                want = EngFormatter(unit="N", places=places, sep=" ")(r).replace("\u2212", "-")
+                assert console.eng(sign * v, "N", digits) == want
+    assert console.eng(12000.0, "r/h") == "12000 r/h"  # no prefix for a unit outside SI
+
+
 def _frames(trend, *, n=64, noise=1.0, seed=0, d=paper.PAPER_D):
     rng = np.random.default_rng(seed)
     out = {}

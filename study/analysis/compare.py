@@ -15,7 +15,9 @@ from gearsweep.study.analysis import maps
 
 def newcombe(k1, n1, k2, n2, z: float = maps.Z95) -> tuple[np.ndarray, ...]:
     """Difference p2 - p1 of two proportions with Newcombe's hybrid score interval (method 10
-    of Newcombe 1998, from the two Wilson intervals): ``(d, lo, hi)``."""
+    of Newcombe 1998, from the two Wilson intervals): ``(d, lo, hi)``. Kept rather than
+    statsmodels' ``confint_proportions_2indep(method="newcomb")``: four lines over arrays
+    against a new dependency; tests/test_analysis.py checks Newcombe's published example."""
     p1, l1, u1 = maps.wilson(k1, n1, z)
     p2, l2, u2 = maps.wilson(k2, n2, z)
     d = p2 - p1

@@ -71,7 +71,10 @@ UNSTABLE_DEFINITION = (
 
 
 def wilson(k: np.ndarray, n: np.ndarray, z: float = Z95) -> tuple[np.ndarray, ...]:
-    """Proportion k/n with its Wilson score interval: ``(p, lo, hi)`` (NaN where n = 0)."""
+    """Proportion k/n with its Wilson score interval: ``(p, lo, hi)`` (NaN where n = 0).
+    The closed form over arrays, not ``scipy.stats.binomtest(k, n).proportion_ci("wilson")``:
+    one call for every cell of a map instead of one scalar call per cell; the two agree to
+    rounding (tests/test_report.py)."""
     k = np.asarray(k, dtype=float)
     n = np.asarray(n, dtype=float)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -91,7 +94,10 @@ def bootstrap_median(
     x: np.ndarray, *, n_boot: int = N_BOOT, rng: np.random.Generator | None = None
 ) -> tuple[float, float, float, int]:
     """Median of the finite values of ``x`` with a percentile-bootstrap 95 % interval:
-    ``(median, lo, hi, n)``; NaN where there is no finite value."""
+    ``(median, lo, hi, n)``; NaN where there is no finite value. The interval equals
+    ``scipy.stats.bootstrap(..., method="percentile")`` with the same generator (the same
+    resamples; tests/test_report.py), which takes 1.6 times as long per cell (its checks and
+    batching): the maps call this once per cell and quantity."""
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
     n = len(x)

@@ -303,12 +303,11 @@ def distinct_tests(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def spearman(x: np.ndarray, y: np.ndarray) -> float:
-    """Spearman rank correlation (average ranks for ties); NaN if either is constant."""
-    rx = sps.rankdata(x)
-    ry = sps.rankdata(y)
-    if np.ptp(rx) == 0 or np.ptp(ry) == 0:
+    """Spearman rank correlation (:func:`scipy.stats.spearmanr`, average ranks for ties); NaN
+    if either is constant (without scipy's warning)."""
+    if np.ptp(x) == 0 or np.ptp(y) == 0:
         return math.nan
-    return float(np.corrcoef(rx, ry)[0, 1])
+    return float(sps.spearmanr(x, y).statistic)
 
 
 def spearman_ci(
@@ -331,6 +330,8 @@ def spearman_ci(
         rows = np.flatnonzero(d == level)
         idx[:, rows] = rng.choice(rows, size=(n_boot, len(rows)), replace=True)
     sb = s[idx]
+    # rho of every resample at once (spearmanr of a 2-D array would correlate all resamples
+    # with each other: an n_boot x n_boot matrix); tests/test_report.py checks rho against it
     rd = sps.rankdata(d)
     rs = sps.rankdata(sb, axis=1)
     rd_c = rd - rd.mean()
