@@ -1,6 +1,7 @@
 """What a figure must look like to fit: every text inside the figure, and the figure title,
-panel titles, axis labels, footnotes and legends clear of each other (window extents of the
-drawn artists, Agg backend)."""
+panel titles, axis labels, footnotes and legends clear of each other; on a heat map, each
+cell's annotation inside its own cell (so clear of its neighbours'). Window extents of the
+drawn artists, Agg backend."""
 
 from __future__ import annotations
 
@@ -84,3 +85,39 @@ def _overlap(a, b) -> bool:
     w = min(a.x1, b.x1) - max(a.x0, b.x0)
     h = min(a.y1, b.y1) - max(a.y0, b.y0)
     return w > SLACK and h > SLACK
+
+
+def cell_text_problems(fig) -> list[str]:
+    """Cell annotations of the heat-map panels (texts placed in data coordinates on a panel
+    with an image) that leave their cell, the unit square around their integer position, or
+    overlap another annotation."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    problems = []
+    for k, ax in enumerate(fig.axes):
+        if not ax.get_visible() or not ax.images:
+            continue
+        placed = []
+        for t in ax.texts:
+            if t.get_transform() != ax.transData or not t.get_text().strip():
+                continue
+            x, y = t.get_position()
+            box = _extent(t, renderer)
+            if box is None:
+                continue
+            name = f"panel {k} cell ({x:g}, {y:g}) text {t.get_text()!r}"
+            (x0, y0), (x1, y1) = ax.transData.transform([(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)])
+            if (
+                box.x0 < min(x0, x1) - SLACK
+                or box.x1 > max(x0, x1) + SLACK
+                or box.y0 < min(y0, y1) - SLACK
+                or box.y1 > max(y0, y1) + SLACK
+            ):
+                problems.append(
+                    f"{name} leaves its cell: text {box.width:.0f} x {box.height:.0f} px, "
+                    f"cell {abs(x1 - x0):.0f} x {abs(y1 - y0):.0f} px"
+                )
+            placed.append((name, box))
+        for i, (na, a) in enumerate(placed):
+            problems += [f"{na} overlaps {nb}" for nb, b in placed[i + 1 :] if _overlap(a, b)]
+    return problems

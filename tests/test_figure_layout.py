@@ -9,8 +9,9 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
-from figure_layout import layout_problems
+from figure_layout import cell_text_problems, layout_problems
 
+from gearsweep.study.figures import maps as figures_maps
 from gearsweep.study.figures import style
 from gearsweep.study.report import render, stability
 
@@ -66,7 +67,7 @@ class Figures(render.Report):
         self.problems: dict[str, list[str]] = {}
 
     def figure(self, fig, stem: str) -> render.Figure:
-        self.problems[stem] = layout_problems(fig)
+        self.problems[stem] = layout_problems(fig) + cell_text_problems(fig)
         style.plt().close(fig)
         return render.Figure(stem, (f"{stem}.png", f"{stem}.svg"))
 
@@ -85,7 +86,7 @@ STUDIES = {
 @pytest.mark.parametrize("study", list(STUDIES))
 def test_map_figures_fit(study, tmp_path):
     grid, axes = STUDIES[study]
-    data = synthetic(grid)
+    data = synthetic(grid, replicates=32)  # n=32 as in the default study
     rep = Figures(tmp_path)
     stability.map_section(rep, data, axes or list(grid)[:2], ["dte_rms"], 0, 100)
     assert {s.split("_")[1] for s in rep.problems} >= {"irregular", "regimes", "severity"}
@@ -107,6 +108,30 @@ def test_layout_check_fails_on_a_clipped_figure():
     plt.close(fig)
 
 
+def test_cell_check_fails_on_crowded_annotations():
+    plt = style.plt()
+    spec = SimpleNamespace(
+        x=SimpleNamespace(labels=["1", "2", "3"], binned=False),
+        y=SimpleNamespace(labels=["a", "b"]),
+    )
+    arr = np.arange(6.0).reshape(2, 3)
+    fig, ax = plt.subplots(figsize=(3, 2))
+    figures_maps.heat_panel(
+        ax, arr, spec, cmap=plt.get_cmap("viridis"), vmin=0, vmax=5, texts=[["0.50"] * 3] * 2
+    )
+    assert not cell_text_problems(fig)  # short texts fit
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(3, 2))
+    long = [["0.50\n[0.31,0.69]\nn=32\nu=1 d=2"] * 3] * 2
+    figures_maps.heat_panel(
+        ax, arr, spec, cmap=plt.get_cmap("viridis"), vmin=0, vmax=5, texts=long, fs=11
+    )
+    problems = cell_text_problems(fig)
+    assert any("leaves its cell" in p for p in problems)
+    assert any("overlaps panel 0 cell" in p for p in problems)
+    plt.close(fig)
+
+
 def _cells(grid: dict[str, list]) -> pd.DataFrame:
     cells = pd.MultiIndex.from_product(list(grid.values()), names=list(grid)).to_frame(index=False)
     return cells.assign(cell=np.arange(len(cells)))
@@ -120,7 +145,7 @@ def test_compare_and_basin_maps_fit(study):
     grid, axes = STUDIES[study]
     axes = axes or list(grid)
     rng = np.random.default_rng(1)
-    cells = _cells(grid)
+    cells = _cells({a: grid[a] for a in axes})  # the callers' tables: one row per cell of axes
     table = cells.assign(
         dp=rng.uniform(-1, 1, len(cells)), dp_excludes_0=rng.random(len(cells)) > 0.5
     )
@@ -136,7 +161,7 @@ def test_compare_and_basin_maps_fit(study):
         limits=(-1.0, 1.0),
         units=UNITS,
     )
-    problems = {"compare": layout_problems(fig)}
+    problems = {"compare": layout_problems(fig) + cell_text_problems(fig)}
     summary = cells.assign(
         n=8,
         n_attractors=rng.integers(1, 4, len(cells)),
@@ -146,7 +171,7 @@ def test_compare_and_basin_maps_fit(study):
     )
     summary["n_unsettled"] = rng.integers(0, 2, len(cells))  # "+k unsettled" must fit too
     for stem, fig in basin_maps(summary, axes, "synthetic", units=UNITS).items():
-        problems[stem] = layout_problems(fig)
+        problems[stem] = layout_problems(fig) + cell_text_problems(fig)
         if stem == "n_attractors":  # one colour per whole number, integer ticks
             bar = fig.axes[-1]
             assert [float(t) for t in bar.get_yticks()] == [1.0, 2.0, 3.0]
