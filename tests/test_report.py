@@ -483,20 +483,25 @@ def test_paper_section_only_for_paper_studies_or_with_paper(tmp_path, capsys):
     assert not build.paper_wanted("default", None)
 
 
-def test_history_figures_drawn_in_processes_equal_those_drawn_here(tiny, tmp_path):
-    """The report draws its history and spectrum figures in parallel processes where it has
-    enough of them: the same files, byte for byte, as drawn in this process."""
-    from gearsweep.study.report import histories
-    from gearsweep.study.report.render import Report
+def test_figures_drawn_in_processes_equal_those_drawn_here(tiny, tmp_path):
+    """The report draws its figures in parallel processes where it has enough of them (the
+    history and spectrum figures built there, the others pickled there): the same files,
+    byte for byte, as drawn in this process."""
+    from gearsweep.study.report import bifurcation, histories
+    from gearsweep.study.report.render import Report, default_workers
 
     data = read.load(tiny[1])
-    stems = {}
+    stems, files = {}, {}
     for workers in (1, 2):
-        rep = Report(tmp_path / f"w{workers}")
-        stems[workers] = histories.history_sections(rep, data, workers=workers)
-        assert len(rep.files) == 4 * len(stems[workers])  # history + spectrum, PNG + SVG
+        rep = Report(tmp_path / f"w{workers}", workers=workers)
+        stems[workers] = histories.history_sections(rep, data)
+        bifurcation.bifurcation_section(rep, data, None)
+        rep.wait()
+        rep.close()
+        files[workers] = sorted(p.name for p in rep.files)
     assert stems[1] == stems[2] and len(stems[1]) == 2
-    for stem in stems[1]:
-        for name in (f"{stem}.png", f"{stem.replace('history', 'spectrum', 1)}.png"):
+    assert files[1] == files[2] and len(files[1]) == 5 * 2 + 1  # 5 figures (PNG, SVG), a CSV
+    for name in files[1]:
+        if name.endswith(".png"):
             assert (tmp_path / "w1" / name).read_bytes() == (tmp_path / "w2" / name).read_bytes()
-    assert histories.default_workers(2) == 1 and histories.default_workers(30) >= 1
+    assert default_workers(5) == 1 and default_workers(60) >= 1

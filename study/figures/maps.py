@@ -450,6 +450,8 @@ def severity_figure(
             head = q.name
             ax.set_title(f"{head}, {facet}" if facet else head, fontsize=9)
         bar_label = f"{q.name} [{shown}]" if shown and shown != "-" else q.name
+        if spec.y is None:  # one-row panels: the unit on a second line, so that the stacked
+            bar_label = bar_label.replace(" [", "\n[")  # bars' labels stay apart
         bar = ScalarMappable(norm=norm, cmap=cmap)
         fig.colorbar(bar, ax=axes[r, :].tolist(), label=bar_label, shrink=0.9)
     axis_labels(axes, spec, units)
@@ -461,7 +463,7 @@ def severity_figure(
         else f"{n_text(table['n'].to_numpy())} (values in the CSV table)"
     )
     if daggers:
-        foot += "; †: load 0, dynamic factor over k_m e_1 instead of the static mesh force"
+        foot += "; †: load\u00a00, dynamic factor over k_m e_1 instead of the static mesh force"
     foot += "\n" + "\n".join(f"{q.name}: {q.meaning}" for q in quantities)
     if spec.pooled:
         foot += f"\npooled over {', '.join(spec.pooled)}"

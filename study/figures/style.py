@@ -133,12 +133,13 @@ def grid_axes(n_rows: int, n_cols: int, *, cell_w: float, cell_h: float, extra_w
 
 
 def thousands(axis) -> None:
-    """Tick labels with thousands separators where the values are large (12,000 r/h)."""
-    from matplotlib.ticker import FuncFormatter
+    """Tick labels with thousands separators where the values are large (12,000 r/h); a
+    formatter that pickles (the report draws figures in other processes)."""
+    from matplotlib.ticker import StrMethodFormatter
 
     lo, hi = axis.get_view_interval()
     if max(abs(lo), abs(hi)) >= 10000:
-        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
+        axis.set_major_formatter(StrMethodFormatter("{x:,.0f}"))
 
 
 def n_text(n: np.ndarray) -> str:

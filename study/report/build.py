@@ -20,9 +20,9 @@ from gearsweep.study.report import output
 from gearsweep.study.report.attractors import attractor_section
 from gearsweep.study.report.bifurcation import bifurcation_section
 from gearsweep.study.report.common import parse_facets
-from gearsweep.study.report.histories import history_sections
+from gearsweep.study.report.histories import history_pairs, history_sections
 from gearsweep.study.report.paper_section import claims_on_dataset, paper_section
-from gearsweep.study.report.render import Report, render
+from gearsweep.study.report.render import Report, default_workers, render
 from gearsweep.study.report.stability import map_section
 
 #: Default practical threshold of the paper verdicts' effect sizes (``--threshold``).
@@ -308,7 +308,8 @@ def _build(
 ):
     """The sections into the folder ``tmp`` (progress on stderr); the summary."""
     steps = console.Steps(5 if paper else 4, "gearsweep report")
-    rep = Report(tmp, flag=flag)
+    n_figures = 4 + len(stats) + 2 * history_pairs(data, facets)  # maps, bifurcation, histories
+    rep = Report(tmp, flag=flag, workers=default_workers(n_figures))
     rep.on_figure = lambda stem: console.note(f"  {stem}", level=1)
     try:
         steps.step("stability maps")
@@ -326,12 +327,15 @@ def _build(
             _paper(rep, cases, n_boot, seed, conventions, summary, threshold)
         elif paper:
             _claims_here(rep, data, n_boot, seed, summary, threshold)
-        steps.step("page")
+        steps.step("figures and page")
         title = f"gearsweep report: {data.name} ({data.n} instances)"
         (tmp / "index.html").write_text(rep.page(title, header), encoding="utf-8")
+        rep.wait()
     except BaseException:
         steps.close(done=False)
         raise
+    finally:
+        rep.close()
     steps.close()
     summary["files"] = len(rep.files) + 1
     return summary

@@ -3,11 +3,7 @@ a study keeps (one figure per combination of the grid axes other than D, one col
 
 from __future__ import annotations
 
-import multiprocessing
-import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 
 import pandas as pd
 
@@ -22,8 +18,6 @@ MAX_HISTORY_COLUMNS = 6
 #: Mesh periods at the end of a record that a history figure of the recorded window shows
 #: (over the record's range); a start-up history shows the whole record.
 ZOOM_PERIODS = 5
-#: Combinations each drawing process must have at least to pay for its start (a few s).
-COMBOS_PER_WORKER = 3
 #: Mesh periods after the ramp that the spectra skip (settling).
 SETTLE_PERIODS = 10
 
@@ -101,7 +95,9 @@ def _figures(rep: Report, data: Data, cols: _Columns, stem: str, head: str, wher
     shown = max(shown_each, key=lambda w: w.get("steady window", (0.0, 0.0))[0])
     in_ramp = ramp > 0 and t_min < ramp
     zoom = None if in_ramp or shown else [ZOOM_PERIODS / f for _, _, f in cols.spectra]
-    fig = dynamics.history_figure(
+    history = rep.draw(
+        stem,
+        dynamics.history_figure,
         cols.columns,
         ramp_time=ramp,
         nominal=cols.nominal if in_ramp else None,
@@ -110,18 +106,18 @@ def _figures(rep: Report, data: Data, cols: _Columns, stem: str, head: str, wher
         title=f"{head}: time histories{on} ({len(cols.columns)} kept histories of "
         f"{data.n} instances)",
     )
-    history = rep.figure(fig, stem)
     # the spectra cover the steady window where the history shows it (the latest start of the
     # columns' windows), else the history from SETTLE_PERIODS after the ramp
     t0 = max(t_min, ramp + SETTLE_PERIODS / fm if ramp > 0 else t_min)
     if "steady window" in shown:
         t0 = shown["steady window"][0]
-    fig = dynamics.spectrum_figure(
+    spectrum = rep.draw(
+        stem.replace("history", "spectrum", 1),
+        dynamics.spectrum_figure,
         cols.spectra,
         t0=t0,
         title=f"{head}: amplitude spectra in mesh orders{on} (t ≥ {t0:.3f} s, Welch)",
     )
-    spectrum = rep.figure(fig, stem.replace("history", "spectrum", 1))
     return {
         "history": history,
         "spectrum": spectrum,
@@ -132,6 +128,15 @@ def _figures(rep: Report, data: Data, cols: _Columns, stem: str, head: str, wher
     }
 
 
+def history_pairs(data: Data, facets: dict | None = None) -> int:
+    """How many history / spectrum figure pairs :func:`history_sections` draws."""
+    got = history_columns(data)
+    if got is None:
+        return 0
+    kept, _, others = got
+    return len(keep_combos(combos(kept, others), others, facets or {}))
+
+
 def history_sections(
     rep: Report,
     data: Data,
@@ -140,12 +145,10 @@ def history_sections(
     title: str | None = None,
     section: Section | None = None,
     facets: dict | None = None,
-    workers: int | None = None,
 ) -> list[str]:
     """Paper-like time-history and spectrum figures from the kept histories, one pair per
-    combination of the other grid axes (all, or those ``facets`` selects), drawn by
-    ``workers`` processes (default: one per usable core, at most one per
-    :data:`COMBOS_PER_WORKER` combinations); returns stems."""
+    combination of the other grid axes (all, or those ``facets`` selects), built and drawn
+    by the report's drawing processes where it has them; returns stems."""
     sec = section or rep.section("Time histories and spectra")
     got = history_columns(data)
     if got is None:
@@ -155,15 +158,14 @@ def history_sections(
     found = combos(kept, others)
     n_combos = len(found)
     found = keep_combos(found, others, facets or {})
-    jobs = []
+    shown = []
     for combo in found:
         cols = _columns(data, kept[select(kept, others, combo)], col_axis)
         pairs = list(zip(others, combo, strict=True))
         where = ", ".join(_value_text(n, v, data.units) for n, v in pairs)
         suffix = "_".join(f"{n}-{file_value(v)}" for n, v in pairs)
         stem = f"{prefix}history" + (f"_{suffix}" if suffix else "")
-        jobs.append((cols, stem, title or data.name, where))
-    shown = _draw_all(rep, data, jobs, workers=workers)
+        shown.append(_figures(rep, data, cols, stem, title or data.name, where))
     rep.add(
         sec,
         "histories.html",
@@ -176,46 +178,3 @@ def history_sections(
         settle=SETTLE_PERIODS,
     )
     return [s["history"].stem for s in shown]
-
-
-def default_workers(n_jobs: int) -> int:
-    """Drawing processes for ``n_jobs`` figure pairs: the usable cores, at most one per
-    :data:`COMBOS_PER_WORKER` pairs (1: draw in this process)."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    return max(1, min(cores or 1, n_jobs // COMBOS_PER_WORKER))
-
-
-def _draw_all(rep: Report, data: Data, jobs: list, *, workers: int | None) -> list[dict]:
-    """The figure pairs of ``jobs`` (columns, stem, head, where), in this process or in
-    ``workers`` spawned ones (the figures are independent; drawing is most of a report's
-    time); each worker saves into the report folder and returns the records."""
-    workers = default_workers(len(jobs)) if workers is None else workers
-    if workers <= 1 or len(jobs) <= 1:
-        return [_figures(rep, data, *job) for job in jobs]
-    context = multiprocessing.get_context("spawn")  # no fork of a process with threads
-    init = (data, rep.out, rep.flag)
-    with ProcessPoolExecutor(
-        workers, mp_context=context, initializer=_start, initargs=init
-    ) as pool:
-        done = list(pool.map(_draw, jobs))
-    for _, files in done:
-        for path in files:
-            rep.files.append(path)
-            if rep.on_figure is not None and path.suffix == ".png":
-                rep.on_figure(path.stem)
-    return [shown for shown, _ in done]
-
-
-#: A drawing process's dataset and report folder (set once by :func:`_start`).
-WORKER: dict = {}
-
-
-def _start(data: Data, out: Path, flag: str) -> None:
-    WORKER.update(data=data, out=out, flag=flag)
-
-
-def _draw(job) -> tuple[dict, list[Path]]:
-    """One figure pair in a drawing process: its records and the files it wrote."""
-    rep = Report(WORKER["out"], flag=WORKER["flag"])
-    shown = _figures(rep, WORKER["data"], *job)
-    return shown, rep.files
