@@ -505,3 +505,13 @@ def test_figures_drawn_in_processes_equal_those_drawn_here(tiny, tmp_path):
         if name.endswith(".png"):
             assert (tmp_path / "w1" / name).read_bytes() == (tmp_path / "w2" / name).read_bytes()
     assert default_workers(5) == 1 and default_workers(60) >= 1
+
+
+def test_report_built_with_drawing_processes_links_every_figure(tiny, tmp_path, monkeypatch):
+    monkeypatch.setattr(build, "default_workers", lambda n_figures: 2)
+    out = tmp_path / "r"
+    summary = build.report(str(tiny[1]), out=str(out), n_boot=100)
+    page = (out / "index.html").read_text()
+    linked = set(re.findall(r'<img [^>]*src="([^"]+)"', page))
+    assert linked == {p.name for p in out.glob("*.png")} and len(linked) >= 5
+    assert summary["files"] == len([p for p in out.iterdir() if p.name != ".gearsweep-report"])
