@@ -1,10 +1,15 @@
-"""Scale benchmark (issue 11, item 5): a synthetic study of N instances with one recorded mesh
-period, end to end: ``gearsweep run``, ``status``, ``report`` and a duckdb aggregation by cell,
-each in its own process (peak RSS from ``getrusage`` of that child), against the kernel alone
-(``run_ensemble`` on a sample of the same instances). Also the file count and bytes per
+"""Scale benchmark (issues 11 and 23): a synthetic study of N instances with one recorded mesh
+period, end to end: ``gearsweep run``, ``status``, ``report``, the analysis commands
+(``gearsweep.maps``, ``sensitivity``, ``compare``, ``export``) and a duckdb aggregation by
+cell, each in its own process (peak RSS from ``getrusage`` of that child), against the kernel
+alone (``run_ensemble`` on a sample of the same instances). Also the file count and bytes per
 instance of the dataset, and what the partition rule gives for an overnight study.
 
     python -m gearsweep.bench.scale --instances 1000000 --workdir /tmp/scale
+    python -m gearsweep.bench.scale --instances 1000000 --workdir /tmp/scale --reuse
+
+``--reuse`` measures the analysis of the dataset a previous run left in ``--workdir`` (no
+kernel, no ``gearsweep run``); ``--skip report,export`` leaves steps out.
 
 Not a test: it measures wall times. Results: a Markdown block on stdout and JSON with ``--json``.
 """
@@ -20,6 +25,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+#: The analysis steps (``--skip`` names them).
+ANALYSIS = ("status", "report", "maps", "sensitivity", "compare", "export", "duckdb")
+#: ``gearsweep.maps`` (the notebook API) in a process of its own.
+MAPS = """
+import sys, gearsweep
+print([len(gearsweep.maps(sys.argv[1], of=of)) for of in ("irregular", "dte_rms")])
+"""
 
 #: The synthetic study: 100 cells (D x speed), random W-M phases, a drawn backlash, one
 #: recorded mesh period without warm-up, no Lyapunov exponent, no histories.
@@ -127,55 +140,102 @@ def partitions(instances: int, steps_per_instance: float) -> dict:
     return {"old_parts": old, "new_parts": new, "rows_per_part_new": math.ceil(instances / new)}
 
 
-def bench(instances: int, workdir: Path, sample: int, bootstrap: int) -> dict:
-    """The whole benchmark (see the module docstring)."""
+def bench(
+    instances: int,
+    workdir: Path,
+    sample: int,
+    bootstrap: int,
+    *,
+    reuse: bool = False,
+    skip: tuple[str, ...] = (),
+) -> dict:
+    """The whole benchmark (see the module docstring); ``reuse``: only the analysis of the
+    dataset already in ``workdir``; ``skip``: analysis steps (:data:`ANALYSIS`) left out."""
     workdir.mkdir(parents=True, exist_ok=True)
     replicates = max(1, instances // N_CELLS)
     study = workdir / "scale.toml"
-    study.write_text(STUDY.format(replicates=replicates))
     root = workdir / "data" / "scale"
     gs = [sys.executable, "-m", "gearsweep.study.cli"]
-    out: dict = {"instances": replicates * N_CELLS, "cells": N_CELLS}
-    out["kernel"] = kernel_alone(study, min(sample, replicates * N_CELLS))
-    out["run"] = measured([*gs, "-q", "run", str(study), "--output", str(root), "--overwrite"])
-    out["run"]["instances_per_s"] = out["instances"] / out["run"]["wall_s"]
-    out["status"] = measured([*gs, "status", str(root)])
-    out["status_verify"] = measured([*gs, "status", str(root), "--verify"])
-    rep = workdir / "report"
-    cmd = [*gs, "-q", "report", str(root), "-o", str(rep), "--bootstrap", str(bootstrap)]
-    out["report"] = measured(cmd)
-    out["duckdb"] = measured([sys.executable, "-c", DUCKDB, str(root)])
-    groups, t_all, t_one, n_one = out["duckdb"]["tail"].split()
-    out["duckdb"].update(groups=int(groups), all_s=float(t_all), one_cell_s=float(t_one))
-    out["duckdb"]["one_cell_rows"] = int(n_one)
+    out: dict = {"instances": replicates * N_CELLS, "cells": N_CELLS, "bootstrap": bootstrap}
+    if not reuse:
+        study.write_text(STUDY.format(replicates=replicates))
+        out["kernel"] = kernel_alone(study, min(sample, replicates * N_CELLS))
+        out["run"] = measured([*gs, "-q", "run", str(study), "--output", str(root), "--overwrite"])
+        out["run"]["instances_per_s"] = out["instances"] / out["run"]["wall_s"]
+    out["instances"] = json.loads((root / "_study.json").read_text())["n_instances"]
+    steps = {
+        "status": [[*gs, "status", str(root)]],
+        "report": [
+            [
+                *gs,
+                "-q",
+                "report",
+                str(root),
+                "-o",
+                str(workdir / "report"),
+                "--bootstrap",
+                str(bootstrap),
+            ]
+        ],
+        "maps": [[sys.executable, "-c", MAPS, str(root)]],
+        "sensitivity": [[*gs, "-q", "sensitivity", str(root), "-o", str(workdir / "sens")]],
+        "compare": [[*gs, "-q", "compare", str(root), str(root), "-o", str(workdir / "cmp")]],
+        "export": [[*gs, "-q", "export", str(root), "--netcdf", str(workdir / "scale.nc")]],
+    }
+    for name, cmds in steps.items():
+        if name not in skip:
+            out[name] = measured(cmds[0])
+    if "status" not in skip:
+        out["status_verify"] = measured([*gs, "status", str(root), "--verify"])
+    if "duckdb" not in skip:
+        out["duckdb"] = measured([sys.executable, "-c", DUCKDB, str(root)])
+        groups, t_all, t_one, n_one = out["duckdb"]["tail"].split()
+        out["duckdb"].update(groups=int(groups), all_s=float(t_all), one_cell_s=float(t_one))
+        out["duckdb"]["one_cell_rows"] = int(n_one)
     out["layout"] = files_and_bytes(root)
-    steps = out["kernel"]["steps_per_instance"]
-    out["partition_this_study"] = partitions(out["instances"], steps)
+    if "kernel" in out:
+        steps_per = out["kernel"]["steps_per_instance"]
+        out["partition_this_study"] = partitions(out["instances"], steps_per)
     out["partition_overnight_1e11_steps"] = partitions(10**6, 1e5)
     return out
 
 
 def markdown(r: dict) -> str:
     """The results as the Markdown block of reports/benchmarks.md."""
-    k, run = r["kernel"], r["run"]
     lines = [
-        f"N = {r['instances']:,} instances ({r['cells']} cells), "
-        f"{k['steps_per_instance']:.0f} RK4 steps each",
+        f"N = {r['instances']:,} instances ({r['cells']} cells)",
         "",
         "| step | wall [s] | peak RSS [MiB] | note |",
         "|---|---|---|---|",
-        f"| kernel alone (run_ensemble, {k['instances']:,} instances) | {k['wall_s']:.1f} | - | "
-        f"{k['instances_per_s']:.4g} instances/s, {k['instance_steps_per_s']:.3g} steps/s |",
-        f"| `gearsweep run` (whole pipeline) | {run['wall_s']:.1f} | {run['peak_mib']:.0f} | "
-        f"{run['instances_per_s']:.4g} instances/s |",
-        f"| `gearsweep status` | {r['status']['wall_s']:.1f} | {r['status']['peak_mib']:.0f} | |",
-        f"| `gearsweep status --verify` | {r['status_verify']['wall_s']:.1f} | "
-        f"{r['status_verify']['peak_mib']:.0f} | |",
-        f"| `gearsweep report` | {r['report']['wall_s']:.1f} | {r['report']['peak_mib']:.0f} | "
-        f"rc {r['report']['rc']} |",
-        f"| duckdb group by cell | {r['duckdb']['all_s']:.2f} | {r['duckdb']['peak_mib']:.0f} | "
-        f"one cell: {r['duckdb']['one_cell_s']:.2f} s |",
     ]
+    if "kernel" in r:
+        k, run = r["kernel"], r["run"]
+        lines += [
+            f"| kernel alone (run_ensemble, {k['instances']:,} instances) | {k['wall_s']:.1f} | - "
+            f"| {k['instances_per_s']:.4g} instances/s, {k['instance_steps_per_s']:.3g} steps/s, "
+            f"{k['steps_per_instance']:.0f} RK4 steps each |",
+            f"| `gearsweep run` (whole pipeline) | {run['wall_s']:.1f} | {run['peak_mib']:.0f} | "
+            f"{run['instances_per_s']:.4g} instances/s |",
+        ]
+    rows = {
+        "status": "`gearsweep status`",
+        "status_verify": "`gearsweep status --verify`",
+        "report": f"`gearsweep report --bootstrap {r.get('bootstrap')}`",
+        "maps": "`gearsweep.maps` (irregular, dte_rms)",
+        "sensitivity": "`gearsweep sensitivity`",
+        "compare": "`gearsweep compare A A`",
+        "export": "`gearsweep export --netcdf`",
+    }
+    for key, name in rows.items():
+        if key in r:
+            m = r[key]
+            lines.append(f"| {name} | {m['wall_s']:.1f} | {m['peak_mib']:.0f} | rc {m['rc']} |")
+    if "duckdb" in r:
+        d = r["duckdb"]
+        lines.append(
+            f"| duckdb group by cell | {d['all_s']:.2f} | {d['peak_mib']:.0f} | "
+            f"one cell: {d['one_cell_s']:.2f} s |"
+        )
     lay = r["layout"]
     lines += [
         "",
@@ -193,8 +253,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sample", type=int, default=50_000, help="instances of the kernel run")
     ap.add_argument("--bootstrap", type=int, default=2000, help="report --bootstrap")
     ap.add_argument("--json", action="store_true", help="print the raw results as JSON")
+    ap.add_argument("--reuse", action="store_true", help="analyse the dataset in --workdir")
+    ap.add_argument("--skip", default="", metavar="STEP,...", help=f"of {', '.join(ANALYSIS)}")
     args = ap.parse_args(argv)
-    r = bench(args.instances, Path(args.workdir), args.sample, args.bootstrap)
+    skip = tuple(s.strip() for s in args.skip.split(",") if s.strip())
+    unknown = sorted(set(skip) - set(ANALYSIS))
+    if unknown:
+        ap.error(f"--skip {','.join(unknown)}: allowed {', '.join(ANALYSIS)}")
+    root = Path(args.workdir) / "data" / "scale"
+    if args.reuse and not (root / "_study.json").is_file():
+        ap.error(f"--reuse: no dataset in {root} (run without --reuse first)")
+    r = bench(
+        args.instances,
+        Path(args.workdir),
+        args.sample,
+        args.bootstrap,
+        reuse=args.reuse,
+        skip=skip,
+    )
     print(json.dumps(r, indent=1) if args.json else markdown(r))
     return 0
 

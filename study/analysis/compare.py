@@ -6,6 +6,8 @@ matched by their grid-axis values."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pandas as pd
 
@@ -38,6 +40,12 @@ def _cells(frame: pd.DataFrame, axes: list[str]) -> pd.DataFrame:
         unsettled=("unsettled", "sum"),
         diverged=("diverged", "sum"),
     )
+
+
+def columns(of: Sequence[str]) -> set[str]:
+    """The instance columns :func:`compare` reads for the statistics ``of`` besides the grid
+    axes (a reader can project a large dataset onto them)."""
+    return {*maps.CLASS_COLUMNS, *of}
 
 
 def pooled_axes(frame: pd.DataFrame, grid_axes: list[str], shared: list[str]) -> list[str]:

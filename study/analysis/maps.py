@@ -70,6 +70,28 @@ UNSTABLE_DEFINITION = (
 )
 
 
+#: The instance columns the classes (:func:`map_classes`, :func:`irregular`, ...) read.
+CLASS_COLUMNS = ("cell", "regime", "impact_class", "settled")
+#: The instance columns the classes, probability, median and severity maps read (where the
+#: dataset has them; ``load`` and ``te_amplitude`` are the fixed settings otherwise): a
+#: reader can project a large dataset onto these, the map's axes and its statistics.
+COLUMNS = (
+    *CLASS_COLUMNS,
+    "load",
+    "te_amplitude",
+    "mesh_stiffness_used",
+    "force_mean",
+    "force_max",
+    "force_min",
+    "force_std",
+    "frac_back",
+    "impacts_drive",
+    "impacts_back",
+    "dte_max",
+    "dte_min",
+)
+
+
 def wilson(k: np.ndarray, n: np.ndarray, z: float = Z95) -> tuple[np.ndarray, ...]:
     """Proportion k/n with its Wilson score interval: ``(p, lo, hi)`` (NaN where n = 0)."""
     k = np.asarray(k, dtype=float)

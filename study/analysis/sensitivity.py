@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
@@ -356,6 +357,12 @@ def mantel_trend(x: np.ndarray, y: np.ndarray, strata: np.ndarray) -> tuple[floa
         return math.nan, math.nan
     z = (t - e) / math.sqrt(v)
     return z, float(2 * sps.norm.sf(abs(z)))
+
+
+def columns(of: Sequence[str]) -> set[str]:
+    """The instance columns :func:`analyze` reads for the outputs ``of`` besides the swept
+    axes (a reader can project a large dataset onto them)."""
+    return {*maps.CLASS_COLUMNS, *of}
 
 
 def outputs_of(frame: pd.DataFrame, of: list[str]) -> dict[str, np.ndarray]:

@@ -25,7 +25,8 @@ def run(args: argparse.Namespace) -> int:
     from gearsweep.study.figures.analysis import compare_figure
 
     check_seed(args.seed)
-    a, b = load(args.a), load(args.b)
+    of = split_list(args.of, [])
+    a, b = (load(path, columns=compare.columns(of)) for path in (args.a, args.b))
     axes = [ax for ax in a.grid_axes if ax in b.grid_axes]
     if not axes:
         raise InputError(
@@ -40,8 +41,7 @@ def run(args: argparse.Namespace) -> int:
                 f"dataset does not: each of {label}'s cells pools over {', '.join(pooled)} "
                 f"(its n counts every value), compared on {', '.join(axes)} only"
             )
-    of = split_list(args.of, [])
-    check_of(of, [a.frame, b.frame])
+    check_of(of, [a.empty(), b.empty()])
     table = compare.compare(a.frame, b.frame, axes, of=of, seed=args.seed)
     name = f"{Path(args.a).resolve().name}-vs-{Path(args.b).resolve().name}"
     out = out_dir(args.out, name)

@@ -30,10 +30,10 @@ def run(args: argparse.Namespace) -> int:
     if args.permutations < 19 or args.permutations > 100_000:
         raise InputError(f"--permutations {args.permutations}: allowed 19 <= N <= 100000")
     check_seed(args.seed)
-    data = load(args.dataset)
-    method = data.study.get("sampling", {}).get("method", "random")
     of = split_list(args.of, ["irregular"])
-    check_of(of, [data.frame], extra=("irregular", "unstable"))
+    data = load(args.dataset, columns=sensitivity.columns(of))
+    method = data.study.get("sampling", {}).get("method", "random")
+    check_of(of, [data.empty()], extra=("irregular", "unstable"))
     if "unstable" in of:
         console.note(sensitivity.OLD_RULE_NOTE)
     table = sensitivity.analyze(

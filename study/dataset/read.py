@@ -7,10 +7,13 @@ from __future__ import annotations
 import json
 import os
 import re
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from gearsweep.errors import InputError
 from gearsweep.study.dataset import layout, record, schema, verify
@@ -29,6 +32,22 @@ class Data:
     device: str
     grid_axes: list[str] = field(default_factory=list)
     drawn_axes: list[str] = field(default_factory=list)
+    #: Every column of the dataset with its Arrow type (also those a projected read left out).
+    schema: pa.Schema | None = None
+
+    def empty(self) -> pd.DataFrame:
+        """A frame of every column of the dataset (also those a projected read left out) with
+        its dtypes as read, and no rows: for checking names against the whole dataset."""
+        if self.schema is None:
+            return self.frame.iloc[:0]
+        return self.schema.empty_table().to_pandas()
+
+    def numeric_columns(self) -> list[str]:
+        """The dataset's integer and floating-point columns (read or not), in stored order."""
+        schema = self.schema or pa.Schema.from_pandas(self.frame, preserve_index=False)
+        return [
+            f.name for f in schema if pa.types.is_integer(f.type) or pa.types.is_floating(f.type)
+        ]
 
     @property
     def name(self) -> str:
@@ -94,8 +113,8 @@ class Data:
         )
 
 
-def _column(frame: pd.DataFrame, name: str) -> str:
-    return name if name in frame else f"{name}_requested"
+def _column(schema: pa.Schema, name: str) -> str:
+    return name if name in schema.names else f"{name}_requested"
 
 
 def _histories(got: verify.Verified) -> pd.DataFrame | None:
@@ -105,10 +124,12 @@ def _histories(got: verify.Verified) -> pd.DataFrame | None:
     return table.to_pandas().sort_values(["instance", "sample"]).reset_index(drop=True)
 
 
-def load(path: str | Path) -> Data:
+def load(path: str | Path, *, columns: Collection[str] | None = None) -> Data:
     """Read a dataset (instance table, histories, study file, units, versions): exactly its
     verified parts (:func:`gearsweep.study.dataset.verify.readable`); refused where a part is
-    broken."""
+    broken. ``columns``: read only these of the instance table (each part is checked whole,
+    then projected, so memory holds one whole part and the projected columns; names the
+    dataset lacks are skipped; None: every column). ``Data.schema`` lists every column."""
     if not isinstance(path, str | os.PathLike):
         raise InputError(f"dataset = {path!r} is not a path: give the dataset folder")
     root = Path(path)
@@ -117,29 +138,49 @@ def load(path: str | Path) -> Data:
     content = record.read_study_file(root)
     if content is None:
         raise InputError(f"'{root}' is not a gearsweep dataset (no {layout.STUDY_FILE})")
-    got = verify.readable(root, content)
+    study = content["study"]
+    swept = [*study.get("grid", {}), *study.get("random", {})]
+    wanted = None
+    if columns is not None:  # the ids and the swept axes are always read
+        wanted = {"instance", "cell", "replicate", *columns}
+        wanted |= {*swept, *(f"{s}_requested" for s in swept)}
+    got = verify.readable(root, content, columns=wanted)
+    full = _schema(root, got)
     table = got.table()
-    frame = table.to_pandas().sort_values("instance").reset_index(drop=True)
+    hist = _histories(got)
+    del got  # the parts' tables: to_pandas below frees the table's buffers as it goes
     units = {fld.name: schema.field_units(fld) for fld in table.schema}
     meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
+    frame = table.to_pandas(self_destruct=True, split_blocks=True)
+    del table
+    if not frame["instance"].is_monotonic_increasing:  # parts are stored in instance order
+        frame = frame.sort_values("instance").reset_index(drop=True)
     try:
         versions = json.loads(meta.get("gearsweep.versions", "{}"))
     except ValueError:
         versions = {}
-    study = content["study"]
-    grid = [_column(frame, g) for g in study.get("grid", {})]
-    drawn = [_column(frame, r) for r in study.get("random", {})]
+    grid = [_column(full, g) for g in study.get("grid", {})]
+    drawn = [_column(full, r) for r in study.get("random", {})]
     return Data(
         root,
         content,
         frame,
-        _histories(got),
+        hist,
         units,
         versions,
         meta.get("gearsweep.device", ""),
         [g for g in grid if g in frame],
         [r for r in drawn if r in frame],
+        full,
     )
+
+
+def _schema(root: Path, got: verify.Verified) -> pa.Schema:
+    """Every column of the dataset (the parts' footers, unified; a refined dataset's later
+    parts may add columns)."""
+    lay = layout.Layout(root, got.content["n_parts"])
+    schemas = [pq.read_schema(lay.instance_part(c.index)) for c in got.parts]
+    return pa.unify_schemas([s.remove_metadata() for s in schemas])
 
 
 # --- the other datasets of a report ------------------------------------------------------------

@@ -9,6 +9,7 @@ import math
 import os
 import shutil
 import time
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -254,10 +255,11 @@ def concat_tables(tables: list[pa.Table]) -> pa.Table:
     ).replace_schema_metadata(first)
 
 
-def read_verified(root: Path, content: dict) -> Verified:
+def read_verified(root: Path, content: dict, *, columns: Collection[str] | None = None) -> Verified:
     """Read every part of a dataset back with its checks (row count, range, hash, checksums)
     and keep the complete ones: what every gearsweep reader reads. Strays are listed, never
-    read."""
+    read. ``columns``: keep only these of each part's instance table once it is checked (one
+    whole part in memory at a time; None: every column)."""
     root = Path(root)
     n_parts = content["n_parts"]
     layout = Layout(root, n_parts)
@@ -265,6 +267,8 @@ def read_verified(root: Path, content: dict) -> Verified:
     got = Verified(content, [], [], [], strays(root, content))
     for k, ids in enumerate(partition(content)):
         check = with_grid(check_part(layout, k, ids, content["hash"], hist, keep=True), content)
+        if check.state == "complete" and columns is not None:
+            check.table = check.table.select([c for c in check.table.column_names if c in columns])
         if check.state == "complete":
             got.parts.append(check)
         elif check.state == "broken":
@@ -274,9 +278,10 @@ def read_verified(root: Path, content: dict) -> Verified:
     return got
 
 
-def readable(root: Path, content: dict) -> Verified:
-    """:func:`read_verified`, refusing a dataset with a broken part or no complete part."""
-    got = read_verified(root, content)
+def readable(root: Path, content: dict, *, columns: Collection[str] | None = None) -> Verified:
+    """:func:`read_verified` (of ``columns``), refusing a dataset with a broken part or no
+    complete part."""
+    got = read_verified(root, content, columns=columns)
     if got.broken:
         c = got.broken[0]
         path = Layout(Path(root), content["n_parts"]).instance_part(c.index)

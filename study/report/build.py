@@ -14,6 +14,7 @@ from gearsweep.errors import InputError
 from gearsweep.kernels.outputs import STATISTICS
 from gearsweep.study import console
 from gearsweep.study.analysis import maps
+from gearsweep.study.dataset import record
 from gearsweep.study.dataset.read import Data, find_paper, load
 from gearsweep.study.paper.claims import case_frames
 from gearsweep.study.report import output
@@ -75,6 +76,57 @@ HEADER_KEYS = (
 )
 
 
+#: Besides ``maps.COLUMNS``, the swept axes and the statistics: the columns the sections of a
+#: report without a paper section read (header, chaos floor, bifurcation diagram, histories).
+REPORT_COLUMNS = (
+    "diverged",
+    "lle_per_period",
+    "poincare_period",
+    "poincare_dte",
+    "mesh_frequency",
+    "settle_periods",
+    "omega_gear",
+)
+#: The fixed settings ``Data.setting`` reads from the rows where the study does not resolve
+#: them.
+_SETTINGS = (
+    "backlash",
+    "initial",
+    "load",
+    "ramp_time",
+    "record_periods",
+    "startup_periods",
+    "te_amplitude",
+    "warmup_periods",
+    "wm_amplitude",
+)
+
+
+def report_columns(
+    dataset_path: str, stats: list[str], paper: bool | None, paper_arg: str | None
+) -> set[str] | None:
+    """The instance columns the report of ``dataset_path`` reads (a large dataset is read
+    only in these); None (every column) with a paper section or coexisting attractors, whose
+    sections read many more."""
+    content = record.read_study_file(Path(dataset_path)) if Path(dataset_path).is_dir() else None
+    if content is None:
+        return None  # load() says what is wrong
+    study = content["study"]
+    model = study.get("resolved_model", {})
+    if paper_wanted(study["name"], True if paper_arg else paper):
+        return None
+    if model.get("initial", "random") in ("random", "set"):  # not resolved: swept
+        return None
+    settings = [s for s in _SETTINGS if s not in model]
+    return {
+        *maps.COLUMNS,
+        *REPORT_COLUMNS,
+        *stats,
+        *settings,
+        *(f"{s}_pinion" for s in settings),
+    }
+
+
 def _choose_axes(data: Data, axes: list[str] | None) -> list[str]:
     swept = data.grid_axes + data.drawn_axes
     if axes:
@@ -102,13 +154,7 @@ def _levels(grid: dict, column: str) -> int:
 
 
 def _check_stats(data: Data, stats: list[str]) -> None:
-    numeric = [
-        c
-        for c in data.frame.columns
-        if c not in _NOT_STATS
-        and pd.api.types.is_numeric_dtype(data.frame[c])
-        and not pd.api.types.is_bool_dtype(data.frame[c])
-    ]
+    numeric = [c for c in data.numeric_columns() if c not in _NOT_STATS]
     for s in stats:
         if s not in numeric:
             known = [k for k in STATISTICS if k in numeric]
@@ -248,9 +294,9 @@ def report(
     ``paper``: with the paper section (True), without (False), or only for the paper studies
     (None, :func:`paper_wanted`); ``paper_arg`` names the three paper-case datasets."""
     started = time.perf_counter()
-    data = load(dataset_path)
-    axes = _choose_axes(data, axes)
     stats = list(stats or DEFAULT_STATS)
+    data = load(dataset_path, columns=report_columns(dataset_path, stats, paper, paper_arg))
+    axes = _choose_axes(data, axes)
     _check_stats(data, stats)
     _check(data, bifurcation, n_boot)
     chosen = parse_facets(facets, data.frame, data.grid_axes)

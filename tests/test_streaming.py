@@ -1,0 +1,135 @@
+"""Streaming analysis (issue 23, item 4): the report, ``gearsweep.maps``, ``sensitivity`` and
+``compare`` read only the columns they need (each part checked whole, then projected); the
+tables they compute from the projected read equal those from the whole table, bit for bit.
+The golden study's design with 16 replicates and short windows (64 instances: a 2 x 2 grid,
+drawn backlash and mesh damping)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from gearsweep.study.analysis import compare, maps, sensitivity
+from gearsweep.study.cli import main
+from gearsweep.study.dataset.read import load
+from gearsweep.study.report import build
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def golden(tmp_path_factory) -> Path:
+    """The dataset, run once (sensitivity's given-data indices need 50 instances)."""
+    tmp = tmp_path_factory.mktemp("streaming")
+    text = (DATA / "golden_study.toml").read_text()
+    for old, new in (
+        ("replicates = 4", "replicates = 16"),
+        ('lyapunov = "on"', 'lyapunov = "off"'),
+        ("warmup_periods = 20", "warmup_periods = 5"),
+        ("record_periods = 10", "record_periods = 5"),
+    ):
+        assert old in text
+        text = text.replace(old, new)
+    study = tmp / "streaming.toml"
+    study.write_text(text)
+    out = tmp / "streaming"
+    assert main.main(["-q", "run", str(study), "--output", str(out)]) == 0
+    return out
+
+
+def _setting(data, name: str) -> float | None:
+    """A fixed setting as a float (None where it is not one number: swept)."""
+    value = data.setting(name)
+    return float(value) if isinstance(value, int | float) else None
+
+
+def _map_tables(data) -> dict[str, pd.DataFrame]:
+    """Every table of the report's map section of ``data`` over its two grid axes."""
+    spec = maps.map_spec(
+        data.frame,
+        data.grid_axes,
+        grid_axes=data.grid_axes,
+        drawn_axes=data.drawn_axes,
+        units=data.units,
+    )
+    labels = maps.regime_labels(data.frame)
+    return {
+        "probability": maps.probability_map(data.frame, spec, labels, old_rule=True),
+        "severity": maps.severity_maps(
+            data.frame,
+            spec,
+            load=_setting(data, "load"),
+            te_amplitude=_setting(data, "te_amplitude"),
+            n_boot=200,
+        ),
+        "median": maps.median_map(data.frame, spec, "dte_rms", n_boot=200),
+        "classes": maps.class_counts(data.frame),
+    }
+
+
+def test_report_reads_fewer_columns_same_maps(golden):
+    """The report's projection holds far fewer columns than the dataset, every column
+    ``maps.COLUMNS`` names, and gives the same map tables as the whole table."""
+    whole = load(golden)
+    columns = build.report_columns(str(golden), ["dte_rms"], None, None)
+    part = load(golden, columns=columns)
+    assert set(part.frame.columns) < set(whole.frame.columns)
+    assert len(part.frame.columns) < len(whole.frame.columns) / 3
+    assert set(maps.COLUMNS) <= set(part.frame.columns)
+    assert part.grid_axes == whole.grid_axes and part.drawn_axes == whole.drawn_axes
+    assert list(part.empty().columns) == list(whole.frame.columns)
+    pd.testing.assert_frame_equal(part.frame, whole.frame[part.frame.columns])
+    new, old = _map_tables(part), _map_tables(whole)
+    for name in old:
+        pd.testing.assert_frame_equal(new[name], old[name], check_exact=True, obj=name)
+
+
+def test_report_columns_none_where_sections_read_more(golden, tmp_path):
+    """A paper section (many statistics) reads every column."""
+    assert build.report_columns(str(golden), ["dte_rms"], True, None) is None
+    assert build.report_columns(str(tmp_path / "nothing"), ["dte_rms"], None, None) is None
+
+
+def test_numeric_columns_as_the_frame_had(golden):
+    """``Data.numeric_columns`` (from the schema, also the columns not read) lists exactly
+    the numeric, non-boolean columns of the whole frame."""
+    whole = load(golden)
+    frame = whole.frame
+    old = [
+        c
+        for c in frame.columns
+        if pd.api.types.is_numeric_dtype(frame[c]) and not pd.api.types.is_bool_dtype(frame[c])
+    ]
+    part = load(golden, columns=["regime"])
+    assert part.numeric_columns() == old
+    assert "dte_rms" not in part.frame and "dte_rms" in part.numeric_columns()
+
+
+def test_sensitivity_and_compare_same_from_projection(golden):
+    """``sensitivity.analyze`` and ``compare.compare`` on their projections equal the whole
+    table's results."""
+    of = ["irregular", "dte_rms"]
+    whole = load(golden)
+    part = load(golden, columns=sensitivity.columns(of))
+    assert len(part.frame.columns) < len(whole.frame.columns) / 3
+
+    def sens(data):
+        return sensitivity.analyze(
+            data.frame,
+            grid=data.grid_axes,
+            drawn=data.drawn_axes,
+            method="sobol",
+            replicates=16,
+            of=of,
+            resamples=20,
+            permutations=19,
+        )
+
+    pd.testing.assert_frame_equal(sens(part), sens(whole), check_exact=True)
+    stats = ["dte_rms"]
+    part = load(golden, columns=compare.columns(stats))
+    new = compare.compare(part.frame, part.frame, part.grid_axes, of=stats, n_boot=200)
+    old = compare.compare(whole.frame, whole.frame, whole.grid_axes, of=stats, n_boot=200)
+    pd.testing.assert_frame_equal(new, old, check_exact=True)
