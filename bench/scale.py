@@ -1,6 +1,6 @@
 """Scale benchmark (issues 11 and 23): a synthetic study of N instances with one recorded mesh
 period, end to end: ``gearsweep run``, ``status``, ``report``, the analysis commands
-(``gearsweep.maps``, ``sensitivity``, ``compare``, ``export``) and a duckdb aggregation by
+(the notebook API's ``maps``, ``sensitivity``, ``compare``, ``export``) and a duckdb aggregation by
 cell, each in its own process (peak RSS from ``getrusage`` of that child), against the kernel
 alone (``run_ensemble`` on a sample of the same instances). Also the file count and bytes per
 instance of the dataset, and what the partition rule gives for an overnight study.
@@ -28,7 +28,7 @@ import numpy as np
 
 #: The analysis steps (``--skip`` names them).
 ANALYSIS = ("status", "report", "maps", "sensitivity", "compare", "export", "duckdb")
-#: ``gearsweep.maps`` (the notebook API) in a process of its own.
+#: The notebook API's ``maps`` in a process of its own.
 MAPS = """
 import sys, gearsweep
 print([len(gearsweep.maps(sys.argv[1], of=of)) for of in ("irregular", "dte_rms")])
@@ -221,7 +221,7 @@ def markdown(r: dict) -> str:
         "status": "`gearsweep status`",
         "status_verify": "`gearsweep status --verify`",
         "report": f"`gearsweep report --bootstrap {r.get('bootstrap')}`",
-        "maps": "`gearsweep.maps` (irregular, dte_rms)",
+        "maps": "notebook API `maps` (irregular, dte_rms)",
         "sensitivity": "`gearsweep sensitivity`",
         "compare": "`gearsweep compare A A`",
         "export": "`gearsweep export --netcdf`",

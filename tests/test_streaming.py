@@ -1,4 +1,4 @@
-"""Streaming analysis (issue 23, item 4): the report, ``gearsweep.maps``, ``sensitivity`` and
+"""Streaming analysis (issue 23, item 4): the report, the notebook ``maps``, ``sensitivity`` and
 ``compare`` read only the columns they need (each part checked whole, then projected); the
 tables they compute from the projected read equal those from the whole table, bit for bit.
 The golden study's design with 16 replicates and short windows (64 instances: a 2 x 2 grid,
