@@ -133,3 +133,24 @@ def test_sensitivity_and_compare_same_from_projection(golden):
     new = compare.compare(part.frame, part.frame, part.grid_axes, of=stats, n_boot=200)
     old = compare.compare(whole.frame, whole.frame, whole.grid_axes, of=stats, n_boot=200)
     pd.testing.assert_frame_equal(new, old, check_exact=True)
+
+
+def test_notebook_maps_from_projection_equal_the_whole_tables(golden):
+    """``gearsweep.maps`` (its own projected read) gives the tables computed from the whole
+    table."""
+    import gearsweep
+
+    whole = load(golden)
+    spec = maps.map_spec(
+        whole.frame,
+        whole.grid_axes,
+        grid_axes=whole.grid_axes,
+        drawn_axes=whole.drawn_axes,
+        units=whole.units,
+    )
+    old = maps.probability_map(whole.frame, spec, [])
+    old = old[old["label"] == "irregular"].drop(columns="label").reset_index(drop=True)
+    pd.testing.assert_frame_equal(gearsweep.maps(golden, of="irregular"), old, check_exact=True)
+    old = maps.median_map(whole.frame, spec, "dte_rms", n_boot=200)
+    new = gearsweep.maps(golden, of="dte_rms", n_boot=200)
+    pd.testing.assert_frame_equal(new, old, check_exact=True)

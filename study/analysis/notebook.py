@@ -34,7 +34,7 @@ def maps(
     instances (``maps.IRREGULAR_DEFINITION``), for a regime every instance. ``of`` a numeric
     statistic (``dte_rms`` [m], ...): ``median``, ``lo``, ``hi`` (percentile bootstrap 95 %,
     ``n_boot`` resamples, ``seed``) and ``n`` (finite values)."""
-    data = load(dataset, columns={*map_tables.COLUMNS, of})  # only what the map reads
+    data = load(dataset, columns={*map_tables.CLASS_COLUMNS, of})  # only what the map reads
     frame = data.frame
     swept = [*data.grid_axes, *data.drawn_axes]
     axes = list(axes) if axes is not None else data.grid_axes[:2]
