@@ -154,3 +154,13 @@ def test_notebook_maps_from_projection_equal_the_whole_tables(golden):
     old = maps.median_map(whole.frame, spec, "dte_rms", n_boot=200)
     new = gearsweep.maps(golden, of="dte_rms", n_boot=200)
     pd.testing.assert_frame_equal(new, old, check_exact=True)
+
+
+@pytest.mark.parametrize("command", ["sensitivity", "compare"])
+def test_of_names_are_checked_against_every_column(golden, command, capsys):
+    """A projected read still checks ``--of`` against every column of the dataset: a
+    statistic it did not read is suggested."""
+    datasets = [str(golden)] * (2 if command == "compare" else 1)
+    assert main.main([command, *datasets, "--of", "force_sd", "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "'force_sd' is not a numeric column" in err and "did you mean 'force_std'" in err
