@@ -6,6 +6,7 @@ drawn backlash and mesh damping)."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pandas as pd
@@ -104,6 +105,7 @@ def test_numeric_columns_as_the_frame_had(golden):
     ]
     part = load(golden, columns=["regime"])
     assert part.numeric_columns() == old
+    assert dataclasses.replace(whole, schema=None).numeric_columns() == old  # a built frame
     assert "dte_rms" not in part.frame and "dte_rms" in part.numeric_columns()
 
 

@@ -43,10 +43,19 @@ class Data:
         return self.schema.empty_table().to_pandas()
 
     def numeric_columns(self) -> list[str]:
-        """The dataset's integer and floating-point columns (read or not), in stored order."""
-        schema = self.schema or pa.Schema.from_pandas(self.frame, preserve_index=False)
+        """The dataset's integer and floating-point columns (read or not), in stored order;
+        those of ``frame`` where there is no ``schema`` (a frame built by hand)."""
+        if self.schema is None:
+            f = self.frame
+            return [
+                c
+                for c in f.columns
+                if pd.api.types.is_numeric_dtype(f[c]) and not pd.api.types.is_bool_dtype(f[c])
+            ]
         return [
-            f.name for f in schema if pa.types.is_integer(f.type) or pa.types.is_floating(f.type)
+            f.name
+            for f in self.schema
+            if pa.types.is_integer(f.type) or pa.types.is_floating(f.type)
         ]
 
     @property
