@@ -200,8 +200,8 @@ def sensitivity(
     check_count(permutations, name="permutations", low=19, high=100_000)
     check_seed(seed)
     names = _names(of)
-    data = load(dataset)
-    check_of(names, [data.frame], extra=("irregular", "unstable"))
+    data = load(dataset, columns=indices.columns(names))  # only what the indices read
+    check_of(names, [data.empty()], extra=("irregular", "unstable"))
     table = indices.analyze(
         data.frame,
         grid=data.grid_axes,
@@ -272,7 +272,7 @@ def compare(
     axis or no cell."""
     check_seed(seed)
     names = _names(of) if of else []
-    da, db = load(a), load(b)
+    da, db = (load(path, columns=pairwise.columns(names)) for path in (a, b))
     axes = [ax for ax in da.grid_axes if ax in db.grid_axes]
     if not axes:
         raise InputError(
@@ -282,7 +282,7 @@ def compare(
     pooled = {
         side: pairwise.pooled_axes(d.frame, d.grid_axes, axes) for side, d in (("A", da), ("B", db))
     }
-    check_of(names, [da.frame, db.frame])
+    check_of(names, [da.empty(), db.empty()])
     table = pairwise.compare(da.frame, db.frame, axes, of=names, seed=seed)
     return Comparison(table, axes, pooled, _differences(da, db), (da, db))
 
