@@ -43,7 +43,10 @@ def _print_summary(summary: dict) -> None:
     for v in summary.get("verdicts", []):
         print(f"  claim {v['group']}: {v['verdict']} ({v['parts']})")
     if summary.get("best_reading"):
-        print(f"  reading that reproduces most: {summary['best_reading']}")
+        print(
+            f"  reading that reproduces most (for information, not a choice: docs/report.md "
+            f"section 4 names the physically defensible ones): {summary['best_reading']}"
+        )
     if "balance" in summary:
         print(
             f"  D = 1.5 balance: {summary['balance']['verdict']} ({summary['balance']['reason']})"
