@@ -160,7 +160,10 @@ def load(path: str | Path, *, columns: Collection[str] | None = None) -> Data:
     del got  # the parts' tables: to_pandas below frees the table's buffers as it goes
     units = {fld.name: schema.field_units(fld) for fld in table.schema}
     meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
-    frame = table.to_pandas(self_destruct=True, split_blocks=True)
+    # consolidated blocks (split_blocks gave one block per column: pandas then warned "highly
+    # fragmented" on every added column of a full read; measured at 10^5 instances, peak RSS
+    # 594 MiB against 633 MiB for all 183 columns, 378 against 404 MiB for the report's 29)
+    frame = table.to_pandas(self_destruct=True)
     del table
     if not frame["instance"].is_monotonic_increasing:  # parts are stored in instance order
         frame = frame.sort_values("instance").reset_index(drop=True)
