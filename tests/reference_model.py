@@ -1112,7 +1112,9 @@ def instance_from_keys(cols: dict, row: int = 0, instance: int | None = None) ->
     ``gearsweep.study.config.keys.resolve`` or a study design's ``columns``), everything derived
     here.
 
-    ``instance`` is the instance id that keys the random W-M phases (default: ``row``). The
+    ``instance`` is the instance id that keys the random W-M phases (default: ``row``), unless
+    the row's ``rng_key`` is >= 0 (a study under ``pairing = "replicate"``, docs/study.md): the
+    phases are then keyed by that number (the replicate), as documented. The
     result has the keys ``simulate_reference`` needs plus ``derived``: a dict of the derived
     quantities under the names of the kernel's ``inputs.build(...).derived`` where one exists
     (``dt``, ``steps_per_period``, ``mesh_stiffness_used``, ...), and the geometry.
@@ -1135,6 +1137,8 @@ def instance_from_keys(cols: dict, row: int = 0, instance: int | None = None) ->
             "static equilibrium (steady) or from rest (ramp) only"
         )
     inst_id = row if instance is None else int(instance)
+    if "rng_key" in cols and int(val("rng_key")) >= 0:  # common random numbers: the replicate
+        inst_id = int(val("rng_key"))
     z1, z2 = int(val("teeth_pinion")), int(val("teeth_gear"))
     x1, x2 = num("profile_shift_pinion"), num("profile_shift_gear")
     gear = dict(

@@ -106,8 +106,8 @@ def report_columns(
     dataset_path: str, stats: list[str], paper: bool | None, paper_arg: str | None
 ) -> set[str] | None:
     """The instance columns the report of ``dataset_path`` reads (a large dataset is read
-    only in these); None (every column) with a paper section or coexisting attractors, whose
-    sections read many more."""
+    only in these); None (every column) with a paper section, coexisting attractors or a
+    continuation's branches, whose sections read many more."""
     content = record.read_study_file(Path(dataset_path)) if Path(dataset_path).is_dir() else None
     if content is None:
         return None  # load() says what is wrong
@@ -116,6 +116,8 @@ def report_columns(
     if paper_wanted(study["name"], True if paper_arg else paper):
         return None
     if model.get("initial", "random") in ("random", "set"):  # not resolved: swept
+        return None
+    if content.get("chain"):  # a continuation: its branch sections read the chains' columns
         return None
     settings = [s for s in _SETTINGS if s not in model]
     return {

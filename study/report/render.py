@@ -109,6 +109,16 @@ def _save(figure: bytes | tuple, out: Path, stem: str, flag: str) -> list[Path]:
     return style.save(fig, out, stem)
 
 
+def _by_name(build: Callable) -> bool:
+    """Whether ``build`` can be sent to a drawing process (pickled by its name: a module-level
+    function; a local one, e.g. a test's stand-in, is built in this process instead)."""
+    try:
+        pickle.dumps(build)
+    except (pickle.PicklingError, AttributeError, TypeError):
+        return False
+    return True
+
+
 class Report:
     """Collects figures, tables and sections for one output directory. With ``workers`` > 1
     the figures are saved (drawn) by that many spawned processes while the sections go on
@@ -157,7 +167,7 @@ class Report:
     def draw(self, stem: str, build: Callable, /, *args, **kwargs) -> Figure:
         """The figure ``build(*args, **kwargs)`` (a module-level function: it is sent to a
         drawing process by name) saved as by :meth:`figure`; built there too."""
-        if self._pool is None:
+        if self._pool is None or not _by_name(build):
             return self.figure(build(*args, **kwargs), stem)
         return self._submit((build, args, kwargs), stem)
 
