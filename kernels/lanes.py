@@ -81,7 +81,6 @@ def unsupported(params: np.ndarray) -> str | None:
             params["startup_end"] != 0,
             "startup_periods > 0 (start-up window and settling time: scalar kernel)",
         ),
-        (params["hist_from"] != params["warmup"], "histories from t = 0 (scalar kernel)"),
     )
     for bad, why in checks:
         if np.any(bad):
@@ -148,6 +147,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
 
     @wp.func
     def gather(
+        params: wp.array(dtype=Params),
         states: wp.array(dtype=State),
         idx: vI,
         hist_row: wp.array(dtype=int),
@@ -156,7 +156,9 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     ):
         """The lanes' state (q, v, the tangent vector dq, dv, the filters' delay lines, strobes,
         contact masks, history rows, live lanes, the step of the live lanes or -1, whether any
-        has a history row); the accumulators into ``lacc``."""
+        has a history row) and their per-lane windows (warm-up, total and history start steps:
+        moved between segments by adaptive settling); the accumulators into ``lacc``. A lane is
+        live while it has not run away and has steps left."""
         q = M6()
         v = M6()
         dq = M6()
@@ -174,6 +176,9 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         drive_p = vK()
         back_p = vK()
         alive = vI()
+        warm = vI()
+        total = vI()
+        hfrom = vI()
         k = int(-1)  # noqa: UP018 (a dynamic Warp variable)
         any_row = int(0)  # noqa: UP018
         nl = int(K)  # noqa: UP018 (a loop over lanes, not K inlined copies)
@@ -200,12 +205,16 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             rows[l] = hist_row[idx[l]]
             if rows[l] >= 0:
                 any_row = 1
-            if st.diverged == 0:
+            pl = params[idx[l]]
+            warm[l] = pl.warmup
+            total[l] = pl.total
+            hfrom[l] = pl.hist_from
+            if st.diverged == 0 and st.step < pl.total:
                 alive[l] = 1
                 k = st.step
         return (
             q, v, dq, dv, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3,
-            strobes, drive_p, back_p, rows, alive, k, any_row,
+            strobes, drive_p, back_p, rows, alive, k, any_row, warm, total, hfrom,
         )  # fmt: skip
 
     @wp.func
@@ -255,6 +264,26 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         states[i] = st
 
     @wp.func(inline=True)
+    def after(k: int, start: vI, alive: vI, strict: int):
+        """Mask of the live lanes with ``k`` >= ``start`` (> with ``strict``) and its count."""
+        m = vI()
+        n = int(0)  # noqa: UP018 (a dynamic Warp variable)
+        for l in range(wp.static(K)):
+            if alive[l] != 0 and k >= start[l] + strict:
+                m[l] = 1
+                n += 1
+        return m, n
+
+    @wp.func(inline=True)
+    def keep_d(m: vI, new: vD, old: vD) -> vD:
+        """``new`` in the lanes of mask ``m``, ``old`` elsewhere (an exact per-lane select)."""
+        out = old
+        for l in range(wp.static(K)):
+            if m[l] != 0:
+                out[l] = new[l]
+        return out
+
+    @wp.func(inline=True)
     def strobe_l(strobe: wp.array3d(dtype=f64), idx: vI, alive: vI, strobes: vI, d: vK, dd: vK):
         """Poincare section: (delta, delta_dot) of the live lanes, the last n_strobe kept;
         returns the new strobe counts."""
@@ -273,7 +302,8 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         history: wp.array3d(dtype=real),
         rows: vI,
         alive: vI,
-        r: int,
+        k: int,
+        hfrom: vI,
         t: vD,
         ex: LExc,
         c: LConst,
@@ -284,11 +314,12 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         d: vK,
         fb: Fallback,
     ):
-        """:func:`observers.write_history` per live lane with a history row, at recorded step
-        ``r``."""
+        """:func:`observers.write_history` per live lane with a history row from its history
+        start ``hfrom`` on, at step ``k`` (recorded step k - hfrom)."""
         nl = int(K)  # noqa: UP018 (a loop over lanes, not K inlined copies)
         for l in range(nl):
-            if rows[l] >= 0 and alive[l] != 0:
+            r = k - hfrom[l]
+            if rows[l] >= 0 and alive[l] != 0 and r >= 0:
                 x = scalar_exc(ex, c, l)
                 vl = column(v, l)
                 al = column(a1, l)
@@ -322,17 +353,22 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
         fb.wm_w = wm_w
         fb.wm_c = wm_c
         fb.wm_s = wm_s
-        # lanes that ran away before stay as they are
+        # lanes that ran away or finished before stay as they are
         (q, v, dq, dv, hp0, hp1, hp2, hp3, lp0, lp1, lp2, lp3, strobes, drive_p, back_p, rows,
-         alive, k, any_row) = gather(states, idx, hist_row, lacc, g)  # fmt: skip
+         alive, k, any_row, warm, total, hfrom,
+         ) = gather(params, states, idx, hist_row, lacc, g)  # fmt: skip
         if k < 0:
             return
         spp = p.spp[0]
-        warmup = p.warmup[0]
-        n_do = wp.min(n_periods * spp, p.total[0] - k)
         c = consts(p)
         # a dynamic lane count for the per-lane stores: a loop over lanes, not K inlined copies
         nl = int(K)  # noqa: UP018
+        # the longest of the live lanes' runs; a lane that reaches its total stops there (written
+        # out, then carried along masked) while the others go on
+        n_do = int(0)  # noqa: UP018
+        for l in range(nl):
+            if alive[l] != 0:
+                n_do = wp.max(n_do, wp.min(n_periods * spp, total[l] - k))
         all_lanes = vI(1)
         ex0 = exact_l(LExc(), wp.cw_mul(vD(f64(k)), p.dt), all_lanes, fb)
         kp = k % spp
@@ -361,8 +397,10 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
             if k == 0:
                 drive_p = drive
                 back_p = back
-            if k >= warmup and kp == 0:
-                strobes = strobe_l(strobe, idx, alive, strobes, d, dd)
+            # the lanes past their warm-up (per lane: adaptive settling moves each lane's window)
+            steady, n_steady = after(k, warm, alive, 0)
+            if n_steady != 0 and kp == 0:
+                strobes = strobe_l(strobe, idx, steady, strobes, d, dd)
             # high-pass filter of the mesh force and low-pass filter of the gear's vibratory
             # speed (float64, observers.highpass / lowpass)
             hf, hp0, hp1, hp2, hp3 = biquads_l(
@@ -373,16 +411,18 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                 vD(v[5]), lp0, lp1, lp2, lp3,
                 p.l_b0, p.l_b1, p.l_b2, p.l_a1, p.l_a2, p.l_c0, p.l_c1, p.l_c2, p.l_d1, p.l_d2,
             )  # fmt: skip
-            if k >= warmup:
+            if n_steady != 0:
                 sig = signals_l(
                     q, v, a1, force, torque2, d, drive, back, drive_p, back_p, ex0.bm, hf, lf
                 )
                 for j in range(wp.static(len(s_acc))):
                     ka = wp.static(s_acc[j])
-                    lacc[g, ka] = apply_l(wp.static(s_op[j]), lacc[g, ka], sig[wp.static(s_sig[j])])
-                r = k - warmup
-                if any_row != 0 and r % p.hist_stride[0] == 0:
-                    history_l(history, rows, alive, r, tk, ex0, c, v, a1, force, torque2, d, fb)
+                    new = apply_l(wp.static(s_op[j]), lacc[g, ka], sig[wp.static(s_sig[j])])
+                    if n_steady != nl:
+                        new = keep_d(steady, new, lacc[g, ka])
+                    lacc[g, ka] = new
+            if any_row != 0:
+                history_l(history, rows, alive, k, hfrom, tk, ex0, c, v, a1, force, torque2, d, fb)
             drive_p = drive
             back_p = back
             qn, vn, dqn, dvn, change = rk4_l(q, v, a1, drive, back, dq, dv, ex0, exh, ex1, p, c)
@@ -420,13 +460,15 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                         dq[c6, l] = dql[c6]
                         dv[c6, l] = dvl[c6]
                     growth[l] = wp.log(f64(norm))
-                if k > warmup:
+                past, n_past = after(k, warm, alive, 1)
+                if n_past != 0:
                     psig = wp.matrix_from_rows(vD(f64(1.0)), growth)
                     for j in range(wp.static(len(p_acc))):
                         ka = wp.static(p_acc[j])
-                        lacc[g, ka] = apply_l(
-                            wp.static(p_op[j]), lacc[g, ka], psig[wp.static(p_sig[j])]
-                        )
+                        new = apply_l(wp.static(p_op[j]), lacc[g, ka], psig[wp.static(p_sig[j])])
+                        if n_past != nl:
+                            new = keep_d(past, new, lacc[g, ka])
+                        lacc[g, ka] = new
             ex0 = ex1
             t1 = wp.cw_mul(vD(f64(k)), p.dt)
             hit, n_hit = at_boundary(t1, p)
@@ -434,14 +476,16 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                 # b_m or the pairs in contact jump here: the next step starts from the exact
                 # right limit, in the lanes at a boundary
                 ex0 = exact_l(ex0, t1, hit, fb)
-            # a lane that runs away is written out at once and then carried along masked
+            # a lane that runs away or reaches its total is written out at once and then carried
+            # along masked
             bad = runaway_l(q, v, ex0, p)
             n_alive = int(0)  # noqa: UP018
             for l in range(nl):
                 if alive[l] != 0:
-                    if bad[l] != real(0.0):
+                    if bad[l] != real(0.0) or k >= total[l]:
+                        ran = wp.where(bad[l] != real(0.0), 1, 0)
                         write_lane(
-                            states, idx[l], l, q, v, dq, dv, k, strobes, drive_p, back_p, 1,
+                            states, idx[l], l, q, v, dq, dv, k, strobes, drive_p, back_p, ran,
                             hp0, hp1, hp2, hp3, lacc, g, lp0, lp1, lp2, lp3,
                         )  # fmt: skip
                         alive[l] = 0

@@ -189,3 +189,55 @@ def test_lane_bench_cases():
         assert lanes.unsupported(params) is None, case
     with pytest.raises(SystemExit):
         lane_bench.main(["--cases", "no such case"])
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_lanes_adaptive_settling_bit_identical(precision):
+    # adaptive settling in the lanes: one lane group holds lanes that settle at different
+    # blocks (per-instance minimum warm-up), lanes that never settle (run to the maximum) and
+    # one that runs away; a settled lane records and stops while the others of its group go on
+    n = 9
+    settings = {
+        "wm_phases": "random",
+        "te_amplitude": 4e-6,
+        "roughness_rms": 2e-6,
+        "drive_stiffness": 5e4,
+        "drive_damping": 20.0,
+        "lyapunov": "on",
+        "speed_rph": 18000.0,
+        "load": [0.0, 0.0, 150.0, 150.0, 0.0, 150.0, 150.0, 0.0, 150.0],
+        "D": [1.1, 1.5, 1.9, 1.3, 1.7, 1.5, 1.2, 1.8, 1.4],
+        "settling": "adaptive",
+        "warmup_periods": [8, 16, 8, 24, 8, 32, 8, 16, 8],
+        "record_periods": 6,
+        "poincare_points": 8,
+        "settle_block_periods": 8,
+        "max_warmup_periods": 48,
+        "settle_tau_multiple": 0.0,
+        "divergence_limit": np.where(np.arange(n) == 6, 6.9e-6, 1e-3),
+        "precision": precision,
+    }
+    cols = keys.resolve({**settings, "kernel_variant": "auto"}, n)
+    inputs = build(cols, np.arange(n), precision=precision)
+    assert engine.kernel_variant(cols, inputs, cpu=True) == "lanes"
+
+    def pair(**kw):
+        return tuple(run({**settings, "kernel_variant": v}, n=n, **kw) for v in ("scalar", "lanes"))
+
+    scalar, lane = pair(history_ids=[0, 3, 6], threads=1)
+    s = scalar.stats
+    live = scalar.state["diverged"] == 0
+    assert (scalar.state["diverged"] != 0).sum() == 1
+    assert len(np.unique(s["settle_periods"][live & s["settled"]])) >= 3
+    assert (live & ~s["settled"]).any()
+    width = lanes.DEFAULT_LANES[precision]
+    first = np.arange(width)  # the first lane group: different blocks, unsettled and settled
+    assert len(np.unique(s["settle_periods"][first])) >= 3
+    _assert_identical(scalar, lane)
+    if precision == "float64":
+        # histories from t = 0 (a history start other than the warm-up) and other chunks
+        kw = {"history_ids": [0, 3, 6], "history_from_start": True}
+        scalar, lane = pair(threads=1, **kw)
+        assert scalar.histories[0]["t"][0] == 0.0
+        _assert_identical(scalar, lane)
+        _assert_identical(scalar, run({**settings, "kernel_variant": "lanes"}, n=n, chunks=2, **kw))

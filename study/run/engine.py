@@ -324,8 +324,6 @@ def kernel_variant(cols: dict[str, np.ndarray], inputs: ModelInputs, cpu: bool) 
     scalar kernel on CUDA (SIMT already runs instances side by side) and elsewhere."""
     asked = str(cols["kernel_variant"][0]) if "kernel_variant" in cols else "auto"
     why = lanes.unsupported(inputs.params)
-    if why is None and (np.asarray(cols["settling"]) == "adaptive").any():
-        why = "settling = adaptive (the lane groups are planned once per run)"
     if asked == "lanes":
         if not cpu:
             raise InputError("kernel_variant = lanes runs on the CPU only: allowed auto, scalar")
