@@ -24,8 +24,12 @@ sweeps. Anything else (:func:`unsupported` says why) runs the scalar kernel. Ins
   was measured slower, reports/benchmarks.md), the exact re-evaluation of the excitation at a
   mesh or flank boundary, the phasor re-anchoring (a cosine and sine per term), the tangent's
   renormalisation once per mesh period, Poincare strobes and history samples;
-- a lane that runs away is written out at once (as the scalar kernel stops) and then carried
-  along masked (its arithmetic continues but is never stored).
+- the windows are per lane: each lane's warm-up, total and history start are read from its
+  Params row at every launch (adaptive settling moves them between blocks), the strobes,
+  accumulator updates and history samples of a step go to the lanes inside their windows only
+  (exact per-lane selects);
+- a lane that runs away or reaches its total is written out at once (as the scalar kernel
+  stops) and then carried along masked (its arithmetic continues but is never stored).
 
 The observers and tests are the scalar kernel's own parts, not copies: the per-step signals and
 the accumulator ops are generated from the outputs table (:func:`observers.generated`) and the
@@ -58,7 +62,8 @@ __all__ = ["DEFAULT_LANES", "build", "pack", "plan", "unsupported"]
 #: Lanes per thread by precision (measured on the AVX2 CPU of reports/benchmarks.md).
 DEFAULT_LANES = {"float32": 8, "float64": 4}
 
-#: Integer Params fields that steer the loop: equal within a lane group.
+#: Integer Params fields that steer the loop: equal within a lane group when it is planned
+#: (the kernel reads each lane's own warm-up and total, which adaptive settling then moves).
 GROUP_FIELDS = (
     "spp",
     "warmup",
