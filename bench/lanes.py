@@ -9,6 +9,10 @@ Also runnable alone (the full bench takes minutes more)::
 
     python -m gearsweep.bench.lanes [--sizes 10000,100000] [--threads 1,2] [--repeat 3]
         [--cases "steady default;paper case 2 steady"]
+
+``--adaptive N`` instead times a shipped study as it runs (:func:`adaptive_study`: the first N
+instances at 36,000 r/h of study/studies/default.toml with its own settings, adaptive settling
+and LLE on, whole runs on both kernels, interleaved rounds, bit-identity checked).
 """
 
 from __future__ import annotations
@@ -17,6 +21,8 @@ import argparse
 import json
 import os
 import time
+
+import numpy as np
 
 from gearsweep.bench import flops
 from gearsweep.bench.common import (
@@ -28,6 +34,8 @@ from gearsweep.bench.common import (
     warp_steps,
 )
 from gearsweep.kernels import lanes
+from gearsweep.study.config import design, studyfile
+from gearsweep.study.run import engine
 
 #: The model settings of the default study (study/studies/default.toml) and the paper cases
 #: (study/studies/paper_case2.toml): e_1 = 0.8 b_0, R_q = 0.4 b_0, motor coupling, random phases.
@@ -171,6 +179,56 @@ def table(res_rows: list[dict], spp: int, mhz: float) -> str:
     return "\n".join(out)
 
 
+def _identical(a: engine.EnsembleResult, b: engine.EnsembleResult) -> bool:
+    """Every statistic, strobe and final state field of ``a`` and ``b`` bit for bit."""
+    for name, x in a.stats.items():
+        x, y = np.asarray(x), np.asarray(b.stats[name])
+        same = x.tolist() == y.tolist() if x.dtype == object else x.tobytes() == y.tobytes()
+        if not same:
+            return False
+    return a.strobes.tobytes() == b.strobes.tobytes() and a.state.tobytes() == b.state.tobytes()
+
+
+def adaptive_study(
+    n: int,
+    *,
+    threads: int,
+    repeat: int,
+    study_file: str = os.path.join("study", "studies", "default.toml"),
+    speed_rph: float = 36000.0,
+    say=print,
+) -> dict:
+    """Whole runs of the first ``n`` instances at ``speed_rph`` [r/h] of ``study_file`` (its own
+    settings: adaptive settling, LLE ...) on the scalar and the lane kernel, interleaved in
+    ``repeat`` rounds on ``threads`` threads: best wall times [s], their ratio, the
+    instance-steps and whether the results are bit-identical."""
+    d = design.build_design(studyfile.load(study_file))
+    ids = np.arange(d.n)
+    ids = ids[np.asarray(d.columns(ids)["speed_rph"]) == speed_rph][:n]
+    if len(ids) == 0:
+        raise SystemExit(f"--adaptive: no instance of {study_file} at {speed_rph} r/h")
+    cols = d.columns(ids)
+    wall = {SCALAR: [], LANES: []}
+    res = {}
+    for r in range(repeat):
+        for impl, variant in ((SCALAR, "scalar"), (LANES, "lanes")):
+            c = dict(cols, kernel_variant=np.full(len(ids), variant, dtype=object))
+            start = time.perf_counter()
+            res[impl] = engine.run_ensemble(c, ids, threads=threads)
+            wall[impl].append(time.perf_counter() - start)
+            say(f"round {r + 1}/{repeat} {impl:12s} {wall[impl][-1]:8.2f} s")
+    best = {k: min(v) for k, v in wall.items()}
+    return {
+        "n": len(ids),
+        "threads": threads,
+        "instance_steps": res[SCALAR].instance_steps,
+        "scalar_s": best[SCALAR],
+        "lanes_s": best[LANES],
+        "ratio": best[SCALAR] / best[LANES],
+        "identical": _identical(res[SCALAR], res[LANES]),
+    }
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="10000,100000")
@@ -180,7 +238,22 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default="")
     ap.add_argument("--no-widths", action="store_true", help="only the default lane width")
     ap.add_argument("--cases", default="", help="';'-separated names of CASES (default: all)")
+    ap.add_argument(
+        "--adaptive", type=int, default=0, help="time N default-study instances (adaptive)"
+    )
     args = ap.parse_args(argv)
+    if args.adaptive < 0:
+        ap.error(f"--adaptive {args.adaptive}: allowed >= 1 instances (0: the lane table)")
+    if args.adaptive:
+        th = int(args.threads.split(",")[-1]) if args.threads else os.cpu_count() or 1
+        out = adaptive_study(args.adaptive, threads=th, repeat=args.repeat)
+        print(
+            f"{out['n']} default-study instances at 36,000 r/h, {th} threads: scalar "
+            f"{out['scalar_s']:.2f} s, lanes {out['lanes_s']:.2f} s, lanes / scalar "
+            f"{out['ratio']:.2f}x, {out['instance_steps']:.4e} instance-steps, bit-identical "
+            f"{out['identical']}"
+        )
+        return 0 if out["identical"] else 1
     cases = [c for c in args.cases.split(";") if c] or list(CASES)
     unknown = sorted(set(cases) - set(CASES))
     if unknown:
@@ -209,7 +282,18 @@ def main(argv=None) -> int:
     return 0
 
 
-__all__ = ["CASES", "LANES", "SCALAR", "WARP", "configs", "main", "measure", "rows", "table"]
+__all__ = [
+    "CASES",
+    "LANES",
+    "SCALAR",
+    "WARP",
+    "adaptive_study",
+    "configs",
+    "main",
+    "measure",
+    "rows",
+    "table",
+]
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -86,6 +86,10 @@ def unsupported(params: np.ndarray) -> str | None:
             params["startup_end"] != 0,
             "startup_periods > 0 (start-up window and settling time: scalar kernel)",
         ),
+        (
+            params["hist_from"] < params["warmup"],
+            "histories from t = 0 past a warm-up (scalar kernel)",
+        ),
     )
     for bad, why in checks:
         if np.any(bad):
