@@ -189,6 +189,8 @@ def test_lane_bench_cases():
         assert lanes.unsupported(params) is None, case
     with pytest.raises(SystemExit):
         lane_bench.main(["--cases", "no such case"])
+    with pytest.raises(SystemExit):
+        lane_bench.main(["--adaptive", "-1"])
 
 
 @pytest.mark.parametrize("precision", ["float64", "float32"])
