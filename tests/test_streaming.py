@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -166,3 +167,49 @@ def test_of_names_are_checked_against_every_column(golden, command, capsys):
     assert main.main([command, *datasets, "--of", "force_sd", "--json"]) == 2
     err = capsys.readouterr().err
     assert "'force_sd' is not a numeric column" in err and "did you mean 'force_std'" in err
+
+
+def _percentile_bootstrap(x: np.ndarray, n_boot: int, rng: np.random.Generator) -> tuple:
+    """The percentile bootstrap of the median as bootstrap_median computed it before the
+    order-statistic branch (the reference for small n)."""
+    meds = np.median(x[rng.integers(0, len(x), size=(n_boot, len(x)))], axis=1)
+    return tuple(float(v) for v in np.percentile(meds, [2.5, 97.5]))
+
+
+@pytest.mark.parametrize("n", [2, 32, maps.ORDER_STAT_N])
+def test_median_interval_up_to_the_threshold_is_the_bootstrap(n):
+    """Up to ORDER_STAT_N values the interval is the percentile bootstrap, bit for bit, and it
+    draws the same resamples from a shared generator (the default study's tables unchanged)."""
+    x = np.random.default_rng(n).lognormal(size=n)
+    shared = np.random.default_rng(7)
+    med, lo, hi, k = maps.bootstrap_median(x, n_boot=200, rng=shared)
+    ref = np.random.default_rng(7)
+    assert (lo, hi) == _percentile_bootstrap(x, 200, ref)
+    assert med == float(np.median(x)) and k == n
+    assert shared.integers(0, 2**62) == ref.integers(0, 2**62)
+
+
+def test_median_interval_above_the_threshold_covers_at_95_percent():
+    """Above ORDER_STAT_N the binomial order-statistic interval covers the known median of a
+    skewed distribution (exponential: ln 2) in about 95 % of samples, never below 95 % by more
+    than the Monte Carlo error of 1000 samples (3 sigma = 0.021), and it is what
+    bootstrap_median returns there."""
+    rng = np.random.default_rng(3)
+    n = maps.ORDER_STAT_N + 1
+    hits = 0
+    for _ in range(1000):
+        x = rng.exponential(size=n)
+        lo, hi = maps.median_interval(x)
+        hits += lo <= np.log(2) <= hi
+    assert 0.929 <= hits / 1000 <= 0.98
+    x = rng.exponential(size=n)
+    assert maps.bootstrap_median(x)[1:3] == maps.median_interval(x)
+
+
+def test_median_interval_agrees_with_the_bootstrap_at_large_n():
+    """At n = 3000 the order-statistic interval's ends lie within a tenth of the interval's
+    width of the percentile bootstrap's (2000 resamples)."""
+    x = np.random.default_rng(5).normal(size=3000)
+    lo, hi = maps.median_interval(x)
+    blo, bhi = _percentile_bootstrap(x, 2000, np.random.default_rng(0))
+    assert abs(lo - blo) < 0.1 * (bhi - blo) and abs(hi - bhi) < 0.1 * (bhi - blo)

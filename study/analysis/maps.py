@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from scipy import stats
 
 from gearsweep.kernels.regime import REGIMES
 
@@ -33,6 +34,9 @@ Z95 = 1.959963984540054
 WIDE_INTERVAL = 0.30
 #: Bootstrap resamples for the median intervals.
 N_BOOT = 2000
+#: Above this many finite values a median's interval is the binomial order-statistic one
+#: (:func:`median_interval`), not the bootstrap.
+ORDER_STAT_N = 1000
 #: A drawn (continuous) axis is cut into at most this many equal-count bins.
 MAX_BINS = 5
 #: At most this many facet panels; beyond it the remaining grid axes are pooled.
@@ -112,14 +116,30 @@ def wilson(k: np.ndarray, n: np.ndarray, z: float = Z95) -> tuple[np.ndarray, ..
     return np.where(n > 0, p, np.nan), lo, hi
 
 
+def median_interval(x: np.ndarray) -> tuple[float, float]:
+    """Distribution-free 95 % interval of the median of the sample ``x`` (finite
+    values, n >= 2): the order statistics x_(q) and x_(n-q+1) with q the 2.5 % point of
+    Binomial(n, 1/2), so that the coverage is >= 95 % for every continuous distribution
+    (exact, no resampling; O(n) by partitioning)."""
+    n = len(x)
+    q = int(stats.binom.ppf(0.025, n, 0.5))
+    lo_i, hi_i = max(q - 1, 0), min(n - q, n - 1)
+    part = np.partition(x, (lo_i, hi_i))
+    return float(part[lo_i]), float(part[hi_i])
+
+
 def bootstrap_median(
     x: np.ndarray, *, n_boot: int = N_BOOT, rng: np.random.Generator | None = None
 ) -> tuple[float, float, float, int]:
-    """Median of the finite values of ``x`` with a percentile-bootstrap 95 % interval:
-    ``(median, lo, hi, n)``; NaN where there is no finite value. The interval equals
+    """Median of the finite values of ``x`` with a 95 % interval: ``(median, lo, hi, n)``; NaN
+    where there is no finite value. Up to ``ORDER_STAT_N`` finite values the interval is the
+    percentile bootstrap (``n_boot`` resamples from ``rng``); it equals
     ``scipy.stats.bootstrap(..., method="percentile")`` with the same generator (the same
-    resamples; tests/test_report.py), which takes 1.6 times as long per cell (its checks and
-    batching): the maps call this once per cell and quantity."""
+    resamples; tests/test_report.py), which takes 1.6 times as long per cell. Above it the
+    interval is the binomial order-statistic one (:func:`median_interval`, coverage >= 95 %,
+    ``rng`` not used): the bootstrap would cost n_boot * n per cell (280 s for a report at 10^6
+    instances), and at such n the two agree to a small fraction of their width
+    (docs/analysis.md, "Large datasets"; tests/test_streaming.py)."""
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
     n = len(x)
@@ -128,6 +148,9 @@ def bootstrap_median(
     med = float(np.median(x))
     if n == 1:
         return med, med, med, 1
+    if n > ORDER_STAT_N:
+        lo, hi = median_interval(x)
+        return med, lo, hi, n
     rng = rng or np.random.default_rng(0)
     idx = rng.integers(0, n, size=(n_boot, n))
     meds = np.median(x[idx], axis=1)
