@@ -213,3 +213,41 @@ def test_median_interval_agrees_with_the_bootstrap_at_large_n():
     lo, hi = maps.median_interval(x)
     blo, bhi = _percentile_bootstrap(x, 2000, np.random.default_rng(0))
     assert abs(lo - blo) < 0.1 * (bhi - blo) and abs(hi - bhi) < 0.1 * (bhi - blo)
+
+
+def test_sensitivity_in_blocks_equals_one_block(golden, monkeypatch):
+    """The decomposition's resamples and permutations computed a few rows at a time
+    (``BLOCK_VALUES``, bounded memory) give the table of one block, bit for bit."""
+    data = load(golden, columns=sensitivity.columns(["irregular", "dte_rms"]))
+
+    def sens():
+        return sensitivity.analyze(
+            data.frame,
+            grid=data.grid_axes,
+            drawn=data.drawn_axes,
+            method="sobol",
+            replicates=16,
+            of=["irregular", "dte_rms"],
+            resamples=30,
+            permutations=39,
+        )
+
+    whole = sens()
+    assert (whole["method"] == "anova").any()
+    monkeypatch.setattr(sensitivity, "BLOCK_VALUES", 7 * len(data.frame))
+    pd.testing.assert_frame_equal(sens(), whole, check_exact=True)
+
+
+def test_pawn_of_ranked_output_is_the_median_ks_distance():
+    """PAWN, from the output ranked once and reused for every permutation, is the median over
+    groups of scipy's two-sample KS statistic, ties included."""
+    from scipy import stats
+
+    gen = np.random.default_rng(2)
+    y = np.round(gen.normal(size=300), 1)  # ties
+    group = gen.integers(0, 4, size=300)
+    ks = [stats.ks_2samp(y[group == k], y).statistic for k in range(4)]
+    res = sensitivity.pawn_given_data(
+        group[:, None].astype(float), y, ["g"], resamples=10, seed=0, permutations=19
+    )
+    assert res["pawn"][0][0] == pytest.approx(np.median(ks), rel=1e-12)

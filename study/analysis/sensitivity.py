@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -77,6 +77,8 @@ SLICES = 10
 MIN_GIVEN_DATA = 50
 #: Permutations of the stratified nulls (p-values resolve 1 / (PERMUTATIONS + 1)).
 PERMUTATIONS = 999
+#: Most output values the decomposition's resamples or permutations hold at once (in blocks).
+BLOCK_VALUES = 4_000_000
 #: Parameter names of the decomposition's rest terms.
 HIGHER_ORDER, WITHIN = "(higher-order interactions)", "(within cells)"
 
@@ -176,17 +178,19 @@ def pawn_given_data(
     d = len(names)
     strata = strata or [np.zeros(len(y), dtype=np.int64)] * d
     groups = [_groups(x[:, j]) for j in range(d)]
-    value = np.array([_pawn(g, y) for g in groups])
+    ranked = _ranked(y)  # y sorted once for the index and every permutation
+    value = np.array([_pawn(g, ranked) for g in groups])
     null = np.empty((permutations, d))
     for b in range(permutations):
         for j, (g, s) in enumerate(zip(groups, strata, strict=True)):
-            null[b, j] = _pawn(g[stratified_permutation(gen, s)], y)
+            null[b, j] = _pawn(g[stratified_permutation(gen, s)], ranked)
     boot, dummy = np.empty((resamples, d)), np.empty((resamples, d))
     for b in range(resamples):
         r = gen.integers(0, len(y), len(y))
+        ranked_r = _ranked(y[r])  # once per resample, for every input and its permuted copy
         for j, (g, s) in enumerate(zip(groups, strata, strict=True)):
-            boot[b, j] = _pawn(g[r], y[r])
-            dummy[b, j] = _pawn(g[stratified_permutation(gen, s)][r], y[r])
+            boot[b, j] = _pawn(g[r], ranked_r)
+            dummy[b, j] = _pawn(g[stratified_permutation(gen, s)][r], ranked_r)
     # the resamples' null level (ties raise it) averaged over all resamples, so the interval
     # carries the sampling spread of the index and not a second, permuted copy's noise
     excess = boot - dummy.mean(axis=0)
@@ -211,16 +215,24 @@ def _groups(col: np.ndarray) -> np.ndarray:
     return np.clip(np.searchsorted(edges, col, side="right") - 1, 0, SLICES - 1)
 
 
-def _pawn(group: np.ndarray, y: np.ndarray) -> float:
-    """Median over the non-empty groups of the two-sample Kolmogorov-Smirnov distance between
-    ``y`` in the group and ``y`` overall (``scipy.stats.ks_2samp``'s statistic, computed for
-    all groups at once from the ECDFs at the distinct values of ``y``)."""
+def _ranked(y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What :func:`_pawn` needs of an output ``y``: (stable sort order, the last position of
+    each run of equal sorted values, the overall ECDF at those values)."""
     order = np.argsort(y, kind="stable")
-    ys, gs = y[order], group[order]
+    ys = y[order]
     last = np.append(ys[1:] != ys[:-1], True)  # the last of each run of equal values
+    return order, last, (np.flatnonzero(last) + 1.0) / len(y)
+
+
+def _pawn(group: np.ndarray, ranked: tuple[np.ndarray, np.ndarray, np.ndarray]) -> float:
+    """Median over the non-empty groups of the two-sample Kolmogorov-Smirnov distance between
+    the output in the group and the output overall (``ranked``: :func:`_ranked` of it;
+    ``scipy.stats.ks_2samp``'s statistic, computed for all groups at once from the ECDFs at
+    the distinct output values)."""
+    order, last, ecdf = ranked
+    gs = group[order]
     onehot = gs[:, None] == np.unique(gs)[None, :]
     ecdf_g = np.cumsum(onehot, axis=0)[last] / onehot.sum(axis=0)
-    ecdf = (np.flatnonzero(last) + 1.0) / len(y)
     return float(np.median(np.abs(ecdf_g - ecdf[:, None]).max(axis=0)))
 
 
@@ -256,11 +268,14 @@ def _decompose(
     estimate, which is unbiased and may be negative where a term has no effect) and assigned
     to the within-cell part."""
     n_cells = math.prod(shape)
-    onehot = np.zeros((len(flat), n_cells))
-    onehot[np.arange(len(flat)), flat] = 1.0
-    count = onehot.sum(axis=0)
-    mean = ys @ onehot / count
-    pop = (ys**2 @ onehot / count - mean**2).clip(min=0.0)
+    order = np.argsort(flat, kind="stable")
+    sorted_ys = ys[:, order]
+    start = np.searchsorted(flat[order], np.arange(n_cells))  # every cell has rows
+    count = np.bincount(flat, minlength=n_cells).astype(float)
+    # per-row sums in the rows' order: a row's components do not depend on how many rows
+    # are decomposed at once (a matrix product's do, in the last bits)
+    mean = np.add.reduceat(sorted_ys, start, axis=1) / count
+    pop = (np.add.reduceat(sorted_ys**2, start, axis=1) / count - mean**2).clip(min=0.0)
     noise = (pop / (count - 1.0)).mean(axis=1) / n_cells  # v / C
     m = mean.reshape(len(ys), *shape)
     axes = tuple(range(1, len(shape) + 1))
@@ -282,6 +297,15 @@ def _decompose(
     raw = np.column_stack([*comps, rest])
     parts = raw - np.outer(noise, dfs)
     return np.column_stack([parts, total - parts.sum(axis=1)]), total
+
+
+def _blocks(
+    count: int, block: int, part: Callable[[int], tuple[np.ndarray, np.ndarray]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """``part(m)`` for consecutive blocks of at most ``block`` of ``count`` rows, its two
+    results stacked along the first axis."""
+    results = [part(min(block, count - i)) for i in range(0, count, block)]
+    return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
 
 
 def factorial_decomposition(
@@ -311,8 +335,18 @@ def factorial_decomposition(
     order = np.argsort(flat, kind="stable")
     start = np.searchsorted(flat[order], flat[order])
     size = np.bincount(flat)[flat[order]]
-    pick = order[start + (gen.random((resamples, len(y))) * size).astype(np.int64)]
-    bparts, btotal = _decompose(y[pick], flat[order], shape)
+    # resamples and permutations in blocks of at most BLOCK_VALUES values (the same draws in
+    # the same order: [B, N] arrays of every resample at once took 2.9 GB at N = 10^5)
+    block = max(1, BLOCK_VALUES // len(y))
+    bparts, btotal = _blocks(
+        resamples,
+        block,
+        lambda m: _decompose(
+            y[order[start + (gen.random((m, len(y))) * size).astype(np.int64)]],
+            flat[order],
+            shape,
+        ),
+    )
     alpha = 100 * (1 - CONF_LEVEL) / 2
     lo, hi = np.percentile(bparts / btotal[:, None], [alpha, 100 - alpha], axis=0)
     p = np.full(len(share), np.nan)
@@ -325,8 +359,13 @@ def factorial_decomposition(
             if k > 1
             else np.zeros(len(y), dtype=np.int64)
         )
-        perms = np.array([stratified_permutation(gen, strata) for _ in range(permutations)])
-        nparts, ntotal = _decompose(y[perms], flat, shape)
+        nparts, ntotal = _blocks(
+            permutations,
+            block,
+            lambda m, s=strata: _decompose(
+                y[np.array([stratified_permutation(gen, s) for _ in range(m)])], flat, shape
+            ),
+        )
         p[a] = permutation_p(share[a], nparts[:, a] / ntotal)
     terms = _terms(k)
     labels = [":".join(names[a] for a in t) for t in terms] + [HIGHER_ORDER, WITHIN]
