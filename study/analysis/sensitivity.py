@@ -133,7 +133,18 @@ def stratified_permutation(gen: np.random.Generator, strata: np.ndarray) -> np.n
     """A random row permutation that maps every row to a row of the same stratum (``x[perm]``
     shuffles ``x`` within each stratum only)."""
     base = np.argsort(strata, kind="stable")
-    shuffled = np.lexsort((gen.random(len(strata)), strata))
+    u = gen.random(len(strata))
+    shuffled = None
+    if len(strata) and strata.min() >= 0 and strata.max() < 1 << 10:
+        # u = k / 2^53 exactly (k < 2^53): one int64 key (stratum, k) orders the rows as
+        # lexsort((u, strata)) does; an unstable sort is that order unless two keys tie
+        key = strata.astype(np.int64) << 53 | (u * 2.0**53).astype(np.int64)
+        shuffled = np.argsort(key)
+        ranked = key[shuffled]
+        if (ranked[1:] == ranked[:-1]).any():
+            shuffled = None
+    if shuffled is None:
+        shuffled = np.lexsort((u, strata))
     perm = np.empty(len(strata), dtype=np.int64)
     perm[base] = shuffled
     return perm
@@ -216,12 +227,13 @@ def _groups(col: np.ndarray) -> np.ndarray:
 
 
 def _ranked(y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """What :func:`_pawn` needs of an output ``y``: (stable sort order, the last position of
-    each run of equal sorted values, the overall ECDF at those values)."""
+    """What :func:`_pawn` needs of an output ``y``: (sort order, the run of equal values of
+    each sorted position, the overall ECDF at the end of each run)."""
     order = np.argsort(y, kind="stable")
     ys = y[order]
     last = np.append(ys[1:] != ys[:-1], True)  # the last of each run of equal values
-    return order, last, (np.flatnonzero(last) + 1.0) / len(y)
+    run = np.concatenate(([0], np.cumsum(last[:-1])))
+    return order, run, (np.flatnonzero(last) + 1.0) / len(y)
 
 
 def _pawn(group: np.ndarray, ranked: tuple[np.ndarray, np.ndarray, np.ndarray]) -> float:
@@ -229,10 +241,14 @@ def _pawn(group: np.ndarray, ranked: tuple[np.ndarray, np.ndarray, np.ndarray]) 
     the output in the group and the output overall (``ranked``: :func:`_ranked` of it;
     ``scipy.stats.ks_2samp``'s statistic, computed for all groups at once from the ECDFs at
     the distinct output values)."""
-    order, last, ecdf = ranked
-    gs = group[order]
-    onehot = gs[:, None] == np.unique(gs)[None, :]
-    ecdf_g = np.cumsum(onehot, axis=0)[last] / onehot.sum(axis=0)
+    order, run, ecdf = ranked
+    width = int(group.max()) + 1
+    # per (run of equal output values, group) counts, accumulated over the runs: the group's
+    # ECDF numerators at the distinct values; the empty groups dropped
+    counts = np.bincount(run * width + group[order], minlength=len(ecdf) * width)
+    cum = np.cumsum(counts.reshape(len(ecdf), width), axis=0)
+    cum = cum[:, cum[-1] > 0]
+    ecdf_g = cum / cum[-1]
     return float(np.median(np.abs(ecdf_g - ecdf[:, None]).max(axis=0)))
 
 
