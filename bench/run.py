@@ -485,7 +485,9 @@ def _configs(
     lane_cfgs = []
     if not cuda:  # lane kernel (CPU only) against the scalar kernel, the same rounds
         big = [n for n in plan.sizes if n >= 10000] or [plan.main_n]
-        lane_cfgs = lane_bench.configs(big, plan.threads, spp, widths=not plan.quick)
+        # --quick: one lane row per precision and case at the most threads (a smoke run)
+        threads = [max(plan.threads)] if plan.quick else plan.threads
+        lane_cfgs = lane_bench.configs(big, threads, spp, widths=not plan.quick)
     return configs + lane_cfgs, lane_cfgs
 
 

@@ -132,10 +132,11 @@ def test_nonchaotic_final_state_matches_warp_float32():
 
 
 def test_rattling_ensemble_statistics_agree():
-    """Chaotic regime: trajectories separate, the ensemble statistics must not."""
+    """Chaotic regime: trajectories separate, the ensemble statistics must not (5 + 5 periods:
+    the NumPy baseline steps in Python, about 1.5 s per period here)."""
     n = 32
     cols = keys.resolve(
-        {"load": 150.0, "wm_phases": "random", "warmup_periods": 10, "record_periods": 10},
+        {"load": 150.0, "wm_phases": "random", "warmup_periods": 5, "record_periods": 5},
         n=n,
     )
     ids = np.arange(n)

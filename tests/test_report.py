@@ -352,8 +352,9 @@ def test_verdicts_follow_known_trends():
     assert (tab["verdict"] == "opposite").all()
     assert set(paper.group_verdicts(tab)["verdict"]) == {"not reproduced"}
     assert tab["reason"].str.contains("opposite").all()
-    # no trend, many replicates: the interval lies inside the band -> no effect
-    tab = paper.evaluate_claims(_frames(lambda d, c: 10.0, n=2000, seed=3), n_boot=200)
+    # no trend, many replicates: the interval lies inside the band -> no effect (n = 1000 per D:
+    # all 30 claims "no effect" for seeds 3-8; at n = 500 one claim of seed 4 was not)
+    tab = paper.evaluate_claims(_frames(lambda d, c: 10.0, n=1000, seed=3), n_boot=200)
     assert (tab["verdict"] == "no effect").all()
     assert tab["reason"].str.contains("no trend").all()
     # no trend, few replicates: inconclusive (a false positive is a 5 % event per claim)

@@ -83,10 +83,11 @@ def cluster(tmp_path):
             client.wait_for_workers(2, timeout=90)
         yield address
     finally:
-        for proc in reversed(procs):  # workers first, then the scheduler
+        # workers first, each gone before the scheduler stops (a worker terminated together
+        # with its scheduler waits for it until killed: 20 s of teardown per test)
+        for proc in reversed(procs):
             if proc.poll() is None:
                 proc.terminate()
-        for proc in reversed(procs):
             try:
                 proc.wait(timeout=20)
             except subprocess.TimeoutExpired:
