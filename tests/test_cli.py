@@ -74,13 +74,26 @@ def test_simulate_table():
         ("load", "--set 'load' is not KEY=VALUE"),
     ],
 )
-def test_bad_input_one_line_exit_2(setting, expected):
-    out = gearsweep("simulate", "--set", setting)
-    assert out.returncode == 2
-    lines = _error_lines(out.stderr)
-    assert len(lines) == 1, out.stderr
+def test_bad_input_one_line_exit_2(setting, expected, capsys):
+    """In this process (the command's own error path; the process path is the test below)."""
+    from gearsweep.study.cli import main
+
+    assert main.main(["simulate", "--set", setting]) == 2
+    out, err = capsys.readouterr()
+    lines = _error_lines(err)
+    assert len(lines) == 1, err
     assert lines[0].startswith("gearsweep: error: ")
     assert expected in lines[0]
+    assert "Traceback" not in err and out == ""
+
+
+def test_bad_input_in_a_process_is_one_line_exit_2():
+    """The same through a real ``gearsweep`` process: nothing but the one line on stderr."""
+    out = gearsweep("simulate", "--set", "D=2.3")
+    assert out.returncode == 2
+    lines = _error_lines(out.stderr)
+    assert len(lines) == 1 and lines[0].startswith("gearsweep: error: "), out.stderr
+    assert "key 'D' = 2.3 is out of range: allowed 1 < D < 2" in lines[0]
     assert "Traceback" not in out.stderr and out.stdout == ""
 
 
@@ -278,10 +291,12 @@ def test_broken_pipe_is_quiet():
         (["simulate", "--set", "speed=100"], "(did you mean 'speed_rph'"),
     ],
 )
-def test_did_you_mean(argv, needle):
-    out = gearsweep(*argv)
-    lines = _error_lines(out.stderr)
-    assert out.returncode == 2 and needle in lines[-1], out.stderr
+def test_did_you_mean(argv, needle, capsys):
+    from gearsweep.study.cli import main
+
+    code = main.main(argv)
+    lines = _error_lines(capsys.readouterr().err)
+    assert code == 2 and needle in lines[-1], lines
 
 
 def test_did_you_mean_by_prefix_and_by_edits():
