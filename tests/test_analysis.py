@@ -92,6 +92,37 @@ def test_factorial_decomposition_is_exact_on_additive_cell_means():
     assert p[0] == pytest.approx(0.05) and p[1] == pytest.approx(0.05)  # above all 19
 
 
+def test_resamples_without_variance_are_left_out_of_the_interval():
+    """A rare outcome: one 1 among 16 rows of a 2 x 2 factorial. A resample that does not draw
+    it has no variance and no shares; the interval is the percentiles of the others (it was
+    NaN), and equals them exactly."""
+    codes = np.array([(a, b) for a in range(2) for b in range(2) for _ in range(4)])
+    y = np.zeros(16)
+    y[0] = 1.0
+    _, _, (share, low, high, _) = sensitivity.factorial_decomposition(
+        codes, y, ["a", "b"], resamples=200, seed=3, permutations=9
+    )
+    assert np.isfinite(low).all() and np.isfinite(high).all()
+    assert (low <= high).all() and (low >= -1).all() and (high <= 1 + 1e-12).all()
+    # the same resamples by hand: rows drawn within their cell, as the decomposition draws them
+    gen = np.random.default_rng(3)
+    flat = codes[:, 0] * 2 + codes[:, 1]
+    order = np.argsort(flat, kind="stable")
+    start = np.searchsorted(flat[order], flat[order])
+    size = np.bincount(flat)[flat[order]]
+    picks = y[order[start + (gen.random((200, 16)) * size).astype(np.int64)]]
+    varies = picks.var(axis=1) > 0
+    assert 0 < (~varies).sum() < 200  # some resamples lost the one 1
+    ratios = [  # each varying resample's shares (its rows in cell order)
+        sensitivity.factorial_decomposition(
+            codes[order], row, ["a", "b"], resamples=2, seed=0, permutations=1
+        )[2][0]
+        for row in picks[varies]
+    ]
+    np.testing.assert_allclose(low, np.percentile(ratios, 2.5, axis=0), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(high, np.percentile(ratios, 97.5, axis=0), rtol=0, atol=1e-12)
+
+
 def test_a_known_main_effect_is_detected_and_a_null_factorial_is_not():
     kw = {"grid": ["D", "speed_rph", "load"], "drawn": ["bl"], "method": "sobol"}
     tab = sensitivity.analyze(

@@ -364,7 +364,14 @@ def factorial_decomposition(
         ),
     )
     alpha = 100 * (1 - CONF_LEVEL) / 2
-    lo, hi = np.percentile(bparts / btotal[:, None], [alpha, 100 - alpha], axis=0)
+    # a resample without variance (every drawn row equal, e.g. a rare outcome not drawn) has no
+    # shares: it is left out of the percentiles (before, 0 / 0 made the whole interval NaN);
+    # NaN only where no resample varies
+    varies = btotal > 0
+    lo, hi = np.full(len(share), np.nan), np.full(len(share), np.nan)
+    if varies.any():
+        ratios = bparts[varies] / btotal[varies, None]
+        lo, hi = np.percentile(ratios, [alpha, 100 - alpha], axis=0)
     p = np.full(len(share), np.nan)
     for a in range(k):
         strata = (
