@@ -412,19 +412,37 @@ def centre_distance_standard(
     ``a_w = a cos(alpha_t) / cos(alpha_wt)``. For small j_bt, ``a_w - a ~ j_bt / (2 sin alpha_wt)``.
     """
     j = _f64(backlash)
-    z1 = _f64(teeth_pinion)
-    z2 = _f64(teeth_gear)
-    mn = _f64(normal_module)
+    zs, alpha_t, mt, a, shift = _standard_mesh(
+        teeth_pinion,
+        teeth_gear,
+        normal_module,
+        pressure_angle_deg,
+        helix_angle_deg,
+        shift_pinion,
+        shift_gear,
+    )
+    inv_wt = inv(alpha_t) + shift + j / (mt * zs * np.cos(alpha_t))
+    return np.asarray(a * np.cos(alpha_t) / np.cos(inv_inverse(inv_wt)), dtype=np.float64)
+
+
+def _standard_mesh(
+    teeth_pinion: ArrayLike,
+    teeth_gear: ArrayLike,
+    normal_module: ArrayLike,
+    pressure_angle_deg: ArrayLike,
+    helix_angle_deg: ArrayLike,
+    shift_pinion: ArrayLike,
+    shift_gear: ArrayLike,
+) -> tuple[np.ndarray, ...]:
+    """What the standard centre-distance relation needs: ``(z1 + z2, alpha_t [rad], m_t [m],
+    reference centre distance a [m], 2 (x1 + x2) tan(alpha_n) / (z1 + z2))``."""
+    zs = _f64(teeth_pinion) + _f64(teeth_gear)
     an = np.deg2rad(_f64(pressure_angle_deg))
     beta = np.deg2rad(_f64(helix_angle_deg))
-    x1 = _f64(shift_pinion)
-    x2 = _f64(shift_gear)
     alpha_t = np.arctan(np.tan(an) / np.cos(beta))
-    mt = mn / np.cos(beta)
-    zs = z1 + z2
-    a = mt * zs / 2.0
-    inv_wt = inv(alpha_t) + 2.0 * (x1 + x2) * np.tan(an) / zs + j / (mt * zs * np.cos(alpha_t))
-    return np.asarray(a * np.cos(alpha_t) / np.cos(inv_inverse(inv_wt)), dtype=np.float64)
+    mt = _f64(normal_module) / np.cos(beta)
+    shift = 2.0 * (_f64(shift_pinion) + _f64(shift_gear)) * np.tan(an) / zs
+    return zs, alpha_t, mt, mt * zs / 2.0, shift
 
 
 def centre_distance_seed_formula(
@@ -490,14 +508,16 @@ def backlash_from_centre_distance(
     inverse): ``cos(alpha_wt) = a cos(alpha_t) / a_w``, ``j_bt = (inv(alpha_wt) - inv(alpha_t)
     - 2 (x1 + x2) tan(alpha_n) / (z1 + z2)) m_t (z1 + z2) cos(alpha_t)``."""
     a_w = _f64(centre_distance)
-    zs = _f64(teeth_pinion) + _f64(teeth_gear)
-    an = np.deg2rad(_f64(pressure_angle_deg))
-    beta = np.deg2rad(_f64(helix_angle_deg))
-    alpha_t = np.arctan(np.tan(an) / np.cos(beta))
-    mt = _f64(normal_module) / np.cos(beta)
-    a = mt * zs / 2.0
+    zs, alpha_t, mt, a, shift = _standard_mesh(
+        teeth_pinion,
+        teeth_gear,
+        normal_module,
+        pressure_angle_deg,
+        helix_angle_deg,
+        shift_pinion,
+        shift_gear,
+    )
     alpha_wt = np.arccos(a * np.cos(alpha_t) / a_w)
-    shift = 2.0 * (_f64(shift_pinion) + _f64(shift_gear)) * np.tan(an) / zs
     j = (inv(alpha_wt) - inv(alpha_t) - shift) * mt * zs * np.cos(alpha_t)
     return np.asarray(j, dtype=np.float64)
 
