@@ -7,14 +7,16 @@ from __future__ import annotations
 import os
 import re
 import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pandas as pd
 import pytest
-from test_study_common import ROOT, assert_same_dataset, cli_env, gearsweep, part_files
+from test_study_common import (
+    assert_same_dataset,
+    gearsweep,
+    part_files,
+    run_until_first_part,
+)
 
 from gearsweep.errors import StudyError
 from gearsweep.study.cli import main
@@ -103,26 +105,10 @@ def test_kill_9_mid_chain_then_resume_equals_an_uninterrupted_run(chain, tmp_pat
     last written step's stored end state, and the dataset is bit-identical."""
     path, ref = chain
     out = tmp_path / "killed"
-    with open(tmp_path / "killed.log", "w") as log:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "gearsweep.study.cli", "run", str(path), "--output", str(out)]
-            + ["--threads", "1"],
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            env=cli_env(),
-            cwd=ROOT,
-        )
-        try:
-            deadline = time.monotonic() + 120
-            while not part_files(out) and proc.poll() is None and time.monotonic() < deadline:
-                time.sleep(0.005)
-            assert proc.poll() is None, "the chain finished before it could be killed"
-            os.kill(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=30)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait(timeout=30)
+    with run_until_first_part(path, out, tmp_path / "killed.log") as proc:
+        assert proc.poll() is None, "the chain finished before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
     done = len(part_files(out))
     assert 1 <= done < 6, f"{done} steps at the kill"
     status = gearsweep("status", str(out))

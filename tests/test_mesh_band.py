@@ -7,33 +7,18 @@ against a real high-pass on two tones and against a stride-1 time history of a s
 import numpy as np
 import pytest
 from scipy import signal
+from test_study_common import finalize_from
 
-from gearsweep.kernels import inputs, outputs
+from gearsweep.kernels import inputs
 from gearsweep.study.config import keys
 from gearsweep.study.run import engine
 
 SHORT = {"warmup_periods": 0, "record_periods": 12, "speed_rph": 12000.0, "load": 150.0}
 
 
-def _finals(**signals: np.ndarray) -> dict[str, np.ndarray]:
-    n = len(next(iter(signals.values())))
-    sig = {s.name: np.zeros(n) for s in outputs.STEP_SIGNALS}
-    sig.update(one=np.ones(n), **signals)
-    ops = {"sum": np.sum, "sq": lambda x: np.sum(x * x), "min": np.min, "max": np.max}
-    ops.update(peak=lambda x: np.max(np.abs(x)), quad=lambda x: np.sum(x**4))
-    acc = outputs.initial_accumulators(1)
-    for k, a in enumerate(outputs.ACCUMULATORS):
-        if a.when == "step":
-            acc[0, k] = ops[a.op](sig[a.signal])
-    one = np.ones(1)
-    return outputs.finalize(
-        acc, np.zeros(1), steps_per_period=one, omega_pinion=one, omega_gear=one
-    )
-
-
 def test_force_peak_is_the_largest_magnitude_not_the_signed_maximum():
     f = np.array([10.0, 40.0, -90.0, 5.0])  # a back-flank impact larger than any drive force
-    s = _finals(force=f)
+    s = finalize_from(force=f)
     assert s["force_max"][0] == 40.0 and s["force_peak"][0] == 90.0
 
 
@@ -48,12 +33,12 @@ def test_mesh_band_equals_the_butterworth_high_pass_of_two_tones():
     hp = signal.butter(4, 2 * fc / spp, "highpass", output="sos")
     tail = slice(len(k) // 2, None)  # after the filters' transients
     lf, hf = signal.sosfilt(lp, w)[tail], signal.sosfilt(hp, w)[tail]
-    s = _finals(omega_gear=w[tail], omega_gear_lf=lf)
+    s = finalize_from(omega_gear=w[tail], omega_gear_lf=lf)
     assert s["omega_gear_mb_rms"][0] == pytest.approx(np.sqrt(np.mean(hf**2)), rel=1e-6)
     assert s["omega_gear_mb_rms"][0] == pytest.approx(0.05 / np.sqrt(2), rel=0.01)
     assert np.sqrt(np.mean((w[tail] - lf) ** 2)) > 1.5 * s["omega_gear_mb_rms"][0]
     # no part above the cutoff: 0, never the square root of a negative rounding
-    assert _finals(omega_gear=lf, omega_gear_lf=lf)["omega_gear_mb_rms"][0] == 0.0
+    assert finalize_from(omega_gear=lf, omega_gear_lf=lf)["omega_gear_mb_rms"][0] == 0.0
 
 
 def test_mesh_band_statistics_from_a_stride_one_history():

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import subprocess
 import sys
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -194,3 +197,58 @@ def copy_dataset(src: Path, dst: Path) -> Path:
     """A copy of a dataset without its locks and temporary files."""
     shutil.copytree(src, dst, ignore=shutil.ignore_patterns(".locks", ".tmp"))
     return dst
+
+
+@contextlib.contextmanager
+def run_until_first_part(
+    path: Path, out: Path, log: Path, *, timeout: float = 120.0
+) -> Iterator[subprocess.Popen]:
+    """``gearsweep run PATH --output OUT --threads 1`` in its own process (stdout and stderr
+    to ``log``), yielded as soon as its first part is written (or it ended, or ``timeout`` s
+    passed); killed on leaving if it still runs."""
+    with open(log, "w") as fh:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "gearsweep.study.cli", "run", str(path), "--output", str(out)]
+            + ["--threads", "1"],
+            stdout=fh,
+            stderr=subprocess.STDOUT,
+            env=cli_env(),
+            cwd=ROOT,
+        )
+        try:
+            deadline = time.monotonic() + timeout
+            while not part_files(out) and proc.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.005)
+            yield proc
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=30)
+
+
+def finalize_from(**signals: np.ndarray) -> dict[str, np.ndarray]:
+    """Statistics of one instance whose steady window saw the given step signals (the other
+    step signals 0): the accumulators filled as the kernel fills them, then
+    ``outputs.finalize``."""
+    from gearsweep.kernels import outputs
+
+    n = len(next(iter(signals.values())))
+    sig = {s.name: np.zeros(n) for s in outputs.STEP_SIGNALS}
+    sig["one"] = np.ones(n)
+    sig.update(signals)
+    ops = {
+        "sum": np.sum,
+        "sq": lambda x: np.sum(x * x),
+        "min": np.min,
+        "max": np.max,
+        "peak": lambda x: np.max(np.abs(x)),
+        "quad": lambda x: np.sum((x * x) * (x * x)),
+    }
+    acc = outputs.initial_accumulators(1)
+    for k, a in enumerate(outputs.ACCUMULATORS):
+        if a.when == "step":
+            acc[0, k] = ops[a.op](sig[a.signal])
+    one = np.ones(1)
+    return outputs.finalize(
+        acc, np.zeros(1), steps_per_period=one, omega_pinion=one, omega_gear=one
+    )

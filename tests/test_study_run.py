@@ -9,7 +9,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import duckdb
@@ -25,6 +24,7 @@ from test_study_common import (
     part_files,
     part_meta,
     read_tables,
+    run_until_first_part,
     write_study,
 )
 
@@ -165,34 +165,18 @@ def test_kill_9_then_resume_equals_an_uninterrupted_run(tmp_path, capsys):
     assert main.main(["run", str(path), "--output", str(ref), "--threads", "2"]) == 0
     capsys.readouterr()
     out = tmp_path / "killed"
-    with open(tmp_path / "killed.log", "w") as log:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "gearsweep.study.cli", "run", str(path), "--output", str(out)]
-            + ["--threads", "1"],
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            env=cli_env(),
-            cwd=ROOT,
-        )
-        try:
-            deadline = time.monotonic() + 120
-            while not part_files(out) and proc.poll() is None and time.monotonic() < deadline:
-                time.sleep(0.005)
-            os.kill(proc.pid, signal.SIGSTOP)  # frozen mid-run, still holding its lock
-            assert proc.poll() is None, "the run finished before it could be killed"
-            # a second run on the same output is refused while the first one runs ...
-            assert main.main(["run", str(path), "--output", str(out)]) == 2
-            err = error_lines(capsys.readouterr().err)[-1]
-            assert "another gearsweep run (pid" in err and f"{proc.pid}" in err
-            # ... and so is an overlapping shard
-            assert main.main(["run", str(path), "--output", str(out), "--shard", "1/2"]) == 2
-            assert "overlaps shard-1-of-2" in capsys.readouterr().err
-            os.kill(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=30)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait(timeout=30)
+    with run_until_first_part(path, out, tmp_path / "killed.log") as proc:
+        os.kill(proc.pid, signal.SIGSTOP)  # frozen mid-run, still holding its lock
+        assert proc.poll() is None, "the run finished before it could be killed"
+        # a second run on the same output is refused while the first one runs ...
+        assert main.main(["run", str(path), "--output", str(out)]) == 2
+        err = error_lines(capsys.readouterr().err)[-1]
+        assert "another gearsweep run (pid" in err and f"{proc.pid}" in err
+        # ... and so is an overlapping shard
+        assert main.main(["run", str(path), "--output", str(out), "--shard", "1/2"]) == 2
+        assert "overlaps shard-1-of-2" in capsys.readouterr().err
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
     done = len(part_files(out))
     assert 1 <= done < 16, f"{done} parts at the kill"
     # only complete parts are visible to the readers

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import warp as wp
 from scipy import signal
+from test_study_common import finalize_from
 
 from gearsweep.errors import InputError
 from gearsweep.kernels import inputs, observers, outputs, structs
@@ -19,38 +20,14 @@ P = "float64"
 T = structs.build(P)
 
 
-def _finalize_from(**signals: np.ndarray) -> dict[str, np.ndarray]:
-    """Statistics of one instance whose steady window saw the given step signals (others 0)."""
-    n = len(next(iter(signals.values())))
-    sig = {s.name: np.zeros(n) for s in outputs.STEP_SIGNALS}
-    sig["one"] = np.ones(n)
-    sig.update(signals)
-    ops = {
-        "sum": np.sum,
-        "sq": lambda x: np.sum(x * x),
-        "min": np.min,
-        "max": np.max,
-        "peak": lambda x: np.max(np.abs(x)),
-        "quad": lambda x: np.sum((x * x) * (x * x)),
-    }
-    acc = outputs.initial_accumulators(1)
-    for k, a in enumerate(outputs.ACCUMULATORS):
-        if a.when == "step":
-            acc[0, k] = ops[a.op](sig[a.signal])
-    one = np.ones(1)
-    return outputs.finalize(
-        acc, np.zeros(1), steps_per_period=one, omega_pinion=one, omega_gear=one
-    )
-
-
 def test_burst_measures_of_a_sine_and_of_gaussian_noise():
     n = 200_000
     sine = 40.0 * np.sin(2 * np.pi * np.arange(n) / 1000.0)  # whole periods, peaks sampled
-    s = _finalize_from(force_hf=sine)
+    s = finalize_from(force_hf=sine)
     assert s["force_hf_crest"][0] == pytest.approx(np.sqrt(2.0), rel=1e-9)
     assert s["force_hf_kurtosis"][0] == pytest.approx(1.5, rel=1e-9)
     noise = np.random.default_rng(7).normal(0.0, 3.0, n)
-    g = _finalize_from(force_hf=noise)
+    g = finalize_from(force_hf=noise)
     assert g["force_hf_kurtosis"][0] == pytest.approx(3.0, abs=0.05)  # SE ~ sqrt(24/n) = 0.011
     assert g["force_hf_crest"][0] > 4.0  # max of 2e5 Gaussian samples: ~4.5 sigma
     # the start-up columns are NaN when the start-up window is empty
@@ -59,7 +36,7 @@ def test_burst_measures_of_a_sine_and_of_gaussian_noise():
 
 def test_lf_rms_statistic_is_the_rms_of_the_lowpassed_speed():
     x = 0.3 * np.cos(np.arange(10_000) * 0.01)
-    s = _finalize_from(omega_gear_lf=x)
+    s = finalize_from(omega_gear_lf=x)
     assert s["omega_gear_lf_rms"][0] == pytest.approx(np.sqrt(np.mean(x * x)), rel=1e-12)
 
 
