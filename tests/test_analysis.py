@@ -4,6 +4,7 @@ the published example, compare and export through the CLI, polars reading a data
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -44,17 +45,24 @@ def test_sobol_indices_of_ishigami_match_the_analytic_values():
 
 
 def test_pawn_excess_separates_an_effect_from_none():
-    gen = np.random.default_rng(5)
-    x = np.column_stack([gen.uniform(size=800), gen.uniform(size=800), gen.integers(0, 3, 800)])
-    y = (x[:, 0] + 0.3 * gen.normal(size=800) > 0.7).astype(float)  # only x0 acts
-    res = sensitivity.pawn_given_data(
-        x, y, ["x0", "none", "level"], resamples=100, seed=2, permutations=99
-    )
-    value, low, high, p = res["pawn_excess"]
-    assert low[0] > 0.1 and p[0] == pytest.approx(0.01)  # above all 99 permutations
-    assert low[1] <= 0.0 <= high[1] and low[2] <= 0.0 <= high[2]
-    assert p[1] > 0.05 and p[2] > 0.05
-    assert np.all(res["pawn_null"][0] > 0)  # the finite-sample bias the excess removes
+    """x0 acts on a 0/1 output, a uniform input and a 3-level one do not: x0's excess is far
+    above its null in every data set; the two without effect test positive at about the 5 %
+    level over 20 data sets (40 tests) and their intervals cover 0 about 95 % of the time."""
+    false_positive = not_covered = 0
+    for seed in range(20):
+        gen = np.random.default_rng(seed)
+        x = np.column_stack([gen.uniform(size=800), gen.uniform(size=800), gen.integers(0, 3, 800)])
+        y = (x[:, 0] + 0.3 * gen.normal(size=800) > 0.7).astype(float)  # only x0 acts
+        res = sensitivity.pawn_given_data(
+            x, y, ["x0", "none", "level"], resamples=100, seed=seed, permutations=99
+        )
+        value, low, high, p = res["pawn_excess"]
+        assert low[0] > 0.1 and p[0] == pytest.approx(0.01)  # above all 99 permutations
+        assert np.all(res["pawn_null"][0] > 0)  # the finite-sample bias the excess removes
+        false_positive += int((p[1:] < 0.05).sum())
+        not_covered += int(((low[1:] > 0) | (high[1:] < 0)).sum())
+    # Binomial(40, 0.05): P(>= 6) = 0.014
+    assert false_positive <= 5 and not_covered <= 5, (false_positive, not_covered)
 
 
 def factorial(seed: int, effect: float, reps: int = 8) -> pd.DataFrame:
@@ -104,23 +112,97 @@ def test_resamples_without_variance_are_left_out_of_the_interval():
     )
     assert np.isfinite(low).all() and np.isfinite(high).all()
     assert (low <= high).all() and (low >= -1).all() and (high <= 1 + 1e-12).all()
-    # the same resamples by hand: rows drawn within their cell, as the decomposition draws them
-    gen = np.random.default_rng(3)
+    # the same resamples by hand: a 0/1 output's resample holds Binomial(n_c, k_c / n_c) 1s in
+    # each cell, as the decomposition draws them; each varying resample's shares from its rows
     flat = codes[:, 0] * 2 + codes[:, 1]
-    order = np.argsort(flat, kind="stable")
-    start = np.searchsorted(flat[order], flat[order])
-    size = np.bincount(flat)[flat[order]]
-    picks = y[order[start + (gen.random((200, 16)) * size).astype(np.int64)]]
-    varies = picks.var(axis=1) > 0
+    count, ones = np.bincount(flat), np.bincount(flat, weights=y).astype(int)
+    picks = np.random.default_rng(3).binomial(count, ones / count, size=(200, 4))
+    varies = (picks > 0).any(axis=1)
     assert 0 < (~varies).sum() < 200  # some resamples lost the one 1
-    ratios = [  # each varying resample's shares (its rows in cell order)
+    cell_codes = np.repeat([(a, b) for a in range(2) for b in range(2)], count, axis=0)
+    ratios = [
         sensitivity.factorial_decomposition(
-            codes[order], row, ["a", "b"], resamples=2, seed=0, permutations=1
+            cell_codes,
+            np.concatenate(
+                [np.r_[np.ones(k), np.zeros(n - k)] for k, n in zip(row, count, strict=True)]
+            ),
+            ["a", "b"],
+            resamples=2,
+            seed=0,
+            permutations=1,
         )[2][0]
         for row in picks[varies]
     ]
     np.testing.assert_allclose(low, np.percentile(ratios, 2.5, axis=0), rtol=0, atol=1e-12)
     np.testing.assert_allclose(high, np.percentile(ratios, 97.5, axis=0), rtol=0, atol=1e-12)
+
+
+def test_dealt_ones_are_the_multivariate_hypergeometric_of_a_permutation():
+    """A 0/1 output's 1s per group when labels are permuted within strata, drawn from the table
+    (``dealt_ones``), follow scipy's multivariate hypergeometric law and the frequencies of
+    actual row permutations (``stratified_permutation``): chi-square goodness of fit."""
+    from scipy.stats import chisquare, multivariate_hypergeom
+
+    rows = np.array([[3, 2, 4], [5, 5, 0]])  # 2 strata x 3 groups (one empty in stratum 1)
+    ones = np.array([4, 6])
+    dealt = sensitivity.dealt_ones(np.random.default_rng(0), rows, ones, 20000)
+    assert (dealt.sum(axis=2) == ones).all() and (dealt <= rows).all()
+    for s in range(2):
+        support = [
+            k for k in itertools.product(*(range(r + 1) for r in rows[s])) if sum(k) == ones[s]
+        ]
+        pmf = multivariate_hypergeom.pmf(np.array(support), rows[s], ones[s])
+        seen = {k: 0 for k in support}
+        for k in map(tuple, dealt[:, s]):
+            seen[k] += 1
+        assert chisquare(list(seen.values()), pmf * 20000).pvalue > 1e-3
+    # the same law from permuted rows: stratum 0's group 0 holds its first 3 rows, and so on
+    stratum = np.repeat([0, 1], rows.sum(axis=1))
+    group = np.concatenate([np.repeat(np.arange(3), r) for r in rows])
+    flag = np.concatenate(
+        [np.r_[np.ones(k), np.zeros(r.sum() - k)] for k, r in zip(ones, rows, strict=True)]
+    )
+    gen = np.random.default_rng(1)
+    perms = [sensitivity.stratified_permutation(gen, stratum) for _ in range(20000)]
+    by_rows = np.array([np.bincount(group + 3 * stratum, flag[q], 6) for q in perms])
+    for s in range(2):
+        drawn = [tuple(k) for k in by_rows.reshape(-1, 2, 3)[:, s].astype(int)]
+        dealt_s = [tuple(k) for k in dealt[:, s]]
+        support = sorted(set(drawn) | set(dealt_s))
+        table = [[drawn.count(k) for k in support], [dealt_s.count(k) for k in support]]
+        assert chi2_contingency(np.array(table))[1] > 1e-3
+
+
+def test_a_flag_analysed_from_counts_equals_its_rows_within_the_monte_carlo_error():
+    """A 0/1 output takes the table path; the same output scaled by 2 (not 0/1: the row path)
+    has the same ranks and variance shares. Observed indices agree to rounding, and p-values
+    and interval ends to within the Monte Carlo error of 999 permutations and 1000 resamples."""
+    f = factorial(7, 0.15, reps=12)
+    kw = {"grid": ["D", "speed_rph", "load"], "drawn": ["bl"], "method": "sobol"}
+    kw |= {"replicates": 12, "resamples": 1000, "seed": 4, "permutations": 999}
+    counts = sensitivity.analyze(f, of=["y"], **kw)
+    rows = sensitivity.analyze(f.assign(y=2 * f["y"]), of=["y"], **kw)
+    rows = rows[rows["method"] != "mantel"]  # a 0/1 output only
+    counts = counts[counts["method"] != "mantel"].reset_index(drop=True)
+    rows = rows.reset_index(drop=True)
+    assert (counts[["parameter", "method", "index"]] == rows[["parameter", "method", "index"]]).all(
+        axis=None
+    )
+    observed = counts["index"].isin(["pawn", "main", "interaction", "within"])
+    np.testing.assert_allclose(
+        counts.loc[observed, "value"], rows.loc[observed, "value"], rtol=1e-12, atol=1e-15
+    )
+    p = counts["p"].notna()
+    assert p.sum() >= 7 and ((counts.loc[p, "p"] > 0.02) & (counts.loc[p, "p"] < 0.98)).sum() >= 2
+    assert (
+        np.abs(counts.loc[p, "p"] - rows.loc[p, "p"]).max() < 0.07
+    )  # 3.5 x the SE of a difference
+    ends = counts["low"].notna()
+    width = (rows.loc[ends, "high"] - rows.loc[ends, "low"]).to_numpy()
+    for end in ("low", "high"):
+        assert (
+            np.abs(counts.loc[ends, end] - rows.loc[ends, end]).to_numpy() < 0.2 * width
+        ).all(), end
 
 
 def test_a_known_main_effect_is_detected_and_a_null_factorial_is_not():

@@ -36,6 +36,7 @@ every instance counted), kept so that scripts that asked for it still run.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable, Sequence
@@ -79,6 +80,8 @@ MIN_GIVEN_DATA = 50
 PERMUTATIONS = 999
 #: Most output values the decomposition's resamples or permutations hold at once (in blocks).
 BLOCK_VALUES = 4_000_000
+#: Permutations of a 0/1 output's table drawn at once (:func:`dealt_ones`).
+DRAW_CHUNK = 64
 #: Parameter names of the decomposition's rest terms.
 HIGHER_ORDER, WITHIN = "(higher-order interactions)", "(within cells)"
 
@@ -189,6 +192,8 @@ def pawn_given_data(
     d = len(names)
     strata = strata or [np.zeros(len(y), dtype=np.int64)] * d
     groups = [_groups(x[:, j]) for j in range(d)]
+    if is_binary(y):
+        return pawn_counts(gen, groups, strata, y, resamples=resamples, permutations=permutations)
     ranked = _ranked(y)  # y sorted once for the index and every permutation
     value = np.array([_pawn(g, ranked) for g in groups])
     null = np.empty((permutations, d))
@@ -202,6 +207,15 @@ def pawn_given_data(
         for j, (g, s) in enumerate(zip(groups, strata, strict=True)):
             boot[b, j] = _pawn(g[r], ranked_r)
             dummy[b, j] = _pawn(g[stratified_permutation(gen, s)][r], ranked_r)
+    return _pawn_result(value, null, boot, dummy)
+
+
+def _pawn_result(
+    value: np.ndarray, null: np.ndarray, boot: np.ndarray, dummy: np.ndarray
+) -> dict[str, Interval]:
+    """:func:`pawn_given_data`'s indices from the observed PAWN [d], its permutation null
+    [permutations, d], the bootstrap resamples [resamples, d] and their permuted copies."""
+    d = len(value)
     # the resamples' null level (ties raise it) averaged over all resamples, so the interval
     # carries the sampling spread of the index and not a second, permuted copy's noise
     excess = boot - dummy.mean(axis=0)
@@ -252,6 +266,120 @@ def _pawn(group: np.ndarray, ranked: tuple[np.ndarray, np.ndarray, np.ndarray]) 
     return float(np.median(np.abs(ecdf_g - ecdf[:, None]).max(axis=0)))
 
 
+def is_binary(y: np.ndarray) -> bool:
+    """Whether every value of ``y`` is 0 or 1 (a flag such as ``irregular``)."""
+    return bool(np.isin(y, (0.0, 1.0)).all())
+
+
+def dealt_ones(
+    gen: np.random.Generator, rows: np.ndarray, ones: np.ndarray, draws: int
+) -> np.ndarray:
+    """The 1s of a 0/1 output per (stratum, group) [draws, S, G] when the group labels are
+    permuted within each stratum: stratum s has ``rows[s].sum()`` rows, ``ones[s]`` of them 1s,
+    and group g keeps ``rows[s, g]`` of its rows, so its 1s are multivariate hypergeometric
+    (drawn as successive hypergeometric draws, group by group). This is the exact distribution
+    of the counts that :func:`stratified_permutation` of the labels gives, at the cost of the
+    table instead of the rows."""
+    n_strata, n_groups = rows.shape
+    out = np.empty((draws, n_strata, n_groups), dtype=np.int64)
+    # in chunks of DRAW_CHUNK draws (each group's draws of a chunk at once): the same draws
+    # whatever blocks of whole chunks a caller asks for
+    for c in range(0, draws, DRAW_CHUNK):
+        m = min(DRAW_CHUNK, draws - c)
+        good = np.broadcast_to(ones, (m, n_strata)).astype(np.int64)
+        left = np.broadcast_to(rows.sum(axis=1), (m, n_strata)).astype(np.int64)
+        for g in range(n_groups):
+            take = np.broadcast_to(rows[:, g], (m, n_strata))
+            out[c : c + m, :, g] = gen.hypergeometric(good, left - good, take)
+            good = good - out[c : c + m, :, g]
+            left = left - take
+    return out
+
+
+def _chunked_block(values_per_draw: int) -> int:
+    """Draws per block of :func:`dealt_ones` within :data:`BLOCK_VALUES`: whole chunks."""
+    return max(1, BLOCK_VALUES // (values_per_draw * DRAW_CHUNK)) * DRAW_CHUNK
+
+
+def _tables(group: np.ndarray, stratum: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(rows, ones) [S, G] of a 0/1 output ``y`` per (stratum, group) (codes from 0)."""
+    n_strata, n_groups = int(stratum.max()) + 1, int(group.max()) + 1
+    key = stratum.astype(np.int64) * n_groups + group
+    shape = (n_strata, n_groups)
+    rows = np.bincount(key, minlength=n_strata * n_groups).reshape(shape)
+    ones = np.bincount(key[y == 1.0], minlength=n_strata * n_groups).reshape(shape)
+    return rows, ones
+
+
+def _pawn_binary(zeros: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """PAWN of a 0/1 output from its 0s [..., G] and rows [..., G] per group: the median over
+    the non-empty groups of the KS distance |zeros_g / n_g - zeros / N| (the two ECDFs differ
+    only below 1; the values :func:`_pawn` computes from the rows, bit for bit)."""
+    total = (zeros.sum(axis=-1) / size.sum(axis=-1))[..., None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ks = np.where(size > 0, np.abs(zeros / size - total), np.nan)
+    return np.nanmedian(ks, axis=-1)
+
+
+def _group_ones(
+    gen: np.random.Generator, rows: np.ndarray, ones: np.ndarray, draws: int
+) -> np.ndarray:
+    """The 1s per group [draws, G] of :func:`dealt_ones`, summed over the strata."""
+    return dealt_ones(gen, rows, ones, draws).sum(axis=1)
+
+
+def _cell_components(
+    gen: np.random.Generator,
+    rows: np.ndarray,
+    ones: np.ndarray,
+    cell: tuple[np.ndarray, np.ndarray],
+    count: np.ndarray,
+    shape: tuple[int, ...],
+    draws: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_components` of ``draws`` permutations of a 0/1 output: the 1s of each stratum
+    (``rows``, ``ones`` per (stratum, level)) dealt to its cells, read per cell at
+    ``cell`` = (stratum, level) of every cell."""
+    k = dealt_ones(gen, rows, ones, draws)[:, cell[0], cell[1]].astype(float)
+    return _components(k, k, count, shape)
+
+
+def pawn_counts(
+    gen: np.random.Generator,
+    groups: list[np.ndarray],
+    strata: list[np.ndarray],
+    y: np.ndarray,
+    *,
+    resamples: int,
+    permutations: int,
+) -> dict[str, Interval]:
+    """:func:`pawn_given_data` of a 0/1 output from its (stratum, group) tables: the same
+    index, and nulls and resamples of the same distributions as the row-level ones (the
+    permuted tables by :func:`dealt_ones`; a resample of the N rows is multinomial over the
+    (group, value) cells of the table, drawn per input: only each input's own distribution
+    enters its interval), at a cost that does not grow with N beyond one pass to count."""
+    n = len(y)
+    value, null, boot, dummy = (
+        np.empty((k, len(groups))) for k in (1, permutations, resamples, resamples)
+    )
+    for j, (g, s) in enumerate(zip(groups, strata, strict=True)):
+        rows, ones = _tables(g, s, y)
+        size = rows.sum(axis=0)
+        value[0, j] = _pawn_binary(size - ones.sum(axis=0), size)
+        block = _chunked_block(rows.size)
+        deal = functools.partial(_group_ones, gen, rows, ones.sum(axis=1))
+        dealt = np.concatenate(_in_blocks(permutations, block, deal))
+        null[:, j] = _pawn_binary(size - dealt, np.broadcast_to(size, dealt.shape))
+        table = np.stack([size - ones.sum(axis=0), ones.sum(axis=0)], axis=-1).reshape(-1)
+        drawn = gen.multinomial(n, table / n, size=resamples).reshape(resamples, -1, 2)
+        boot[:, j] = _pawn_binary(drawn[..., 0], drawn.sum(axis=-1))
+        permuted = np.concatenate(_in_blocks(resamples, block, deal))
+        pvals = np.stack([size - permuted, permuted], axis=-1).reshape(resamples, -1) / n
+        drawn = gen.multinomial(n, pvals).reshape(resamples, -1, 2)
+        dummy[:, j] = _pawn_binary(drawn[..., 0], drawn.sum(axis=-1))
+    return _pawn_result(value[0], null, boot, dummy)
+
+
 def factorial_cells(codes: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]] | None:
     """(flat cell index per row, levels per factor) of level codes [N, k] (0 .. L_f - 1), or
     None unless they form a full factorial with at least 2 rows in every cell."""
@@ -290,10 +418,20 @@ def _decompose(
     count = np.bincount(flat, minlength=n_cells).astype(float)
     # per-row sums in the rows' order: a row's components do not depend on how many rows
     # are decomposed at once (a matrix product's do, in the last bits)
-    mean = np.add.reduceat(sorted_ys, start, axis=1) / count
-    pop = (np.add.reduceat(sorted_ys**2, start, axis=1) / count - mean**2).clip(min=0.0)
+    sums = np.add.reduceat(sorted_ys, start, axis=1)
+    return _components(sums, np.add.reduceat(sorted_ys**2, start, axis=1), count, shape)
+
+
+def _components(
+    sums: np.ndarray, squares: np.ndarray, count: np.ndarray, shape: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_decompose` from the sums and sums of squares [B, C] of the output per cell
+    (``count`` rows in each)."""
+    n_cells = math.prod(shape)
+    mean = sums / count
+    pop = (squares / count - mean**2).clip(min=0.0)
     noise = (pop / (count - 1.0)).mean(axis=1) / n_cells  # v / C
-    m = mean.reshape(len(ys), *shape)
+    m = mean.reshape(len(sums), *shape)
     axes = tuple(range(1, len(shape) + 1))
     grand = m.mean(axis=axes, keepdims=True)
     total = ((m - grand) ** 2).mean(axis=axes) + pop.mean(axis=1)
@@ -315,12 +453,17 @@ def _decompose(
     return np.column_stack([parts, total - parts.sum(axis=1)]), total
 
 
+def _in_blocks(count: int, block: int, draw: Callable[[int], object]) -> list:
+    """``draw(m)`` for consecutive blocks of at most ``block`` of ``count`` draws."""
+    return [draw(min(block, count - i)) for i in range(0, count, block)]
+
+
 def _blocks(
     count: int, block: int, part: Callable[[int], tuple[np.ndarray, np.ndarray]]
 ) -> tuple[np.ndarray, np.ndarray]:
     """``part(m)`` for consecutive blocks of at most ``block`` of ``count`` rows, its two
     results stacked along the first axis."""
-    results = [part(min(block, count - i)) for i in range(0, count, block)]
+    results = _in_blocks(count, block, part)
     return np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results])
 
 
@@ -348,6 +491,58 @@ def factorial_decomposition(
     parts, total = _decompose(y[None, :], flat, shape)
     share = parts[0] / total[0]
     gen = np.random.default_rng(seed)
+    if is_binary(y):
+        bparts, btotal, null = _decomposition_counts(gen, flat, shape, y, resamples, permutations)
+    else:
+        bparts, btotal, null = _decomposition_rows(
+            gen, codes, flat, shape, y, resamples, permutations
+        )
+    alpha = 100 * (1 - CONF_LEVEL) / 2
+    # a resample without variance (every drawn row equal, e.g. a rare outcome not drawn) has no
+    # shares: it is left out of the percentiles (before, 0 / 0 made the whole interval NaN);
+    # NaN only where no resample varies
+    varies = btotal > 0
+    lo, hi = np.full(len(share), np.nan), np.full(len(share), np.nan)
+    if varies.any():
+        ratios = bparts[varies] / btotal[varies, None]
+        lo, hi = np.percentile(ratios, [alpha, 100 - alpha], axis=0)
+    p = np.full(len(share), np.nan)
+    for a, (nparts, ntotal) in enumerate(null):
+        p[a] = permutation_p(share[a], nparts[:, a] / ntotal)
+    terms = _terms(k)
+    labels = [":".join(names[a] for a in t) for t in terms] + [HIGHER_ORDER, WITHIN]
+    kinds = ["main" if len(t) == 1 else "interaction" for t in terms] + ["interaction", "within"]
+    if k <= 2:  # no higher-order term
+        keep = [i for i, lab in enumerate(labels) if lab != HIGHER_ORDER]
+        labels, kinds = [labels[i] for i in keep], [kinds[i] for i in keep]
+        share, lo, hi, p = share[keep], lo[keep], hi[keep], p[keep]
+    return labels, kinds, (share, lo, hi, p)
+
+
+#: Resampled components (parts [B, terms + 2], total [B]) and per main effect the same of
+#: its permutations.
+Resampled = tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, np.ndarray]]]
+
+
+def _other_strata(codes: np.ndarray, shape: tuple[int, ...], a: int) -> np.ndarray:
+    """The cell of the factors other than ``a`` of every row of ``codes`` (0 with one)."""
+    others = [b for b in range(len(shape)) if b != a]
+    if not others:
+        return np.zeros(len(codes), dtype=np.int64)
+    return np.ravel_multi_index(tuple(codes[:, b] for b in others), [shape[b] for b in others])
+
+
+def _decomposition_rows(
+    gen: np.random.Generator,
+    codes: np.ndarray,
+    flat: np.ndarray,
+    shape: tuple[int, ...],
+    y: np.ndarray,
+    resamples: int,
+    permutations: int,
+) -> Resampled:
+    """The decomposition's resamples (rows drawn within their cell) and each main effect's
+    stratified permutations, row by row (any output)."""
     order = np.argsort(flat, kind="stable")
     start = np.searchsorted(flat[order], flat[order])
     size = np.bincount(flat)[flat[order]]
@@ -363,41 +558,57 @@ def factorial_decomposition(
             shape,
         ),
     )
-    alpha = 100 * (1 - CONF_LEVEL) / 2
-    # a resample without variance (every drawn row equal, e.g. a rare outcome not drawn) has no
-    # shares: it is left out of the percentiles (before, 0 / 0 made the whole interval NaN);
-    # NaN only where no resample varies
-    varies = btotal > 0
-    lo, hi = np.full(len(share), np.nan), np.full(len(share), np.nan)
-    if varies.any():
-        ratios = bparts[varies] / btotal[varies, None]
-        lo, hi = np.percentile(ratios, [alpha, 100 - alpha], axis=0)
-    p = np.full(len(share), np.nan)
-    for a in range(k):
-        strata = (
-            np.ravel_multi_index(
-                tuple(codes[:, b] for b in range(k) if b != a),
-                [shape[b] for b in range(k) if b != a],
+    null = []
+    for a in range(len(shape)):
+        strata = _other_strata(codes, shape, a)
+        null.append(
+            _blocks(
+                permutations,
+                block,
+                lambda m, s=strata: _decompose(
+                    y[np.array([stratified_permutation(gen, s) for _ in range(m)])], flat, shape
+                ),
             )
-            if k > 1
-            else np.zeros(len(y), dtype=np.int64)
         )
-        nparts, ntotal = _blocks(
-            permutations,
-            block,
-            lambda m, s=strata: _decompose(
-                y[np.array([stratified_permutation(gen, s) for _ in range(m)])], flat, shape
-            ),
+    return bparts, btotal, null
+
+
+def _decomposition_counts(
+    gen: np.random.Generator,
+    flat: np.ndarray,
+    shape: tuple[int, ...],
+    y: np.ndarray,
+    resamples: int,
+    permutations: int,
+) -> Resampled:
+    """:func:`_decomposition_rows` of a 0/1 output from its 1s per cell, with the same
+    distributions: a cell's resample holds Binomial(n_c, k_c / n_c) 1s, a main effect's
+    permutation deals each stratum's 1s to its cells (:func:`dealt_ones`); the sums of
+    squares equal the sums. The cost does not grow with N."""
+    n_cells = math.prod(shape)
+    count = np.bincount(flat, minlength=n_cells)
+    ones = np.bincount(flat[y == 1.0], minlength=n_cells)
+    fcount = count.astype(float)
+    block = _chunked_block(n_cells)
+
+    def resampled(m: int) -> tuple[np.ndarray, np.ndarray]:
+        k = gen.binomial(count, ones / count, size=(m, n_cells)).astype(float)
+        return _components(k, k, fcount, shape)
+
+    bparts, btotal = _blocks(resamples, block, resampled)
+    cell_codes = np.column_stack(np.unravel_index(np.arange(n_cells), shape))
+    null = []
+    for a in range(len(shape)):
+        stratum = _other_strata(cell_codes, shape, a)
+        level = cell_codes[:, a]
+        rows, cell_ones = (np.zeros((stratum.max() + 1, shape[a]), np.int64) for _ in range(2))
+        rows[stratum, level], cell_ones[stratum, level] = count, ones
+
+        deal = functools.partial(
+            _cell_components, gen, rows, cell_ones.sum(axis=1), (stratum, level), fcount, shape
         )
-        p[a] = permutation_p(share[a], nparts[:, a] / ntotal)
-    terms = _terms(k)
-    labels = [":".join(names[a] for a in t) for t in terms] + [HIGHER_ORDER, WITHIN]
-    kinds = ["main" if len(t) == 1 else "interaction" for t in terms] + ["interaction", "within"]
-    if k <= 2:  # no higher-order term
-        keep = [i for i, lab in enumerate(labels) if lab != HIGHER_ORDER]
-        labels, kinds = [labels[i] for i in keep], [kinds[i] for i in keep]
-        share, lo, hi, p = share[keep], lo[keep], hi[keep], p[keep]
-    return labels, kinds, (share, lo, hi, p)
+        null.append(_blocks(permutations, block, deal))
+    return bparts, btotal, null
 
 
 def mantel_trend(x: np.ndarray, y: np.ndarray, strata: np.ndarray) -> tuple[float, float]:
@@ -473,7 +684,8 @@ def _strata(codes: np.ndarray) -> np.ndarray:
     """One stratum id per distinct row of ``codes`` (all zero without columns)."""
     if codes.shape[1] == 0:
         return np.zeros(len(codes), dtype=np.int64)
-    return np.unique(codes, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
+    key = np.ravel_multi_index(tuple(codes.T), tuple(codes.max(axis=0) + 1))
+    return np.unique(key, return_inverse=True)[1].reshape(-1).astype(np.int64)
 
 
 def analyze(
