@@ -10,6 +10,9 @@ Also runnable alone (the full bench takes minutes more)::
     python -m gearsweep.bench.lanes [--sizes 10000,100000] [--threads 1,2] [--repeat 3]
         [--cases "steady default;paper case 2 steady"]
 
+``--jax`` adds the JAX peer (bench/jax_peer.py: a jitted ``vmap`` of a fixed-step RK4
+``lax.fori_loop`` of the same model, validated against the scalar kernel first) beside them.
+
 ``--adaptive N`` instead times a shipped study as it runs (:func:`adaptive_study`: the first N
 instances at 36,000 r/h of study/studies/default.toml with its own settings, adaptive settling
 and LLE on, whole runs on both kernels, interleaved rounds, bit-identity checked).
@@ -33,6 +36,7 @@ from gearsweep.bench.common import (
     steps_per_period,
     warp_steps,
 )
+from gearsweep.bench.common import cols as common_cols
 from gearsweep.kernels import lanes
 from gearsweep.study.config import design, studyfile
 from gearsweep.study.run import engine
@@ -74,6 +78,32 @@ NOTE = (
     "kernel (tests/test_lanes.py)."
 )
 LANES = "Warp lanes"
+JAX = "JAX vmap+fori_loop"
+JAX_NOTE = (
+    "*JAX vmap+fori_loop*: bench/jax_peer.py, the same model as a jitted `jax.vmap` of a "
+    "fixed-step RK4 `lax.fori_loop` (XLA on the CPU, k chunks on k threads), plain RK4 on "
+    "every step (no impact substeps: less work per step than the Warp kernels on the "
+    "impacting cases), no Lyapunov tangent (no JAX row for the LLE cases)."
+)
+
+
+def jax_config(precision: str, threads: int, n: int, spp: int, case: str) -> Config | None:
+    """The JAX peer (bench/jax_peer.py) on ``case``, ``threads`` chunks on as many threads;
+    None where the peer does not cover the case (the Lyapunov tangent)."""
+    from gearsweep.bench import jax_peer
+
+    state: dict = {}
+
+    def fn(periods: int) -> tuple[int, float]:
+        if "chunks" not in state:
+            c = common_cols(n, 1, precision, dict(CASES[case]))
+            state["chunks"] = jax_peer.split(jax_peer.inputs(c, np.arange(n), precision), threads)
+        steps = periods * spp
+        return n * steps, jax_peer.run_threads(state["chunks"], steps)
+
+    if CASES[case].get("lyapunov") == "on":
+        return None
+    return Config(JAX, precision, threads, n, fn, spp, variant=case)
 
 
 def lane_config(
@@ -101,10 +131,11 @@ def configs(
     widths: bool = True,
     *,
     cases: list[str] | None = None,
+    jax: bool = False,
 ) -> list[Config]:
     """Scalar and lane rows at every size, thread count, precision and case (``cases``, default
     all of :data:`CASES`); with ``widths`` the other lane width at the largest thread count and
-    the first size."""
+    the first size; with ``jax`` the JAX peer's rows beside them (cases it covers)."""
     out = []
     for case in cases or CASES:
         for precision in PRECISIONS:
@@ -113,6 +144,8 @@ def configs(
                 for th in threads_list:
                     out.append(lane_config(precision, th, n, spp, case, 0, case))
                     out.append(lane_config(precision, th, n, spp, case, k0, case))
+                    peer = jax_config(precision, th, n, spp, case) if jax else None
+                    out += [peer] if peer else []
             for k in WIDTHS[precision] if widths else ():
                 if k != k0:
                     out.append(
@@ -151,20 +184,28 @@ def rows(cfgs: list[Config]) -> list[dict]:
 def table(res_rows: list[dict], spp: int, mhz: float) -> str:
     """Markdown: lane rate, scalar rate, ratio and the fractions of the vector peak."""
     per_step = flops.per_step(11, spp)["total"]
-    scalar = {
-        (r["case"], r["precision"], r["threads"], r["n"]): r
-        for r in res_rows
-        if r["impl"] == SCALAR
-    }
+
+    def by(impl: str) -> dict:
+        return {
+            (r["case"], r["precision"], r["threads"], r["n"]): r
+            for r in res_rows
+            if r["impl"] == impl
+        }
+
+    scalar, peer = by(SCALAR), by(JAX)
+    jax_cols = bool(peer)
     out = [
         "| case | precision | K | cores | N | lanes (best) | scalar (best) | lanes / scalar "
-        "| medians' ratio | GFLOP/s | % of vector peak |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| medians' ratio | GFLOP/s | % of vector peak |"
+        + (" JAX (best) | lanes / JAX | scalar / JAX |" if jax_cols else ""),
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        + ("---:|" * 3 if jax_cols else ""),
     ]
     for r in res_rows:
-        if r["impl"] == SCALAR:
+        if r["impl"] in (SCALAR, JAX):
             continue
-        s = scalar.get((r["case"], r["precision"], r["threads"], r["n"]))
+        key = (r["case"], r["precision"], r["threads"], r["n"])
+        s = scalar.get(key)
         k = r["impl"].split("K=")[1]
         gf = r["best"] * per_step / 1e9
         flop_per_cycle = 16 if r["precision"] == "float64" else 32  # 2 x 256-bit FMA pipes
@@ -176,6 +217,13 @@ def table(res_rows: list[dict], spp: int, mhz: float) -> str:
             f"{r['best']:.3e} | {s['best'] if s else float('nan'):.3e} | {ratio:.2f} | "
             f"{mratio:.2f} | {gf:.2f} | {100 * gf / peak:.1f} |"
         )
+        if jax_cols:
+            j = peer.get(key)
+            jb = j["best"] if j else float("nan")
+            sb = s["best"] if s else float("nan")
+            out[-1] += (
+                f" {jb:.3e} | {r['best'] / jb:.2f} | {sb / jb:.2f} |" if j else " - | - | - |"
+            )
     return "\n".join(out)
 
 
@@ -241,6 +289,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--adaptive", type=int, default=0, help="time N default-study instances (adaptive)"
     )
+    ap.add_argument("--jax", action="store_true", help="the JAX peer's rows (bench/jax_peer.py)")
     args = ap.parse_args(argv)
     if args.adaptive < 0:
         ap.error(f"--adaptive {args.adaptive}: allowed >= 1 instances (0: the lane table)")
@@ -265,7 +314,19 @@ def main(argv=None) -> int:
     info = machine()
     load0 = os.getloadavg()[0]
     started = time.strftime("%Y-%m-%d %H:%M")
-    cfgs = configs(sizes, threads, spp, widths=not args.no_widths, cases=cases)
+    checks = []
+    if args.jax:
+        from gearsweep.bench import jax_peer
+
+        if not jax_peer.available():
+            ap.error("--jax: JAX is not installed (pip install jax)")
+        for precision in PRECISIONS:  # the peer must integrate the same model first
+            checks.append(jax_peer.validate(precision))
+            print(f"JAX peer against the Warp scalar kernel: {checks[-1]}")
+        if next(c for c in checks if c["precision"] == "float64")["state"] > 1e-9:
+            print("the JAX peer does not reproduce the kernel: no JAX rows")
+            return 1
+    cfgs = configs(sizes, threads, spp, widths=not args.no_widths, cases=cases, jax=args.jax)
     measure(cfgs, args.repeat, args.target)
     res = {
         "machine": info,
@@ -273,6 +334,7 @@ def main(argv=None) -> int:
         "load": [load0, os.getloadavg()[0]],
         "spp": spp,
         "rows": rows(cfgs),
+        "jax_validation": checks,
     }
     print()
     print(table(res["rows"], spp, float(info.get("mhz") or 2596.0)))
