@@ -173,9 +173,10 @@ def build(precision: str) -> SimpleNamespace:
         left limit is taken for ``side`` < 0 (end of a step), the right limit otherwise.
 
         ``mode`` 0 evaluates the harmonics directly; 1 and 2 (steady speed only) rotate the
-        step-start mesh phasor ``mzc, mzs`` by half and by a full step and leave ``bm`` and
-        ``bmdot`` at 0: the caller fills them from :func:`backlash_pair` (both W-M sums in one
-        pass over the terms)."""
+        step-start mesh phasor ``mzc, mzs`` by half and by a full step, 3 takes ``mzc, mzs``
+        as the mesh phasor at ``t`` (the phasor impact substeps rotate it themselves); modes
+        1-3 leave ``bm`` and ``bmdot`` at 0: the caller fills them from the W-M sums
+        (:func:`backlash_pair`, ``stepping.substep_sums``)."""
         x = Exc()
         # nominal rotation with the smoothstep start-up ramp
         phi = p.omega * t
@@ -203,6 +204,9 @@ def build(precision: str) -> SimpleNamespace:
         elif mode == 1:
             cm = mzc * p.mrh_c - mzs * p.mrh_s
             sm = mzc * p.mrh_s + mzs * p.mrh_c
+        elif mode == 3:
+            cm = mzc
+            sm = mzs
         else:
             cm = mzc * p.mrf_c - mzs * p.mrf_s
             sm = mzc * p.mrf_s + mzs * p.mrf_c

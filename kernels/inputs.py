@@ -44,14 +44,18 @@ class ModelInputs:
     derived: dict[str, np.ndarray]  # reported derived quantities (dt, steps per period, ...)
     #: reading_valid [bool] and reading_issue [str] per instance (statistics columns)
     readings: dict[str, np.ndarray] = field(default_factory=dict)
+    #: [N, T, 2] phasor rotation per half impact substep (cos, sin); None: not built
+    wm_sub: np.ndarray | None = None
 
     @property
     def wm_table(self) -> np.ndarray:
         """[N, T, 8] per-term table of the phasor path: w_n, the half-step and full-step
-        rotations (cos, sin each), padding."""
+        rotations (cos, sin each), the rotation per half impact substep (cos, sin), padding."""
         table = np.zeros(self.wm_w.shape + (8,))
         table[..., 0] = self.wm_w
         table[..., 1:5] = self.wm_rot
+        if self.wm_sub is not None:
+            table[..., 5:7] = self.wm_sub
         return table
 
 
@@ -130,13 +134,13 @@ def build(
     _check_drive(f)
     if history_samples_per_period < 1:
         raise InputError(f"history_samples_per_period = {history_samples_per_period}: allowed >= 1")
-    p, wm_rot = _params(precision, c, f, m, w, t, history_samples_per_period)
+    p, wm_rot, wm_sub = _params(precision, c, f, m, w, t, history_samples_per_period)
     p["hist_from"] = 0 if history_from_start else p["warmup"]
     s = _state(precision, c, f, m, w, t, initial_state, instance)
     derived = _derived(f, m, w, t)
     derived["dte_initial"], derived["dte_rate_initial"] = _initial_dte_of(s, f, m)
     readings = reading_validity(f, w)
-    return ModelInputs(precision, p, s, w.wm_w, w.wm_c, w.wm_s, wm_rot, derived, readings)
+    return ModelInputs(precision, p, s, w.wm_w, w.wm_c, w.wm_s, wm_rot, derived, readings, wm_sub)
 
 
 def _backlash(c, f) -> np.ndarray:
@@ -450,6 +454,9 @@ def _params(precision, c, f, m, w, t, history_samples_per_period: int):
     # W-M phasor rotation: the flank fraction advances by 1/(t.spp n_wrap) per step (L = p_bt)
     half = w.wm_w / (2.0 * t.spp[:, None] * w.n_wrap[:, None])
     wm_rot = np.stack([np.cos(half), np.sin(half), np.cos(2 * half), np.sin(2 * half)], axis=-1)
+    # ... and by half an impact substep (h / (2 impact_substeps)), for the phasor substeps
+    sub = half / c["impact_substeps"].astype(float)[:, None]
+    wm_sub = np.stack([np.cos(sub), np.sin(sub)], axis=-1)
     p["c_m"] = f["mesh_damping"]
     p["damp_contact_only"] = c["mesh_damping_mode"] == "contact"
     p["b0"] = f["backlash"]
@@ -478,7 +485,7 @@ def _params(precision, c, f, m, w, t, history_samples_per_period: int):
     _set_highpass(p, f["hf_cutoff_orders"] / m.t_mesh, t.dt)
     _set_lowpass(p, f["lf_cutoff_orders"] / m.t_mesh, t.dt)
     p["startup_end"] = startup_end(f, t.spp, t.dt, p["total"])
-    return p, wm_rot
+    return p, wm_rot, wm_sub
 
 
 def startup_end(f, spp: np.ndarray, dt: np.ndarray, total: np.ndarray) -> np.ndarray:

@@ -20,8 +20,10 @@ sweeps. Anything else (:func:`unsupported` says why) runs the scalar kernel. Ins
   instance;
 - the rare per-lane events run the scalar kernel's own device functions for that lane only (a
   masked scalar fallback): the impact substeps of a lane whose contact state changed inside
-  the step (:func:`stepping.substeps`, tangent vector included; a group-wide vector version
-  was measured slower, reports/benchmarks.md), the exact re-evaluation of the excitation at a
+  the step (:func:`stepping.substeps_phasor` with the lane's W-M sums from its phasors by
+  :func:`stepping.substep_sum`, tangent vector included; a group-wide vector version of the
+  direct substeps was measured slower, reports/benchmarks.md), the exact re-evaluation of the
+  excitation at a
   mesh or flank boundary, the phasor re-anchoring (a cosine and sine per term), the tangent's
   renormalisation once per mesh period, Poincare strobes and history samples;
 - the windows are per lane: each lane's warm-up, total and history start are read from its
@@ -114,11 +116,11 @@ def plan(params: np.ndarray, state: np.ndarray, lanes: int) -> np.ndarray:
 
 
 def pack(lane_params_dtype: np.dtype, params: np.ndarray, table: np.ndarray, idx: np.ndarray):
-    """Lane-major copies: LaneParams rows [G] and the phasor table [G, T, 5, lanes]."""
+    """Lane-major copies: LaneParams rows [G] and the phasor table [G, T, 7, lanes]."""
     lp = np.zeros(len(idx), dtype=lane_params_dtype)
     for name in lane_params_dtype.names:
         lp[name] = params[name][idx]
-    lt = np.ascontiguousarray(np.moveaxis(table[idx][..., :5], 1, -1))  # [G, T, 5, K]
+    lt = np.ascontiguousarray(np.moveaxis(table[idx][..., :7], 1, -1))  # [G, T, 7, K]
     return lp, lt
 
 
@@ -140,7 +142,13 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     ls = lane_stepping.build(precision, K)
     accel_l, rk4_l, runaway_l = ls.accel_l, ls.rk4_l, ls.runaway_l
     exact_l = ls.exact_l
-    substeps = stepping.build(precision).substeps
+    st_ = stepping.build(precision)
+    substeps, substeps_phasor, substep_sum, vecZ = (
+        st_.substeps,
+        st_.substeps_phasor,
+        st_.substep_sum,
+        st_.vecZ,
+    )
     gen = observers.generated(lt.names)
     signals_l, apply_l = gen.signals, gen.apply_op
     s_acc, s_op, s_sig = zip(*observers.program("step"), strict=True)
@@ -441,11 +449,28 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                 for l in range(nl):
                     if change[l] != real(0.0) and alive[l] != 0:
                         i = idx[l]
-                        qs, vs, dqs, dvs = substeps(
-                            column(q, l), column(v, l), column(dq, l), column(dv, l),
-                            scalar_exc(ex0, c, l), tk[l], params[i], i, wm_w, wm_c, wm_s,
-                            real(1.0), real(0.0),
-                        )  # fmt: skip
+                        pl = params[i]
+                        if pl.substeps <= wp.static(stepping.SUB_MAX):
+                            # the phasor substeps: the lane's W-M sums from its phasors
+                            # (stepping.substep_sums, term by term in the same operations)
+                            zs = vecZ()
+                            zds = vecZ()
+                            for n in range(p.n_terms[0]):
+                                zs, zds = substep_sum(
+                                    lwm_t[g, n, 0][l], lwm_t[g, n, 3][l], lwm_t[g, n, 4][l],
+                                    lwm_t[g, n, 5][l], lwm_t[g, n, 6][l], lwm_z[g, n, 0][l],
+                                    lwm_z[g, n, 1][l], 2 * pl.substeps, zs, zds,
+                                )  # fmt: skip
+                            qs, vs, dqs, dvs = substeps_phasor(
+                                column(q, l), column(v, l), column(dq, l), column(dv, l),
+                                scalar_exc(ex0, c, l), tk[l], pl, i, wm_w, wm_c, wm_s, zs, zds,
+                            )  # fmt: skip
+                        else:
+                            qs, vs, dqs, dvs = substeps(
+                                column(q, l), column(v, l), column(dq, l), column(dv, l),
+                                scalar_exc(ex0, c, l), tk[l], pl, i, wm_w, wm_c, wm_s,
+                                real(1.0), real(0.0),
+                            )  # fmt: skip
                         for c6 in range(6):
                             qn[c6, l] = qs[c6]
                             vn[c6, l] = vs[c6]

@@ -25,11 +25,17 @@ def beyond(q: Mat, v: Mat, dn: Num, lim: Num, zero: Num) -> Num:
     return wp.max(ne(nan, zero), wp.max(gt(wp.abs(dn), lim), gt(size, lim)))
 
 
+#: Most impact substeps the phasor substeps take (their W-M sums at the 2 x substeps half-substep
+#: times are held in a vector of this twice this length); more substeps evaluate directly.
+SUB_MAX = 16
+
+
 @functools.cache
 def build(precision: str) -> SimpleNamespace:
     """Device functions of this part for ``precision`` (cached)."""
     t = structs.build(precision)
-    real, f64, vec6, Params, Exc = t.real, t.f64, t.vec6, t.Params, t.Exc
+    real, f64, vec6, vec8, Params, Exc = t.real, t.f64, t.vec6, t.vec8, t.Params, t.Exc
+    vecZ = wp.types.vector(length=2 * SUB_MAX, dtype=real)
     accel = contact.build(precision).accel
     dte = contact.build(precision).dte
     tangent_accel = tangent.build(precision).tangent_accel
@@ -118,6 +124,102 @@ def build(precision: str) -> SimpleNamespace:
         return qn, vn, dqn, dvn
 
     @wp.func
+    def substep_sum(
+        w: real,
+        fc: real,
+        fs: real,
+        rc: real,
+        rs: real,
+        qc: real,
+        qs: real,
+        m: int,
+        zs: vecZ,
+        zds: vecZ,
+    ):
+        """One W-M term's part of :func:`substep_sums`: its phasor ``(qc, qs)`` one step after
+        the step start turned back by the full-step rotation ``(fc, fs)``, then rotated by
+        ``(rc, rs)`` ``m`` times, each time added to ``zs`` (Re Q) and ``zds`` (-w Im Q)."""
+        c0 = qc * fc + qs * fs
+        s0 = qs * fc - qc * fs
+        z = zs
+        zd = zds
+        for k in range(m):
+            c1 = c0 * rc - s0 * rs
+            s1 = c0 * rs + s0 * rc
+            z[k] = z[k] + c1
+            zd[k] = zd[k] - w * s1
+            c0 = c1
+            s0 = s1
+        return z, zd
+
+    @wp.func
+    def substep_sums(p: Params, i: int, wm_t: wp.array2d(dtype=vec8), wm_z: wp.array3d(dtype=real)):
+        """The W-M sums Z_1 + Z_2 and dZ/df at the 2 x ``p.substeps`` half-substep times of
+        the step (entry k: ``(k + 1) h / (2 substeps)`` after its start), from the phasors
+        ``wm_z`` of the step's end (stored by :func:`excitation.backlash_pair`) turned back to
+        its start and rotated by half a substep at a time (``wm_t`` slots 5, 6): a rotation
+        per term and time instead of a cosine and a sine."""
+        zs = vecZ()
+        zds = vecZ()
+        m = 2 * p.substeps
+        for n in range(p.n_terms):
+            tt = wm_t[i, n]
+            zs, zds = substep_sum(
+                tt[0], tt[3], tt[4], tt[5], tt[6], wm_z[i, n, 0], wm_z[i, n, 1], m, zs, zds
+            )
+        return zs, zds
+
+    @wp.func
+    def substeps_phasor(
+        q: vec6,
+        v: vec6,
+        dq: vec6,
+        dv: vec6,
+        ex0: Exc,
+        t: f64,
+        p: Params,
+        i: int,
+        wm_w: wp.array2d(dtype=real),
+        wm_c: wp.array2d(dtype=real),
+        wm_s: wp.array2d(dtype=real),
+        zs: vecZ,
+        zds: vecZ,
+    ):
+        """:func:`substeps` on the phasor path (steady speed, a wrap only at step ends): the
+        W-M sums ``zs``, ``zds`` of :func:`substep_sums` and the step-start mesh phasor of
+        ``ex0`` rotated by half a substep at a time (``excitation`` mode 3), no cosine or sine
+        per W-M term; the rest of the excitation (friction geometry) as in :func:`substeps`."""
+        hs = p.dt / f64(p.substeps)
+        th = f64(3.141592653589793) / f64(p.spp * p.substeps)
+        rc = real(wp.cos(th))
+        rs = real(wp.sin(th))
+        cm = ex0.mzc
+        sm = ex0.mzs
+        qn = q
+        vn = v
+        dqn = dq
+        dvn = dv
+        exs = ex0
+        for j in range(p.substeps):
+            ts = t + f64(j) * hs
+            ch = cm * rc - sm * rs
+            sh = cm * rs + sm * rc
+            ce = ch * rc - sh * rs
+            se = ch * rs + sh * rc
+            exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 3, ch, sh)
+            exm.bm = p.b0 - zs[2 * j]
+            exm.bmdot = -zds[2 * j] * p.flank_rate * real(exm.dphi1)
+            exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 3, ce, se)
+            exe.bm = p.b0 - zs[2 * j + 1]
+            exe.bmdot = -zds[2 * j + 1] * p.flank_rate * real(exe.dphi1)
+            a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
+            qn, vn, dqn, dvn, c_s = rk4_step(qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p)
+            exs = exe
+            cm = ce
+            sm = se
+        return qn, vn, dqn, dvn
+
+    @wp.func
     def impact_step(
         q: vec6,
         v: vec6,
@@ -134,16 +236,26 @@ def build(precision: str) -> SimpleNamespace:
         wm_w: wp.array2d(dtype=real),
         wm_c: wp.array2d(dtype=real),
         wm_s: wp.array2d(dtype=real),
+        wm_t: wp.array2d(dtype=vec8),
+        wm_z: wp.array3d(dtype=real),
         mzc: real,
         mzs: real,
     ):
-        """One step of ``p.dt`` from time ``t``: RK4, redone in ``p.substeps`` substeps (with
-        directly evaluated excitations) where a flank opened or closed inside it, so the kink of
-        the contact force costs less accuracy (energy error per impact ~ 1/substeps^2)."""
+        """One step of ``p.dt`` from time ``t``: RK4, redone in ``p.substeps`` substeps where a
+        flank opened or closed inside it, so the kink of the contact force costs less accuracy
+        (energy error per impact ~ 1/substeps^2); on the phasor path (up to :data:`SUB_MAX`
+        substeps) with rotated phasors (:func:`substeps_phasor`), else with directly evaluated
+        excitations (:func:`substeps`)."""
         h = p.dt
         qn, vn, dqn, dvn, crossed = rk4_step(q, v, a1, flags, dq, dv, ex0, exh, ex1, real(h), p)
         if crossed and p.substeps > 1:
-            qn, vn, dqn, dvn = substeps(q, v, dq, dv, ex0, t, p, i, wm_w, wm_c, wm_s, mzc, mzs)
+            if p.phasor != 0 and p.substeps <= SUB_MAX:
+                zs, zds = substep_sums(p, i, wm_t, wm_z)
+                qn, vn, dqn, dvn = substeps_phasor(
+                    q, v, dq, dv, ex0, t, p, i, wm_w, wm_c, wm_s, zs, zds
+                )
+            else:
+                qn, vn, dqn, dvn = substeps(q, v, dq, dv, ex0, t, p, i, wm_w, wm_c, wm_s, mzc, mzs)
         return qn, vn, dqn, dvn
 
     beyond_s = twins.instantiate(beyond, twins.scalar_names(precision))
@@ -156,5 +268,11 @@ def build(precision: str) -> SimpleNamespace:
         return beyond_s(q, v, dn, p.div_limit, real(0.0)) != real(0.0)
 
     return SimpleNamespace(
-        rk4_step=rk4_step, substeps=substeps, impact_step=impact_step, runaway=runaway
+        rk4_step=rk4_step,
+        substeps=substeps,
+        substep_sum=substep_sum,
+        substeps_phasor=substeps_phasor,
+        impact_step=impact_step,
+        runaway=runaway,
+        vecZ=vecZ,
     )

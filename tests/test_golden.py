@@ -2,9 +2,14 @@
 the code before the package refactor, see ``tests/golden_cases.py``) are reproduced bit for
 bit. Columns added since (new statistics) are allowed; every golden column must be equal.
 
-One deliberate re-base: the Lyapunov columns (``lle``, ``lle_per_period``) of the three tables
+Two deliberate re-bases: the Lyapunov columns (``lle``, ``lle_per_period``) of the three tables
 were rewritten when the tangent vector's norm became the energy norm (docs/model.md section 8;
-the regime labels did not change); every other column is still the pre-refactor value.
+the regime labels did not change); and the rows that redo impact steps on the phasor path
+(``rattle``, ``rattle_lle``, ``friction_drive`` of the instance table, all 16 rattling
+instances of the study tables) were rewritten when those substeps took their excitations from
+rotated phasors instead of direct cosines (issue 24, docs/model.md section 7; no regime label
+changed). The rows without impacts or on the direct path (no contact, single-sided, Hertz, the
+ramp, direct W-M) are still the pre-refactor values bit for bit.
 
 ``golden_study.toml`` pins ``pairing = "instance"`` (W-M phases and initial states keyed by
 (seed, instance id), the keying the table was written with): a study's default is now
