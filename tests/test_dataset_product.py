@@ -271,7 +271,7 @@ def _by_hand(path):
     variable filled by hand at (grid level indices, replicate) -- the oracle of the rebuild."""
     import xarray as xr
 
-    from gearsweep.study.dataset.labelled import _descriptions, _stat_doc
+    from gearsweep.study.dataset.labelled import descriptions, stat_doc
     from gearsweep.study.dataset.read import load
 
     data = load(path)
@@ -282,7 +282,7 @@ def _by_hand(path):
     dims = (*axes, "replicate")
     cells = np.unravel_index(frame["cell"].to_numpy(), shape[:-1]) if axes else ()
     where = (*cells, frame["replicate"].to_numpy())
-    desc = _descriptions(data.root, frame.columns)
+    desc = descriptions(data.root, frame.columns)
     used = {a: f"{a}_used" for a in axes if f"{a}_requested" in frame and a in frame}
     skip = {"instance", "cell", "replicate", *(a for a in axes if a not in used)}
     column = {v: k for k, v in used.items()} | {a: f"{a}_requested" for a in used}
@@ -312,7 +312,7 @@ def _by_hand(path):
     for name in ds.variables:
         col = column.get(name, name)
         ds[name].attrs["units"] = data.units.get(col, "") or "-"
-        ds[name].attrs["description"] = desc.get(col) or _stat_doc(col)
+        ds[name].attrs["description"] = desc.get(col) or stat_doc(col)
     ds.attrs.update(
         study=study["name"],
         description=study.get("description", ""),

@@ -735,23 +735,25 @@ def test_killed_dask_scheduler_is_one_line(tmp_path):
 def test_export_leaves_no_tmp(tiny, tmp_path, capsys, monkeypatch):
     import errno
 
-    import xarray as xr
+    pwrite, written = os.pwrite, [0]
 
-    image = xr.Dataset.to_netcdf
+    def filling(fd, data, offset):  # the disk fills 100 kB into the file HDF5 writes
+        if written[0] + len(data) > 100_000:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        written[0] += len(data)
+        return pwrite(fd, data, offset)
 
-    def in_memory(self, path=None, **kwargs):  # HDF5 writes only into memory
-        assert path is None, path
-        return image(self, **kwargs)
-
-    def full(fd):  # the bytes went out, the disk is full when they reach it
+    def full(fd):  # every byte went out, the disk is full when they reach it
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", in_memory)
-    monkeypatch.setattr(os, "fsync", full)
-    code, _, err = _main(capsys, "export", str(tiny[1]), "--netcdf", str(tmp_path / "x.nc"))
-    line = _one_line(err)
-    assert code == 3 and f"{tmp_path / 'x.nc'}: No space left on device" in line, line
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    for name, fault in (("pwrite", filling), ("fsync", full)):
+        with monkeypatch.context() as patch:
+            patch.setattr(os, name, fault)
+            code, _, err = _main(capsys, "export", str(tiny[1]), "--netcdf", str(tmp_path / "x.nc"))
+        line = _one_line(err)
+        assert code == 3 and f"{tmp_path / 'x.nc'}: No space left on device" in line, line
+        assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert written[0] > 0  # the write failed midway, not before HDF5 wrote anything
 
 
 def _full_disk(monkeypatch) -> None:

@@ -1,13 +1,14 @@
 """Labelled views of a dataset: the instance table with units and ordered categoricals
 (pandas), and the study as an N-d labelled array (xarray) with the grid axes and the
-replicate as dimensions, for netCDF export.
+replicate as dimensions (written to netCDF part by part by
+:func:`gearsweep.study.dataset.netcdf.export_netcdf`).
 
 Both read the same parts as the report (:func:`gearsweep.study.dataset.read.load`).
 """
 
 from __future__ import annotations
 
-import os
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +30,7 @@ CATEGORIES = {
 }
 
 
-def _descriptions(root: Path, columns) -> dict[str, str]:
+def descriptions(root: Path, columns: Iterable[str]) -> dict[str, str]:
     """Column descriptions from the Parquet field metadata (the same in every part)."""
     import pyarrow.parquet as pq
 
@@ -54,7 +55,7 @@ def open_table(path: str | Path) -> pd.DataFrame:
         if name in frame:
             frame[name] = pd.Categorical(frame[name], categories=cats, ordered=True)
     frame.attrs["units"] = dict(data.units)
-    frame.attrs["descriptions"] = _descriptions(data.root, frame.columns)
+    frame.attrs["descriptions"] = descriptions(data.root, frame.columns)
     frame.attrs["study"] = data.study["name"]
     return frame
 
@@ -104,11 +105,11 @@ def open_dataset(path: str | Path, *, layout: str = "padded"):
         n_planned = int(np.prod([ds.sizes[d] for d in (*axes, "replicate")]))
     if strobes is not None:
         ds["poincare_dte"] = _strobe_array(frame, strobes, axes, ds, layout)
-    desc = _descriptions(data.root, frame.columns)
+    desc = descriptions(data.root, frame.columns)
     for name in ds.variables:
         col = column.get(name, name)
         ds[name].attrs["units"] = data.units.get(col, "") or "-"
-        ds[name].attrs["description"] = desc.get(col) or _stat_doc(col)
+        ds[name].attrs["description"] = desc.get(col) or stat_doc(col)
     ds.attrs.update(
         study=study["name"],
         description=study.get("description", ""),
@@ -187,30 +188,7 @@ def _stacked(frame: pd.DataFrame, table: pd.DataFrame, axes: dict[str, list]):
     return work.set_index("instance").to_xarray().set_coords(list(coords))
 
 
-def _stat_doc(name: str) -> str:
+def stat_doc(name: str) -> str:
+    """The kernel's description of the statistic ``name`` without its unit ('' if none)."""
     text = STATISTICS.get(name, "")
     return text.partition("] ")[2] if text.startswith("[") else text
-
-
-def export_netcdf(path: str | Path, out: str | Path) -> Path:
-    """Write :func:`open_dataset` of ``path`` to the netCDF-4 file ``out`` (h5netcdf).
-
-    The file is built in memory (about the dataset's size once more), then written under a
-    temporary name beside ``out`` and renamed: HDF5 never writes to the disk itself, so a full
-    disk is one ``OSError`` (HDF5's own failing writes printed dozens of tracebacks and
-    crashed the process) and no partial file is left."""
-    image = open_dataset(path).to_netcdf(engine="h5netcdf")
-    out = Path(out)
-    tmp = out.with_name(f".{out.name}.tmp")  # a killed export's is overwritten by the next
-    try:
-        with open(tmp, "wb") as fh:
-            fh.write(image)
-            fh.flush()
-            os.fsync(fh.fileno())
-        tmp.replace(out)
-    except BaseException as err:  # a full disk, Ctrl-C: no partial file is left
-        tmp.unlink(missing_ok=True)
-        if isinstance(err, OSError) and err.filename is None:  # a failed write names no file
-            raise OSError(err.errno, err.strerror or str(err), str(out)) from None
-        raise
-    return out

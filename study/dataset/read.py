@@ -133,12 +133,9 @@ def _histories(got: verify.Verified) -> pd.DataFrame | None:
     return table.to_pandas().sort_values(["instance", "sample"]).reset_index(drop=True)
 
 
-def load(path: str | Path, *, columns: Collection[str] | None = None) -> Data:
-    """Read a dataset (instance table, histories, study file, units, versions): exactly its
-    verified parts (:func:`gearsweep.study.dataset.verify.readable`); refused where a part is
-    broken. ``columns``: read only these of the instance table (each part is checked whole,
-    then projected, so memory holds one whole part and the projected columns; names the
-    dataset lacks are skipped; None: every column). ``Data.schema`` lists every column."""
+def open_record(path: str | Path) -> tuple[Path, dict]:
+    """The folder and the record (``_study.json``, checked) of the dataset ``path``; refused
+    (:class:`InputError`) where ``path`` is not a dataset folder."""
     if not isinstance(path, str | os.PathLike):
         raise InputError(f"dataset = {path!r} is not a path: give the dataset folder")
     root = Path(path)
@@ -147,6 +144,16 @@ def load(path: str | Path, *, columns: Collection[str] | None = None) -> Data:
     content = record.read_study_file(root)
     if content is None:
         raise InputError(f"'{root}' is not a gearsweep dataset (no {layout.STUDY_FILE})")
+    return root, content
+
+
+def load(path: str | Path, *, columns: Collection[str] | None = None) -> Data:
+    """Read a dataset (instance table, histories, study file, units, versions): exactly its
+    verified parts (:func:`gearsweep.study.dataset.verify.readable`); refused where a part is
+    broken. ``columns``: read only these of the instance table (each part is checked whole,
+    then projected, so memory holds one whole part and the projected columns; names the
+    dataset lacks are skipped; None: every column). ``Data.schema`` lists every column."""
+    root, content = open_record(path)
     study = content["study"]
     swept = [*study.get("grid", {}), *study.get("random", {})]
     wanted = None

@@ -9,7 +9,7 @@ import math
 import os
 import shutil
 import time
-from collections.abc import Collection
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -257,26 +257,43 @@ def concat_tables(tables: list[pa.Table]) -> pa.Table:
     ).replace_schema_metadata(first)
 
 
-def read_verified(root: Path, content: dict, *, columns: Collection[str] | None = None) -> Verified:
-    """Read every part of a dataset back with its checks (row count, range, hash, checksums)
-    and keep the complete ones: what every gearsweep reader reads. Strays are listed, never
-    read. ``columns``: keep only these of each part's instance table once it is checked (one
-    whole part in memory at a time; None: every column)."""
+def verified_parts(
+    root: Path,
+    content: dict,
+    *,
+    columns: Collection[str] | None = None,
+    parts: Collection[int] | None = None,
+) -> Iterator[PartCheck]:
+    """Each part of a dataset (of ``parts``, indices; None: all), in order, read back with its
+    checks (row count, range, hash, checksums, grid values), the tables of a complete part
+    kept: one part in memory at a time where the caller drops each before the next.
+    ``columns``: keep only these of the instance table once it is checked (None: every one)."""
     root = Path(root)
-    n_parts = content["n_parts"]
-    layout = Layout(root, n_parts)
+    layout = Layout(root, content["n_parts"])
     hist = np.asarray(content["history_instances"], dtype=np.int64)
-    got = Verified(content, [], [], [], strays(root, content))
+    wanted = None if parts is None else set(parts)
     for k, ids in enumerate(partition(content)):
+        if wanted is not None and k not in wanted:
+            continue
         check = with_grid(check_part(layout, k, ids, content["hash"], hist, keep=True), content)
         if check.state == "complete" and columns is not None:
             check.table = check.table.select([c for c in check.table.column_names if c in columns])
+        yield check
+
+
+def read_verified(root: Path, content: dict, *, columns: Collection[str] | None = None) -> Verified:
+    """Read every part of a dataset back with its checks (:func:`verified_parts`) and keep the
+    complete ones: what every gearsweep reader reads. Strays are listed, never read.
+    ``columns``: keep only these of each part's instance table once it is checked (one whole
+    part in memory at a time; None: every column)."""
+    got = Verified(content, [], [], [], strays(Path(root), content))
+    for check in verified_parts(root, content, columns=columns):
         if check.state == "complete":
             got.parts.append(check)
         elif check.state == "broken":
             got.broken.append(check)
         else:
-            got.missing.append(k)
+            got.missing.append(check.index)
     return got
 
 
@@ -284,13 +301,18 @@ def readable(root: Path, content: dict, *, columns: Collection[str] | None = Non
     """:func:`read_verified` (of ``columns``), refusing a dataset with a broken part or no
     complete part."""
     got = read_verified(root, content, columns=columns)
-    if got.broken:
-        c = got.broken[0]
-        path = Layout(Path(root), content["n_parts"]).instance_part(c.index)
-        raise DatasetError(
-            f"dataset '{root}': part {c.index} ({path}) is broken ({c.reason}): run "
-            "`gearsweep run STUDY.toml` again to redo it"
-        )
-    if not got.parts:
-        raise DatasetError(f"dataset '{root}' has no complete parts yet: run the study first")
+    if got.broken or not got.parts:
+        raise refusal(root, content, got.broken[0] if got.broken else None)
     return got
+
+
+def refusal(root: Path, content: dict, broken: PartCheck | None) -> DatasetError:
+    """Why the readers refuse a dataset: its part ``broken`` is, or (None) it has no complete
+    part yet."""
+    if broken is None:
+        return DatasetError(f"dataset '{root}' has no complete parts yet: run the study first")
+    path = Layout(Path(root), content["n_parts"]).instance_part(broken.index)
+    return DatasetError(
+        f"dataset '{root}': part {broken.index} ({path}) is broken ({broken.reason}): run "
+        "`gearsweep run STUDY.toml` again to redo it"
+    )
