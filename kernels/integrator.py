@@ -137,9 +137,8 @@ def build(precision: str):
                     st.acc = accumulate_startup(st.acc, sig)
             st.flags = flags
             q, v, dq, dv = impact_step(
-                q, v, a1, flags, dq, dv, ex0, exh, ex1, tk, p, i, wm_w, wm_c, wm_s, wm_t, wm_z,
-                mzc, mzs,
-            )  # fmt: skip
+                q, v, a1, flags, dq, dv, ex0, exh, ex1, tk, p, i, wm_w, wm_c, wm_s, wm_t, wm_z
+            )
             k += 1
             kp += 1
             if kp == p.spp:

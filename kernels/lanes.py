@@ -20,7 +20,7 @@ sweeps. Anything else (:func:`unsupported` says why) runs the scalar kernel. Ins
   instance;
 - the rare per-lane events run the scalar kernel's own device functions for that lane only (a
   masked scalar fallback): the impact substeps of a lane whose contact state changed inside
-  the step (:func:`stepping.substeps_phasor` with the lane's W-M sums from its phasors by
+  the step (:func:`stepping.substeps`, rotated phasors, with the lane's W-M sums from its phasors by
   :func:`stepping.substep_sum`, tangent vector included; a group-wide vector version of the
   direct substeps was measured slower, reports/benchmarks.md), the exact re-evaluation of the
   excitation at a
@@ -143,12 +143,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     accel_l, rk4_l, runaway_l = ls.accel_l, ls.rk4_l, ls.runaway_l
     exact_l = ls.exact_l
     st_ = stepping.build(precision)
-    substeps, substeps_phasor, substep_sum, vecZ = (
-        st_.substeps,
-        st_.substeps_phasor,
-        st_.substep_sum,
-        st_.vecZ,
-    )
+    substeps, substep_sum, vecZ = st_.substeps, st_.substep_sum, st_.vecZ
     gen = observers.generated(lt.names)
     signals_l, apply_l = gen.signals, gen.apply_op
     s_acc, s_op, s_sig = zip(*observers.program("step"), strict=True)
@@ -450,27 +445,24 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                     if change[l] != real(0.0) and alive[l] != 0:
                         i = idx[l]
                         pl = params[i]
+                        zs = vecZ()
+                        zds = vecZ()
+                        rotated = int(0)  # noqa: UP018
                         if pl.substeps <= wp.static(stepping.SUB_MAX):
                             # the phasor substeps: the lane's W-M sums from its phasors
                             # (stepping.substep_sums, term by term in the same operations)
-                            zs = vecZ()
-                            zds = vecZ()
+                            rotated = 1
                             for n in range(p.n_terms[0]):
                                 zs, zds = substep_sum(
                                     lwm_t[g, n, 0][l], lwm_t[g, n, 3][l], lwm_t[g, n, 4][l],
                                     lwm_t[g, n, 5][l], lwm_t[g, n, 6][l], lwm_z[g, n, 0][l],
                                     lwm_z[g, n, 1][l], 2 * pl.substeps, zs, zds,
                                 )  # fmt: skip
-                            qs, vs, dqs, dvs = substeps_phasor(
-                                column(q, l), column(v, l), column(dq, l), column(dv, l),
-                                scalar_exc(ex0, c, l), tk[l], pl, i, wm_w, wm_c, wm_s, zs, zds,
-                            )  # fmt: skip
-                        else:
-                            qs, vs, dqs, dvs = substeps(
-                                column(q, l), column(v, l), column(dq, l), column(dv, l),
-                                scalar_exc(ex0, c, l), tk[l], pl, i, wm_w, wm_c, wm_s,
-                                real(1.0), real(0.0),
-                            )  # fmt: skip
+                        qs, vs, dqs, dvs = substeps(
+                            column(q, l), column(v, l), column(dq, l), column(dv, l),
+                            scalar_exc(ex0, c, l), tk[l], pl, i, wm_w, wm_c, wm_s, rotated, zs,
+                            zds,
+                        )  # fmt: skip
                         for c6 in range(6):
                             qn[c6, l] = qs[c6]
                             vn[c6, l] = vs[c6]

@@ -90,40 +90,6 @@ def build(precision: str) -> SimpleNamespace:
         return qn, vn, dqn, dvn, crossed
 
     @wp.func
-    def substeps(
-        q: vec6,
-        v: vec6,
-        dq: vec6,
-        dv: vec6,
-        ex0: Exc,
-        t: f64,
-        p: Params,
-        i: int,
-        wm_w: wp.array2d(dtype=real),
-        wm_c: wp.array2d(dtype=real),
-        wm_s: wp.array2d(dtype=real),
-        mzc: real,
-        mzs: real,
-    ):
-        """The step of ``p.dt`` from ``t`` (state at its start) redone in ``p.substeps`` RK4
-        substeps with directly evaluated excitations: the branch of :func:`impact_step` where a
-        flank opened or closed, and the lane kernel's per-lane fallback."""
-        hs = p.dt / f64(p.substeps)
-        qn = q
-        vn = v
-        dqn = dq
-        dvn = dv
-        exs = ex0
-        for j in range(p.substeps):
-            ts = t + f64(j) * hs
-            exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 0, mzc, mzs)
-            exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 0, mzc, mzs)
-            a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
-            qn, vn, dqn, dvn, c_s = rk4_step(qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p)
-            exs = exe
-        return qn, vn, dqn, dvn
-
-    @wp.func
     def substep_sum(
         w: real,
         fc: real,
@@ -170,7 +136,7 @@ def build(precision: str) -> SimpleNamespace:
         return zs, zds
 
     @wp.func
-    def substeps_phasor(
+    def substeps(
         q: vec6,
         v: vec6,
         dq: vec6,
@@ -182,17 +148,24 @@ def build(precision: str) -> SimpleNamespace:
         wm_w: wp.array2d(dtype=real),
         wm_c: wp.array2d(dtype=real),
         wm_s: wp.array2d(dtype=real),
+        rotated: int,
         zs: vecZ,
         zds: vecZ,
     ):
-        """:func:`substeps` on the phasor path (steady speed, a wrap only at step ends): the
-        W-M sums ``zs``, ``zds`` of :func:`substep_sums` and the step-start mesh phasor of
+        """The step of ``p.dt`` from ``t`` (state at its start) redone in ``p.substeps`` RK4
+        substeps: the branch of :func:`impact_step` where a flank opened or closed, and the lane
+        kernel's per-lane fallback. ``rotated`` 1 (the phasor path, a wrap only at step ends):
+        the W-M sums ``zs``, ``zds`` of :func:`substep_sums` and the step-start mesh phasor of
         ``ex0`` rotated by half a substep at a time (``excitation`` mode 3), no cosine or sine
-        per W-M term; the rest of the excitation (friction geometry) as in :func:`substeps`."""
+        per W-M term; 0: every excitation evaluated directly (``zs``, ``zds`` unused). The
+        friction geometry is evaluated at each time either way."""
         hs = p.dt / f64(p.substeps)
-        th = f64(3.141592653589793) / f64(p.spp * p.substeps)
-        rc = real(wp.cos(th))
-        rs = real(wp.sin(th))
+        rc = real(1.0)
+        rs = real(0.0)
+        if rotated != 0:
+            th = f64(3.141592653589793) / f64(p.spp * p.substeps)
+            rc = real(wp.cos(th))
+            rs = real(wp.sin(th))
         cm = ex0.mzc
         sm = ex0.mzs
         qn = q
@@ -206,12 +179,13 @@ def build(precision: str) -> SimpleNamespace:
             sh = cm * rs + sm * rc
             ce = ch * rc - sh * rs
             se = ch * rs + sh * rc
-            exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 3, ch, sh)
-            exm.bm = p.b0 - zs[2 * j]
-            exm.bmdot = -zds[2 * j] * p.flank_rate * real(exm.dphi1)
-            exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 3, ce, se)
-            exe.bm = p.b0 - zs[2 * j + 1]
-            exe.bmdot = -zds[2 * j + 1] * p.flank_rate * real(exe.dphi1)
+            exm = evaluate(ts + f64(0.5) * hs, p, i, wm_w, wm_c, wm_s, 0, 3 * rotated, ch, sh)
+            exe = evaluate(ts + hs, p, i, wm_w, wm_c, wm_s, -1, 3 * rotated, ce, se)
+            if rotated != 0:
+                exm.bm = p.b0 - zs[2 * j]
+                exm.bmdot = -zds[2 * j] * p.flank_rate * real(exm.dphi1)
+                exe.bm = p.b0 - zs[2 * j + 1]
+                exe.bmdot = -zds[2 * j + 1] * p.flank_rate * real(exe.dphi1)
             a_s, f_s, t_s, d_s, e_s, g_s = accel(qn, vn, exs, p)
             qn, vn, dqn, dvn, c_s = rk4_step(qn, vn, a_s, g_s, dqn, dvn, exs, exm, exe, real(hs), p)
             exs = exe
@@ -238,24 +212,24 @@ def build(precision: str) -> SimpleNamespace:
         wm_s: wp.array2d(dtype=real),
         wm_t: wp.array2d(dtype=vec8),
         wm_z: wp.array3d(dtype=real),
-        mzc: real,
-        mzs: real,
     ):
         """One step of ``p.dt`` from time ``t``: RK4, redone in ``p.substeps`` substeps where a
         flank opened or closed inside it, so the kink of the contact force costs less accuracy
         (energy error per impact ~ 1/substeps^2); on the phasor path (up to :data:`SUB_MAX`
-        substeps) with rotated phasors (:func:`substeps_phasor`), else with directly evaluated
+        substeps) with rotated phasors, else with directly evaluated
         excitations (:func:`substeps`)."""
         h = p.dt
         qn, vn, dqn, dvn, crossed = rk4_step(q, v, a1, flags, dq, dv, ex0, exh, ex1, real(h), p)
         if crossed and p.substeps > 1:
+            zs = vecZ()
+            zds = vecZ()
+            rotated = 0
             if p.phasor != 0 and p.substeps <= SUB_MAX:
+                rotated = 1
                 zs, zds = substep_sums(p, i, wm_t, wm_z)
-                qn, vn, dqn, dvn = substeps_phasor(
-                    q, v, dq, dv, ex0, t, p, i, wm_w, wm_c, wm_s, zs, zds
-                )
-            else:
-                qn, vn, dqn, dvn = substeps(q, v, dq, dv, ex0, t, p, i, wm_w, wm_c, wm_s, mzc, mzs)
+            qn, vn, dqn, dvn = substeps(
+                q, v, dq, dv, ex0, t, p, i, wm_w, wm_c, wm_s, rotated, zs, zds
+            )
         return qn, vn, dqn, dvn
 
     beyond_s = twins.instantiate(beyond, twins.scalar_names(precision))
@@ -271,7 +245,6 @@ def build(precision: str) -> SimpleNamespace:
         rk4_step=rk4_step,
         substeps=substeps,
         substep_sum=substep_sum,
-        substeps_phasor=substeps_phasor,
         impact_step=impact_step,
         runaway=runaway,
         vecZ=vecZ,
