@@ -293,12 +293,23 @@ def _lanes(res: dict) -> list[str]:
     if not res.get("lanes"):
         return []
     mhz = float(res["machine"].get("mhz") or 2596.0)
-    return [
+    out = [
         "## Lane kernel against the scalar kernel (same rounds)\n",
         lane_bench.table(res["lanes"], res["spp"], mhz),
         "",
         lane_bench.NOTE + "\n",
     ]
+    checks = res.get("jax_validation") or []
+    if any(r["impl"] == lane_bench.JAX for r in res["lanes"]):
+        out.append(lane_bench.JAX_NOTE)
+    if checks:
+        out.append(
+            "JAX peer against the Warp scalar kernel before its rows (largest relative "
+            "difference of the final state / of the RMS transmission error, periodic case): "
+            + "; ".join(f"{c['precision']} {c['state']:.1e} / {c['dte_rms']:.1e}" for c in checks)
+            + "\n"
+        )
+    return out
 
 
 def _agreement(res: dict) -> list[str]:

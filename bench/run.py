@@ -51,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gearsweep.bench import flops, numpy_rk4, record
+from gearsweep.bench import flops, jax_peer, numpy_rk4, record
 from gearsweep.bench import lanes as lane_bench
 from gearsweep.bench.common import (
     AGREE_SETTINGS,
@@ -364,6 +364,8 @@ class Plan:
     agree_periods: int
     memory: list[dict]
     compile_precisions: tuple[str, ...]
+    #: the JAX peer's rows beside the lane rows (bench/jax_peer.py; not with ``--quick``)
+    with_jax: bool = False
 
 
 def _memory_specs(sizes: list[int], main_n: int, with_numba: bool) -> list[dict]:
@@ -445,6 +447,10 @@ def make_plan(args: argparse.Namespace) -> Plan:
         5,
         _memory_specs(sizes, main_n, with_numba),
         PRECISIONS,
+        # the JAX rows stand beside the lane rows: CPU only
+        args.device.startswith("cpu")
+        and not args.no_jax
+        and jax_peer.available(),
     )
 
 
@@ -456,7 +462,7 @@ def _say(*parts: object, flush: bool = True) -> None:
         print(*parts, file=sys.stderr, flush=flush)
 
 
-def _configs(
+def measured_configs(
     plan: Plan, spp: int, device: str, pools: dict[int, NumpyProcesses]
 ) -> tuple[list[Config], list[Config]]:
     """Every configuration to measure, and among them the lane-kernel rows (CPU only): every
@@ -487,7 +493,7 @@ def _configs(
         big = [n for n in plan.sizes if n >= 10000] or [plan.main_n]
         # --quick: one lane row per precision and case at the most threads (a smoke run)
         threads = [max(plan.threads)] if plan.quick else plan.threads
-        lane_cfgs = lane_bench.configs(big, threads, spp, widths=not plan.quick)
+        lane_cfgs = lane_bench.configs(big, threads, spp, widths=not plan.quick, jax=plan.with_jax)
     return configs + lane_cfgs, lane_cfgs
 
 
@@ -534,7 +540,7 @@ def _throughput(plan: Plan, spp: int, device: str) -> tuple[list[dict], list[dic
     of the lane-kernel comparison."""
     pools = {k: NumpyProcesses(k) for k in plan.threads if k > 1}
     try:
-        configs, lane_cfgs = _configs(plan, spp, device, pools)
+        configs, lane_cfgs = measured_configs(plan, spp, device, pools)
         _measure(configs, plan)
     finally:
         for p in pools.values():
@@ -610,6 +616,13 @@ def run(args: argparse.Namespace) -> dict:
     if not plan.with_numba:
         why = "--no-numba" if numba is not None else "numba is not installed"
         _say(f"  Numba rows skipped ({why})")
+    res["jax_validation"] = []
+    if plan.with_jax:  # the peer must integrate the same model before its rows count
+        res["jax_validation"] = [jax_peer.validate(p) for p in PRECISIONS]
+        _say(f"  JAX peer against the Warp scalar kernel: {res['jax_validation']}")
+        if max(c["state"] for c in res["jax_validation"] if c["precision"] == "float64") > 1e-9:
+            _say("  the JAX peer does not reproduce the kernel: no JAX rows")
+            plan.with_jax = False
     configs, lane_rows = _throughput(plan, spp, device)
     res["load_end"] = os.getloadavg()[0]
     res["configs"], res["lanes"] = configs, lane_rows

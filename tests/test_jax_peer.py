@@ -31,3 +31,26 @@ def test_jax_peer_refuses_what_it_does_not_model():
     c = cols(2, 1, "float64", {"ramp_time": 0.01})
     with pytest.raises(ValueError, match="ramp"):
         jax_peer.inputs(c, np.arange(2), "float64")
+
+
+def test_gearsweep_bench_puts_the_jax_rows_beside_the_lane_rows():
+    """The full ``gearsweep bench`` plan (not ``--quick``) has a JAX row for every lane row of
+    a case the peer covers, at the same size and cores; ``--no-jax`` and ``--quick`` have none.
+    (The configurations are built, not measured.)"""
+    import argparse
+
+    from gearsweep.bench import lanes
+    from gearsweep.bench import run as bench_run
+
+    def plan(**kw):
+        base = {"quick": False, "device": "cpu", "sizes": "10000", "threads": "1,2"}
+        base |= {"repeat": None, "target": None, "no_numba": True, "no_jax": False}
+        return bench_run.make_plan(argparse.Namespace(**(base | kw)))
+
+    full = plan()
+    assert full.with_jax and not plan(no_jax=True).with_jax and not plan(quick=True).with_jax
+    _, lane_cfgs = bench_run.measured_configs(full, 40, "cpu", {})
+    peers = {(c.variant, c.precision, c.threads, c.n) for c in lane_cfgs if c.impl == lanes.JAX}
+    covered = [c for c in lane_cfgs if c.impl.startswith(lanes.LANES) and "LLE" not in c.variant]
+    assert peers and all((c.variant, c.precision, c.threads, c.n) in peers for c in covered)
+    assert not any("LLE" in v for v, *_ in peers)

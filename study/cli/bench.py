@@ -49,4 +49,10 @@ def add_parser(sub) -> None:
     be.add_argument("--repeat", type=int, help="interleaved rounds (default 3; --quick 1)")
     be.add_argument("--target", type=float, help="seconds per measurement (default 1.5)")
     be.add_argument("--no-numba", action="store_true", help="skip the Numba rows")
+    be.add_argument(
+        "--no-jax",
+        action="store_true",
+        help="skip the JAX peer's rows (bench/jax_peer.py; run where JAX is installed, "
+        "never with --quick)",
+    )
     be.set_defaults(func=run)
