@@ -344,6 +344,17 @@ def _cell_components(
     return _components(k, k, count, shape)
 
 
+def _resampled_pawn(
+    gen: np.random.Generator, n: int, ones: np.ndarray, size: np.ndarray
+) -> np.ndarray:
+    """PAWN [B] of ``n`` rows resampled with replacement from each of B tables of a 0/1 output
+    (``ones`` [B, G] 1s among groups of ``size`` [G] rows): multinomial over the (group,
+    value) cells."""
+    pvals = np.stack([size - ones, ones], axis=-1).reshape(len(ones), -1) / n
+    drawn = gen.multinomial(n, pvals).reshape(len(ones), -1, 2)
+    return _pawn_binary(drawn[..., 0], drawn.sum(axis=-1))
+
+
 def pawn_counts(
     gen: np.random.Generator,
     groups: list[np.ndarray],
@@ -358,26 +369,21 @@ def pawn_counts(
     permuted tables by :func:`dealt_ones`; a resample of the N rows is multinomial over the
     (group, value) cells of the table, drawn per input: only each input's own distribution
     enters its interval), at a cost that does not grow with N beyond one pass to count."""
-    n = len(y)
-    value, null, boot, dummy = (
-        np.empty((k, len(groups))) for k in (1, permutations, resamples, resamples)
-    )
+    n, d = len(y), len(groups)
+    value, null = np.empty(d), np.empty((permutations, d))
+    boot, dummy = np.empty((resamples, d)), np.empty((resamples, d))
     for j, (g, s) in enumerate(zip(groups, strata, strict=True)):
         rows, ones = _tables(g, s, y)
-        size = rows.sum(axis=0)
-        value[0, j] = _pawn_binary(size - ones.sum(axis=0), size)
+        size, ones_g = rows.sum(axis=0), ones.sum(axis=0)
+        value[j] = _pawn_binary(size - ones_g, size)
         block = _chunked_block(rows.size)
         deal = functools.partial(_group_ones, gen, rows, ones.sum(axis=1))
         dealt = np.concatenate(_in_blocks(permutations, block, deal))
         null[:, j] = _pawn_binary(size - dealt, np.broadcast_to(size, dealt.shape))
-        table = np.stack([size - ones.sum(axis=0), ones.sum(axis=0)], axis=-1).reshape(-1)
-        drawn = gen.multinomial(n, table / n, size=resamples).reshape(resamples, -1, 2)
-        boot[:, j] = _pawn_binary(drawn[..., 0], drawn.sum(axis=-1))
+        boot[:, j] = _resampled_pawn(gen, n, np.broadcast_to(ones_g, (resamples, len(size))), size)
         permuted = np.concatenate(_in_blocks(resamples, block, deal))
-        pvals = np.stack([size - permuted, permuted], axis=-1).reshape(resamples, -1) / n
-        drawn = gen.multinomial(n, pvals).reshape(resamples, -1, 2)
-        dummy[:, j] = _pawn_binary(drawn[..., 0], drawn.sum(axis=-1))
-    return _pawn_result(value[0], null, boot, dummy)
+        dummy[:, j] = _resampled_pawn(gen, n, permuted, size)
+    return _pawn_result(value, null, boot, dummy)
 
 
 def factorial_cells(codes: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]] | None:
