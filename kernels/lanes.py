@@ -144,6 +144,7 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
     exact_l = ls.exact_l
     st_ = stepping.build(precision)
     substeps, substep_sum, vecZ = st_.substeps, st_.substep_sum, st_.vecZ
+    rotated_substeps = st_.rotated_substeps
     gen = observers.generated(lt.names)
     signals_l, apply_l = gen.signals, gen.apply_op
     s_acc, s_op, s_sig = zip(*observers.program("step"), strict=True)
@@ -447,11 +448,10 @@ def build(precision: str, lanes: int) -> SimpleNamespace:
                         pl = params[i]
                         zs = vecZ()
                         zds = vecZ()
-                        rotated = int(0)  # noqa: UP018
-                        if pl.substeps <= wp.static(stepping.SUB_MAX):
+                        rotated = rotated_substeps(pl)
+                        if rotated != 0:
                             # the phasor substeps: the lane's W-M sums from its phasors
                             # (stepping.substep_sums, term by term in the same operations)
-                            rotated = 1
                             for n in range(p.n_terms[0]):
                                 zs, zds = substep_sum(
                                     lwm_t[g, n, 0][l], lwm_t[g, n, 3][l], lwm_t[g, n, 4][l],

@@ -119,6 +119,14 @@ def build(precision: str) -> SimpleNamespace:
         return z, zd
 
     @wp.func
+    def rotated_substeps(p: Params) -> int:
+        """1 where a redone step takes rotated phasors (the phasor path, up to
+        :data:`SUB_MAX` substeps), 0 where it evaluates its excitations directly."""
+        if p.phasor != 0 and p.substeps <= SUB_MAX:
+            return 1
+        return 0
+
+    @wp.func
     def substep_sums(p: Params, i: int, wm_t: wp.array2d(dtype=vec8), wm_z: wp.array3d(dtype=real)):
         """The W-M sums Z_1 + Z_2 and dZ/df at the 2 x ``p.substeps`` half-substep times of
         the step (entry k: ``(k + 1) h / (2 substeps)`` after its start), from the phasors
@@ -223,9 +231,8 @@ def build(precision: str) -> SimpleNamespace:
         if crossed and p.substeps > 1:
             zs = vecZ()
             zds = vecZ()
-            rotated = 0
-            if p.phasor != 0 and p.substeps <= SUB_MAX:
-                rotated = 1
+            rotated = rotated_substeps(p)
+            if rotated != 0:
                 zs, zds = substep_sums(p, i, wm_t, wm_z)
             qn, vn, dqn, dvn = substeps(
                 q, v, dq, dv, ex0, t, p, i, wm_w, wm_c, wm_s, rotated, zs, zds
@@ -245,6 +252,7 @@ def build(precision: str) -> SimpleNamespace:
         rk4_step=rk4_step,
         substeps=substeps,
         substep_sum=substep_sum,
+        rotated_substeps=rotated_substeps,
         impact_step=impact_step,
         runaway=runaway,
         vecZ=vecZ,
