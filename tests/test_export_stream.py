@@ -179,21 +179,22 @@ def test_partially_computed_dataset(plain, tmp_path, layout_name):
         assert ds.attrs["n_instances"] == 5 and ds.attrs["n_planned"] == 8
 
 
+def _both_layouts(root: Path, tmp_path: Path) -> Path:
+    """Export ``root`` in both layouts, each identical to its reference; the padded file."""
+    for layout_name in ("padded", "stacked"):
+        _same_file(root, _export(root, tmp_path / f"{layout_name}.nc", layout_name), layout_name)
+    return tmp_path / "padded.nc"
+
+
 def test_choice_axis_and_dt_axis(tmp_path):
     root = _run(tmp_path, CHOICE, "choice")
-    for layout_name in ("padded", "stacked"):
-        out = _export(root, tmp_path / f"{layout_name}.nc", layout_name)
-        _same_file(root, out, layout_name)
-    with xr.open_dataset(tmp_path / "padded.nc", engine="h5netcdf") as ds:
+    with xr.open_dataset(_both_layouts(root, tmp_path), engine="h5netcdf") as ds:
         assert list(ds["contact"].values) == ["linear", "hertz"] and "dt_used" in ds
 
 
 def test_continuation_dataset(tmp_path):
     root = _run(tmp_path, CHAIN, "chain")
-    for layout_name in ("padded", "stacked"):
-        out = _export(root, tmp_path / f"{layout_name}.nc", layout_name)
-        _same_file(root, out, layout_name)
-    with xr.open_dataset(tmp_path / "padded.nc", engine="h5netcdf") as ds:
+    with xr.open_dataset(_both_layouts(root, tmp_path), engine="h5netcdf") as ds:
         assert ds["dte_rms"].dims == ("step", "load", "replicate") and ds.sizes["step"] == 4
 
 
