@@ -333,3 +333,14 @@ def test_ctrl_c_while_writing_leaves_no_file(plain, tmp_path, capsys, monkeypatc
     code, _, err = run_main(capsys, "export", str(plain), "--netcdf", str(tmp_path / "x.nc"))
     assert code == 130 and "interrupted" in err and "Traceback" not in err, err
     assert len(calls) >= 40 and os.listdir(tmp_path) == []
+
+
+def test_a_bad_layout_is_refused_before_anything_is_written(plain, tmp_path, capsys):
+    """argparse's refusal: exit 2, the usage and one error line naming the allowed layouts."""
+    with pytest.raises(SystemExit) as stop:
+        main.main(["export", str(plain), "--netcdf", str(tmp_path / "x.nc"), "--layout", "flat"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert "--layout" in last and "'flat'" in last and "'padded', 'stacked'" in last, err
+    assert not (tmp_path / "x.nc").exists()
