@@ -448,9 +448,7 @@ def make_plan(args: argparse.Namespace) -> Plan:
         _memory_specs(sizes, main_n, with_numba),
         PRECISIONS,
         # the JAX rows stand beside the lane rows: CPU only
-        args.device.startswith("cpu")
-        and not args.no_jax
-        and jax_peer.available(),
+        args.device.startswith("cpu") and not args.no_jax and jax_peer.available(),
     )
 
 
